@@ -1,0 +1,62 @@
+"""The ``depth-design`` command: a thin shell that parses arguments and delegates.
+
+Each subcommand lives in its own module of this package with ``add_parser`` and
+``run``; errors the user can fix (:class:`~depth_design.errors.ConfigError`, an
+existing output folder, a bad argument) print one line on stderr and exit 2;
+``--debug`` shows the traceback instead.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from ..errors import ConfigError, OutputExistsError
+from . import simulate
+
+__all__ = ["main"]
+
+SUBCOMMANDS = [simulate]
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ``ArgumentParser`` whose usage errors are one line, exit status 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        sys.stderr.write(f"{self.prog}: error: {message}\n")
+        raise SystemExit(2)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(
+        prog="depth-design",
+        description="Depth-loop design toolkit: simulate, analyse and check a design.",
+    )
+    parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    for module in SUBCOMMANDS:
+        module.add_parser(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``depth-design`` console script."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.run(args))
+    except (ConfigError, OutputExistsError) as exc:
+        if args.debug:
+            raise
+        sys.stderr.write(f"depth-design {args.command}: error: {exc}\n")
+        return 2
+    except KeyboardInterrupt:
+        if args.debug:
+            raise
+        sys.stderr.write(f"depth-design {args.command}: interrupted; nothing was written\n")
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,55 @@
+"""``depth-design simulate``: run the closed loop and write its outputs."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from ..loop import simulate
+from ..outputs import check_output_dir
+from ..runs import write_simulation
+from ._common import add_config_argument, config_from_args
+
+
+def add_parser(sub: Any) -> None:
+    p = sub.add_parser(
+        "simulate",
+        help="simulate the closed loop and write trajectories, metrics, figures and config",
+        description="Simulate plant, sensors, Kalman filter and PID over the scenario.",
+    )
+    add_config_argument(p)
+    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
+    p.add_argument("--force", action="store_true", help="replace a non-empty output folder")
+    p.set_defaults(run=run)
+
+
+def summary(metrics: dict[str, Any]) -> str:
+    """A few lines a person reads after a run."""
+    tr, es, co = metrics["tracking"], metrics["estimation"], metrics["control"]
+    lines = [
+        f"tracking  z: MAE {tr['z']['mae']:.3f} m, RMSE {tr['z']['rmse']:.3f} m, "
+        f"max {tr['z']['max_abs']:.3f} m; θ max {tr['theta']['max_abs']:.3f} rad; "
+        f"q max {tr['q']['max_abs']:.3f} rad/s",
+        f"estimate  z: RMSE {es['z']['rmse']:.4f} m; θ: RMSE {es['theta']['rmse']:.4f} rad; "
+        f"q: RMSE {es['q']['rmse']:.4f} rad/s",
+        f"command   saturated {100 * co['saturated_fraction']:.1f} % of the run "
+        f"(longest {co['longest_saturation_s']:.2f} s)",
+    ]
+    for s in metrics["steps"]:
+        settle = "never" if s["settling_time"] is None else f"{s['settling_time']:.2f} s"
+        lines.append(
+            f"step      at {s['t_step']:g} s by {s['size']:+g} m: settles (±{s['band']:.2g} m) "
+            f"{settle}, overshoot {s['overshoot_pct']:.0f} %"
+        )
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    config = config_from_args(args)
+    check_output_dir(args.out, args.force)  # fail before the run, not after it
+    result = simulate(config)
+    metrics = write_simulation(result, args.out, force=args.force)
+    print(summary(metrics))
+    print(f"wrote {args.out}")
+    return 0

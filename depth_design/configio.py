@@ -1,0 +1,145 @@
+"""TOML files ↔ :class:`~depth_design.config.Config`, one to one.
+
+Sections are ``[vehicle]``, ``[controller]``, ``[kalman]``, ``[sensor]`` and
+``[scenario]``; their keys are the fields of the dataclasses of the same name.
+Every key is optional; unknown sections and keys are errors with a "did you
+mean" suggestion. Loading parses data only (``tomllib``), it never executes code.
+
+Examples
+--------
+>>> from depth_design.configio import config_from_toml, config_to_toml
+>>> cfg = config_from_toml('[controller]\\nkp = 0.5\\n')
+>>> cfg.controller.kp
+0.5
+>>> config_from_toml(config_to_toml(cfg)) == cfg
+True
+>>> config_from_toml('[controler]\\nkp = 0.5\\n')
+Traceback (most recent call last):
+...
+depth_design.errors.ConfigError: unknown section [controler]; ... did you mean [controller]?
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import tomllib
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import tomli_w
+
+from .config import SECTIONS, Config
+from .errors import ConfigError
+
+__all__ = [
+    "config_from_dict",
+    "config_from_toml",
+    "config_to_dict",
+    "config_to_toml",
+    "load_config",
+    "save_config",
+]
+
+
+def _suggest(word: str, allowed: list[str], fmt: str = "{}") -> str:
+    close = difflib.get_close_matches(word, allowed, n=1)
+    return f", did you mean {fmt.format(close[0])}?" if close else ""
+
+
+def config_from_dict(data: Mapping[str, Any]) -> Config:
+    """Build a :class:`Config` from nested mappings (the parsed TOML).
+
+    Raises
+    ------
+    ConfigError
+        On an unknown section or key, or a value its field does not allow.
+    """
+    if not isinstance(data, Mapping):
+        raise ConfigError(
+            f"the configuration must be a table of sections; got {type(data).__name__}"
+        )
+    sections: dict[str, Any] = {}
+    allowed_sections = list(SECTIONS)
+    for name, body in data.items():
+        if name not in SECTIONS:
+            raise ConfigError(
+                f"unknown section [{name}]; allowed: {', '.join(allowed_sections)}"
+                + _suggest(str(name), allowed_sections, "[{}]")
+            )
+        cls = SECTIONS[name]
+        if not isinstance(body, Mapping):
+            raise ConfigError(f"[{name}] must be a table of keys; got {body!r}")
+        keys = [f.name for f in dataclasses.fields(cls)]
+        for key in body:
+            if key not in keys:
+                raise ConfigError(
+                    f"unknown key {name}.{key}; allowed: {', '.join(keys)}"
+                    + _suggest(str(key), keys, f"{name}.{{}}")
+                )
+        sections[name] = cls(**body)
+    return Config(**sections)
+
+
+def config_from_toml(text: str) -> Config:
+    """Parse TOML text into a :class:`Config`."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"the configuration is not valid TOML: {exc}") from None
+    return config_from_dict(data)
+
+
+def load_config(path: str | Path) -> Config:
+    """Read a TOML file into a :class:`Config`.
+
+    Raises
+    ------
+    ConfigError
+        When the file cannot be read, is not TOML, or holds a value that is not allowed.
+    """
+    p = Path(path)
+    try:
+        raw = p.read_bytes()
+    except OSError as exc:
+        raise ConfigError(f"cannot read config file {str(p)!r}: {exc.strerror}") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError:
+        raise ConfigError(f"config file {str(p)!r} is not UTF-8 text") from None
+    return config_from_toml(text)
+
+
+def config_to_dict(config: Config) -> dict[str, dict[str, Any]]:
+    """Every field of every section as plain TOML-able values (unset ``a2_est`` omitted)."""
+    out: dict[str, dict[str, Any]] = {}
+    for name in SECTIONS:
+        section = getattr(config, name)
+        body: dict[str, Any] = {}
+        for f in dataclasses.fields(section):
+            value = getattr(section, f.name)
+            if value is None:
+                continue
+            if isinstance(value, tuple):
+                value = [list(v) if isinstance(v, tuple) else v for v in value]
+            body[f.name] = value
+        out[name] = body
+    return out
+
+
+def config_to_toml(config: Config) -> str:
+    """The whole configuration as TOML text that :func:`config_from_toml` reads back equal."""
+    header = "# depth_design configuration (every key; SI units, radians unless _deg)\n"
+    if config.kalman.a2_est is None:
+        header += (
+            f"# kalman.a2_est unset: the filter's model uses vehicle.a2 = {config.vehicle.a2!r}\n"
+        )
+    return header + tomli_w.dumps(config_to_dict(config))
+
+
+def save_config(config: Config, path: str | Path) -> None:
+    """Write :func:`config_to_toml` to ``path`` whole (temporary file, then rename)."""
+    from .outputs import write_text_atomic
+
+    write_text_atomic(Path(path), config_to_toml(config))

@@ -1,0 +1,113 @@
+"""Discretisation of the vehicle model with :func:`control.c2d`.
+
+Forward Euler is the paper's eq. (8) (``A_d = I + ts·A``, ``B_d = ts·B``);
+zero-order hold is exact for piecewise-constant inputs; Tustin (bilinear) is
+offered for analysis. All three go through :func:`control.c2d`, which calls
+:func:`scipy.signal.cont2discrete`.
+
+Examples
+--------
+>>> import numpy as np
+>>> from depth_design import Vehicle
+>>> from depth_design.plant import vehicle_ss
+>>> sys = vehicle_ss(Vehicle())
+>>> m = discretize(sys, 0.02, "euler")
+>>> bool(np.allclose(m.A, np.eye(4) + 0.02 * sys.A, rtol=0, atol=1e-15))
+True
+>>> m.dt
+0.02
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import control as ct
+import numpy as np
+
+from .config import Config
+from .errors import ConfigError
+from .plant import vehicle_ss
+
+__all__ = ["METHODS", "DiscreteModel", "discretize", "filter_model", "plant_model"]
+
+#: Discretisation methods, by their names in the configuration.
+METHODS = {"euler": "euler", "zoh": "zoh", "tustin": "bilinear"}
+
+
+@dataclass(frozen=True)
+class DiscreteModel:
+    """A discretised vehicle: ``x_{k+1} = A x_k + B δ_cmd,k + G w_z,k``, ``y_k = C x_k``.
+
+    Attributes
+    ----------
+    sys : control.StateSpace
+        The discrete python-control system (``dt = ts``), inputs ``delta_cmd, w_z``.
+    method : str
+        ``"euler"``, ``"zoh"`` or ``"tustin"``.
+    """
+
+    sys: ct.StateSpace
+    method: str
+
+    @property
+    def A(self) -> np.ndarray:
+        return np.asarray(self.sys.A)
+
+    @property
+    def B(self) -> np.ndarray:
+        """Input matrix of ``delta_cmd`` (4×1)."""
+        return np.asarray(self.sys.B[:, :1])
+
+    @property
+    def G(self) -> np.ndarray:
+        """Input matrix of the vertical-velocity disturbance ``w_z`` (4×1)."""
+        return np.asarray(self.sys.B[:, 1:2])
+
+    @property
+    def C(self) -> np.ndarray:
+        return np.asarray(self.sys.C)
+
+    @property
+    def dt(self) -> float:
+        return float(self.sys.dt)
+
+
+def discretize(sys: ct.StateSpace, ts: float, method: str) -> DiscreteModel:
+    """Discretise a continuous vehicle model with :func:`control.c2d`.
+
+    Parameters
+    ----------
+    sys : control.StateSpace
+        Continuous model from :func:`~depth_design.plant.vehicle_ss`.
+    ts : float
+        Sampling time [s], > 0.
+    method : {"euler", "zoh", "tustin"}
+        Discretisation method.
+
+    Raises
+    ------
+    ConfigError
+        On an unknown method or a non-positive ``ts``.
+    """
+    if method not in METHODS:
+        raise ConfigError(
+            f"discretization must be one of {', '.join(repr(m) for m in METHODS)}; got {method!r}"
+        )
+    if not (isinstance(ts, int | float) and np.isfinite(ts) and ts > 0):
+        raise ConfigError(f"ts must be a float in the range (0, inf); got {ts!r}")
+    name = f"{sys.name}_{method}"
+    sysd = ct.c2d(sys, ts, method=METHODS[method], name=name)
+    return DiscreteModel(sys=sysd, method=method)
+
+
+def plant_model(config: Config, method: str | None = None) -> DiscreteModel:
+    """The true plant of ``config``, discretised with the scenario's method (or ``method``)."""
+    sys = vehicle_ss(config.vehicle, name="plant")
+    return discretize(sys, config.scenario.ts, method or config.scenario.discretization)
+
+
+def filter_model(config: Config, method: str | None = None) -> DiscreteModel:
+    """The Kalman filter's model: the same code as the plant with ``a2 = a2_est``."""
+    sys = vehicle_ss(config.vehicle, a2=config.a2_est, name="filter_model")
+    return discretize(sys, config.scenario.ts, method or config.scenario.discretization)

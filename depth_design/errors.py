@@ -1,0 +1,30 @@
+"""Exceptions raised by depth_design.
+
+Every error the toolkit raises for bad input is a :class:`ConfigError`, a
+subclass of :class:`ValueError`, whose message is one line naming the field,
+the value received and what is allowed.
+"""
+
+from __future__ import annotations
+
+__all__ = ["ConfigError", "OutputExistsError"]
+
+
+class ConfigError(ValueError):
+    """A configuration value or function argument is not allowed.
+
+    The message names the key (as ``section.key``), the value received and what
+    is allowed, on one line.
+
+    Examples
+    --------
+    >>> from depth_design import Scenario
+    >>> Scenario(ts=-1.0)
+    Traceback (most recent call last):
+    ...
+    depth_design.errors.ConfigError: scenario.ts must be a float in the range (0, inf); got -1.0
+    """
+
+
+class OutputExistsError(FileExistsError):
+    """An output folder already holds files and overwriting was not allowed."""
