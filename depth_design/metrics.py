@@ -101,7 +101,8 @@ class StepFigures:
     band : float
         Settling band [m]: ``SETTLING_BAND_FRACTION·|size|`` around the reference.
     rise_time : float or None
-        10 % → 90 % of the step [s]; None if 90 % is never reached.
+        10 % → 90 % of the step [s]; None if 90 % is never reached or the
+        response was already past 10 % when the step took effect.
     settling_time : float or None
         From the step until ``|z_ref − z|`` stays within ``band`` [s]; None if it never does.
     overshoot_pct : float
@@ -140,7 +141,9 @@ def step_figures(
         progress = (zz - before) / size
         k10 = np.flatnonzero(progress >= 0.1)
         k90 = np.flatnonzero(progress >= 0.9)
-        rise = float(tt[k90[0]] - tt[k10[0]]) if k90.size and k10.size else None
+        # undefined when the response never reaches 90 %, or was already past 10 % at the step
+        rise_defined = k90.size and k10.size and progress[0] < 0.1
+        rise = float(tt[k90[0]] - tt[k10[0]]) if rise_defined else None
         band = band_fraction * abs(size)
         outside = np.flatnonzero(np.abs(z_ref[k0:k1] - zz) > band)
         if outside.size == 0:

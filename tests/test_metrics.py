@@ -49,3 +49,12 @@ def test_step_that_never_settles() -> None:
     z = 1 + np.sin(t)
     (f,) = step_figures(t, z, base, np.where(t > 0, 1.0, 0.0), (1,))
     assert f.settling_time is None
+
+
+def test_rise_time_undefined_when_already_past_ten_percent() -> None:
+    t = np.arange(0, 5, 0.01)
+    base = np.where(t >= 1.0, 1.0, 0.0)
+    z = np.full_like(t, 0.99)  # already at 99 % of the new level when the step comes
+    (f,) = step_figures(t, z, base, base, (100,))
+    assert f.rise_time is None
+    assert f.settling_time == 0.0
