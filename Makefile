@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
-EXTRAS := test,dev
+EXTRAS := test,dev,docs,dask
 DEMO_OUT ?= results/paper
 
 .PHONY: setup demo test lint clean
