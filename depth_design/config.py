@@ -217,6 +217,11 @@ class Scenario:
         Vertical velocity ``w`` [m/s] added to ``dz/dt`` for ``t_start ≤ t < t_end``.
     x0 : tuple of 4 floats
         True initial state [m, rad, rad/s, rad].
+    process_noise_std : tuple of 4 floats
+        Standard deviations of the discrete process noise ``w_k`` added to
+        ``x_{k+1}`` each step (z [m], θ [rad], q [rad/s], δ_act [rad]); eq. (12)'s
+        ``w(k) ~ N(0, diag(process_noise_std²))``, so ``sqrt(kalman.q_diag)`` is the
+        filter-matched case. Default zeros (the paper's run has none).
     """
 
     ts: float = _f(0.02, POSITIVE, "sampling time", "s")
@@ -234,6 +239,12 @@ class Scenario:
         "s, s, m/s",
     )
     x0: tuple[float, ...] = _f((0.0, 0.0, 0.0, 0.0), Vector(4, REAL), "true initial state")
+    process_noise_std: tuple[float, ...] = _f(
+        (0.0, 0.0, 0.0, 0.0),
+        Vector(4, NON_NEGATIVE),
+        "process noise std added to x_{k+1}",
+        "m, rad, rad/s, rad",
+    )
 
     def __post_init__(self) -> None:
         validate_dataclass(self, "scenario")

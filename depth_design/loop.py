@@ -11,12 +11,15 @@ interconnection of :mod:`~depth_design.controller`, the filter filterpy's
 3. the controller computes ``delta_cmd,k`` from ``z_ref,k`` and the fed-back
    depth (posterior estimate, measurement or truth) and updates its state
    (integral with anti-windup, previous error);
-4. ``x_{k+1} = A_d x_k + B_d delta_cmd,k + G_d w_z,k``;
+4. ``x_{k+1} = A_d x_k + B_d delta_cmd,k + G_d w_z,k + w_k``,
+   ``w_k ~ N(0, diag(process_noise_std²))``;
 5. filter predict with ``delta_cmd,k``.
 
-The measurement noise of the whole run is drawn first, as one
-``(n_steps, 3)`` array of standard normals from
-``numpy.random.default_rng(seed)`` scaled by ``noise_std``.
+The noise of the whole run is drawn first from
+``numpy.random.default_rng(seed)``: the measurement noise as one
+``(n_steps, 3)`` array of standard normals scaled by ``noise_std``, then the
+process noise as one ``(n_steps, 4)`` array scaled by ``process_noise_std``
+(always drawn, so the measurement noise of a seed does not depend on it).
 
 Examples
 --------
@@ -45,7 +48,7 @@ from .errors import ConfigError
 from .estimator import kalman_filter
 from .scenario import ScenarioSignals, scenario_signals
 
-__all__ = ["SimulationResult", "draw_measurement_noise", "simulate"]
+__all__ = ["SimulationResult", "draw_measurement_noise", "draw_noise", "simulate"]
 
 TRAJECTORY_COLUMNS = (
     "t", "z_ref", "z", "theta", "q", "delta_act", "z_meas", "theta_meas", "q_meas",
@@ -130,10 +133,32 @@ def draw_measurement_noise(config: Config, rng: np.random.Generator | None = Non
     return rng.standard_normal((config.n_steps, 3)) * np.asarray(config.sensor.noise_std)
 
 
-def _check_noise(noise: np.ndarray, n: int) -> np.ndarray:
+def draw_noise(config: Config) -> tuple[np.ndarray, np.ndarray]:
+    """The run's measurement noise ``(n_steps, 3)`` and process noise ``(n_steps, 4)``.
+
+    Both come from one ``default_rng(seed)``: first the measurement noise
+    (:func:`draw_measurement_noise`), then ``(n_steps, 4)`` standard normals
+    scaled by ``scenario.process_noise_std`` (drawn even when it is zero).
+
+    Examples
+    --------
+    >>> from depth_design import Config
+    >>> v, w = draw_noise(Config())
+    >>> v.shape, w.shape, float(abs(w).max())
+    ((4001, 3), (4001, 4), 0.0)
+    """
+    rng = np.random.default_rng(config.sensor.seed)
+    v = draw_measurement_noise(config, rng)
+    w = rng.standard_normal((config.n_steps, 4)) * np.asarray(config.scenario.process_noise_std)
+    return v, w
+
+
+def _check_noise(noise: np.ndarray, n: int, width: int = 3, name: str = "noise") -> np.ndarray:
     arr = np.asarray(noise, dtype=float)
-    if arr.shape != (n, 3):
-        raise ConfigError(f"noise must be an array of shape ({n}, 3); got shape {arr.shape}")
+    if arr.shape != (n, width):
+        raise ConfigError(
+            f"{name} must be an array of shape ({n}, {width}); got shape {arr.shape}"
+        )
     return arr
 
 
@@ -141,6 +166,7 @@ def simulate(
     config: Config,
     *,
     noise: np.ndarray | None = None,
+    process_noise: np.ndarray | None = None,
     controller: ct.InputOutputSystem | None = None,
     plant: DiscreteModel | None = None,
 ) -> SimulationResult:
@@ -152,6 +178,8 @@ def simulate(
         Vehicle, controller, filter, sensors and scenario.
     noise : ndarray, shape (n_steps, 3), optional
         Measurement noise to use instead of drawing it from the seed.
+    process_noise : ndarray, shape (n_steps, 4), optional
+        Process noise ``w_k`` added to ``x_{k+1}``, instead of drawing it from the seed.
     controller : control.InputOutputSystem, optional
         A discrete controller (``dt = ts``) to use instead of
         :func:`~depth_design.controller.build_controller`'s: its inputs
@@ -168,7 +196,10 @@ def simulate(
     signals = scenario_signals(config.scenario)
     n = config.n_steps
     plant = plant or plant_model(config)
-    v = draw_measurement_noise(config) if noise is None else _check_noise(noise, n)
+    if noise is None or process_noise is None:
+        v_seed, w_seed = draw_noise(config)
+    v = v_seed if noise is None else _check_noise(noise, n)
+    w = w_seed if process_noise is None else _check_noise(process_noise, n, 4, "process_noise")
     kf = kalman_filter(config, filter_model(config))
     ctrl = controller if controller is not None else build_controller(config)
     out_labels = list(ctrl.output_labels)
@@ -205,7 +236,7 @@ def simulate(
         R[k], NIS[k] = kf.y[:, 0], float(kf.y[:, 0] @ kf.SI @ kf.y[:, 0])
         CMD[k], U[k] = delta_cmd, float(yc[i_u])
         # 4. plant
-        x = plant.sys.dynamics(t, x, [delta_cmd, signals.w_z[k]])
+        x = plant.sys.dynamics(t, x, [delta_cmd, signals.w_z[k]]) + w[k]
         # 5. filter predict
         kf.predict(u=np.array([[delta_cmd]]))
     return SimulationResult(

@@ -38,7 +38,9 @@ def plain_matrices(cfg: Config, a2: float) -> tuple[np.ndarray, np.ndarray]:
     return phi[:4, :4], phi[:4, 4:]
 
 
-def plain_loop(cfg: Config, noise: np.ndarray) -> dict[str, np.ndarray]:
+def plain_loop(
+    cfg: Config, noise: np.ndarray, process_noise: np.ndarray | None = None
+) -> dict[str, np.ndarray]:
     sig = scenario_signals(cfg.scenario)
     ts, n = cfg.scenario.ts, cfg.n_steps
     Ad, Bd = plain_matrices(cfg, cfg.vehicle.a2)
@@ -66,6 +68,8 @@ def plain_loop(cfg: Config, noise: np.ndarray) -> dict[str, np.ndarray]:
         integral, e_prev = (integral if d != u else cand), e
         X[k], XH[k], CMD[k] = x, xh, d
         x = Ad @ x + Bd @ np.array([d, sig.w_z[k]])  # 4
+        if process_noise is not None:
+            x = x + process_noise[k]
         xh = F @ xh + Bf[:, 0] * d  # 5
         P = F @ P @ F.T + Q
     return {"x": X, "x_hat": XH, "delta_cmd": CMD}
@@ -129,3 +133,20 @@ def test_event_times_take_effect_at_first_sample_at_or_after() -> None:
     assert list(k + 1) == [5, 15]  # 0.3 + 1e-11 is within 1e-9·ts of t_15
     w = np.flatnonzero(sig.w_z)
     assert (w[0], w[-1]) == (25, 34)  # 0.5 ≤ t < 0.7
+
+
+def test_process_noise_is_drawn_after_measurement_noise_and_added_to_the_state() -> None:
+    cfg = short_config(3.0, steps=((0.5, 10.0),))
+    std = tuple(math.sqrt(q) for q in cfg.kalman.q_diag)
+    noisy = replace(cfg, scenario=replace(cfg.scenario, process_noise_std=std))
+    rng = np.random.default_rng(cfg.sensor.seed)
+    v = rng.standard_normal((cfg.n_steps, 3)) * np.asarray(cfg.sensor.noise_std)
+    w = rng.standard_normal((cfg.n_steps, 4)) * np.asarray(std)
+    result = simulate(noisy)
+    # the measurement noise of a seed does not depend on the process noise
+    np.testing.assert_allclose(result.y - result.x[:, :3], v, rtol=0, atol=1e-12)
+    ref = plain_loop(noisy, v, w)
+    for key in ("x", "x_hat", "delta_cmd"):
+        np.testing.assert_allclose(getattr(result, key), ref[key], rtol=0, atol=1e-9)
+    # zero process noise leaves the run exactly as without it
+    np.testing.assert_array_equal(simulate(cfg).x, simulate(cfg, process_noise=0 * w).x)
