@@ -79,7 +79,7 @@ def _kernel_dirs() -> str:
 def execute_notebook(source: Path, *, timeout: int = CELL_TIMEOUT_S) -> ExecutedNotebook:
     """Execute a jupytext notebook on a fresh kernel (once per process; later calls reuse it).
 
-    The kernel runs in the notebook's folder with ``MPLBACKEND=Agg``.
+    The kernel runs in the notebook's folder with matplotlib's inline backend.
 
     Raises
     ------
@@ -102,7 +102,8 @@ def execute_notebook(source: Path, *, timeout: int = CELL_TIMEOUT_S) -> Executed
     }
     ksm = KernelSpecManager(kernel_dirs=[_kernel_dirs()])
     km = KernelManager(kernel_name="python3", kernel_spec_manager=ksm)
-    env = dict(os.environ, MPLBACKEND="Agg", PYDEVD_DISABLE_FILE_VALIDATION="1")
+    env = dict(os.environ, PYDEVD_DISABLE_FILE_VALIDATION="1")
+    env.pop("MPLBACKEND", None)  # the kernel's inline backend renders figures as PNG outputs
     client = NotebookClient(
         nb,
         km=km,

@@ -1,0 +1,70 @@
+"""The notebooks of ``notebooks/`` run top to bottom on a fresh kernel.
+
+Each ``py:percent`` file is read with jupytext and executed with nbclient on a new
+``python3`` kernel of this interpreter (:mod:`depth_design._notebooks`). A guard
+counts them, so a notebook cannot silently drop out of the run, and each run time
+is written to ``test-artifacts/notebook_times.json``.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from depth_design._notebooks import execute_notebook, notebook_sources
+
+ROOT = Path(__file__).resolve().parents[1]
+ARTIFACTS = ROOT / "test-artifacts"
+
+#: The notebooks the documentation promises, in order.
+EXPECTED = (
+    "01_paper_reproduction",
+    "02_loop_shaping",
+    "03_discretisation",
+    "04_kalman_filter",
+    "05_tuning",
+    "06_limit_cycle",
+)
+
+SOURCES = notebook_sources(ROOT)
+
+
+def test_exactly_the_six_notebooks_are_executed() -> None:
+    # The parametrised test below runs over SOURCES, the same glob of notebooks/*.py.
+    assert [p.stem for p in SOURCES] == list(EXPECTED)
+
+
+def _record_time(name: str, seconds: float) -> None:
+    ARTIFACTS.mkdir(exist_ok=True)
+    path = ARTIFACTS / "notebook_times.json"
+    times = json.loads(path.read_text()) if path.exists() else {}
+    times[name] = round(seconds, 2)
+    path.write_text(json.dumps(dict(sorted(times.items())), indent=2) + "\n")
+
+
+def _text(cell: dict) -> str:
+    return "".join(
+        o.get("text", "") for o in cell.get("outputs", []) if o["output_type"] == "stream"
+    )
+
+
+@pytest.mark.parametrize("source", SOURCES, ids=[p.stem for p in SOURCES])
+def test_notebook_runs_and_reports_what_it_found(source: Path) -> None:
+    run = execute_notebook(source)
+    _record_time(source.stem, run.seconds)
+    print(f"{source.stem}: {run.seconds:.1f} s")
+    cells = run.notebook.cells
+    errors = [o for c in cells for o in c.get("outputs", []) if o["output_type"] == "error"]
+    assert not errors
+    # opens with what it shows ...
+    assert cells[0].cell_type == "markdown" and cells[0].source.lstrip().startswith("# ")
+    # ... and closes with what it found, printed from the notebook's own variables
+    code = [c for c in cells if c.cell_type == "code"]
+    closing = _text(code[-1])
+    assert "found" in "".join(c.source for c in cells[-3:]).lower()
+    assert any(ch.isdigit() for ch in closing), closing
+    # every notebook shows figures
+    images = [o for c in code for o in c.get("outputs", []) if "image/png" in o.get("data", {})]
+    assert images
