@@ -13,7 +13,7 @@ Examples
 (10.0, 1.2, 'euler')
 """
 
-from .config import Config, Controller, Kalman, Scenario, Sensor, Vehicle
+from .config import Config, Controller, Faults, Kalman, Scenario, Sensor, Vehicle
 from .configio import config_from_toml, config_to_toml, load_config, save_config
 from .errors import ConfigError, OutputExistsError
 from .loop import SimulationResult, simulate
@@ -24,6 +24,7 @@ __all__ = [
     "Config",
     "ConfigError",
     "Controller",
+    "Faults",
     "Kalman",
     "OutputExistsError",
     "Scenario",

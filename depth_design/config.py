@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from .errors import ConfigError
+from .faults import Faults
 from .validation import (
     Events,
     Interval,
@@ -45,6 +46,7 @@ __all__ = [
     "FEEDBACKS",
     "Config",
     "Controller",
+    "Faults",
     "Kalman",
     "Scenario",
     "Sensor",
@@ -278,7 +280,7 @@ class Scenario:
 
 @dataclass(frozen=True)
 class Config:
-    """A whole design: vehicle, controller, filter, sensors and scenario.
+    """A whole design: vehicle, controller, filter, sensors, scenario and sensor faults.
 
     Examples
     --------
@@ -294,6 +296,7 @@ class Config:
     kalman: Kalman = field(default_factory=Kalman)
     sensor: Sensor = field(default_factory=Sensor)
     scenario: Scenario = field(default_factory=Scenario)
+    faults: Faults = field(default_factory=Faults)
 
     def __post_init__(self) -> None:
         for name, cls in SECTIONS.items():
@@ -302,6 +305,7 @@ class Config:
                 raise ConfigError(
                     f"Config.{name} must be a {cls.__name__}; got {type(value).__name__}"
                 )
+        self.faults.check_inside(self.scenario.duration)
 
     @property
     def a2_est(self) -> float:
@@ -320,4 +324,5 @@ SECTIONS: dict[str, type] = {
     "kalman": Kalman,
     "sensor": Sensor,
     "scenario": Scenario,
+    "faults": Faults,
 }

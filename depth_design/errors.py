@@ -7,7 +7,7 @@ the value received and what is allowed.
 
 from __future__ import annotations
 
-__all__ = ["ConfigError", "OutputExistsError"]
+__all__ = ["ConfigError", "OutputExistsError", "SimulationDivergedError"]
 
 
 class ConfigError(ValueError):
@@ -28,3 +28,10 @@ class ConfigError(ValueError):
 
 class OutputExistsError(FileExistsError):
     """An output folder already holds files and overwriting was not allowed."""
+
+
+class SimulationDivergedError(ArithmeticError):
+    """A simulated state left the floating-point range (the closed loop diverged).
+
+    The message says when, on one line; the command line prints it and exits 2.
+    """

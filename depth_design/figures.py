@@ -19,10 +19,12 @@ Examples
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 from matplotlib.figure import Figure
 
+from .faults import fault_spans
 from .loop import SimulationResult
 from .metrics import estimation_errors, running_stats, tracking_errors
 
@@ -33,6 +35,23 @@ def _figure(nrows: int = 1, height: float = 3.6) -> tuple[Figure, np.ndarray]:
     fig = Figure(figsize=(9, height * nrows), layout="constrained")
     axes = np.atleast_1d(fig.subplots(nrows, 1, sharex=True, squeeze=False)[:, 0])
     return fig, axes
+
+
+#: Shading of the sensor-fault spans (:func:`~depth_design.faults.fault_spans`).
+FAULT_STYLE = {
+    "missing": {"color": "C1", "label": "measurement missing"},
+    "stuck": {"color": "C4", "label": "sensor stuck"},
+    "rejected": {"color": "C2", "label": "rejected by NIS gate"},
+}
+
+
+def _mark_faults(ax: Any, r: SimulationResult) -> None:
+    """Shade the spans in which the sensors failed or the gate rejected a measurement."""
+    for kind, spans in fault_spans(r).items():
+        style = FAULT_STYLE[kind]
+        for i, (t0, t1) in enumerate(spans):
+            label = style["label"] if i == 0 else None
+            ax.axvspan(t0, t1, color=style["color"], alpha=0.15, lw=0, label=label)
 
 
 def _state_figure(
@@ -46,6 +65,7 @@ def _state_figure(
         ax.axhline(0.0, color="k", ls="--", lw=1.0, label=f"{name} reference = 0")
     ax.plot(r.t, r.x[:, idx], color="C0", lw=1.2, label=f"{name} true")
     ax.plot(r.t, r.x_hat[:, idx], color="C3", lw=0.9, ls=":", label=f"{name} estimated")
+    _mark_faults(ax, r)
     ax.set(xlabel="time [s]", ylabel=f"{name} [{unit}]", title=title)
     ax.legend(loc="best", fontsize="small")
     ax.grid(True, alpha=0.3)
@@ -122,9 +142,12 @@ def fig_estimation_errors(r: SimulationResult) -> Figure:
     units = {"z": "m", "theta": "rad", "q": "rad/s"}
     for ax, (name, e) in zip(axes, estimation_errors(r).items(), strict=True):
         ax.plot(r.t, e, lw=0.7)
+        _mark_faults(ax, r)
         ax.set(ylabel=f"{name} − {name}̂ [{units[name]}]")
         ax.grid(True, alpha=0.3)
     axes[0].set_title("Fig. 7 — estimation errors (true − estimated)")
+    if any(fault_spans(r).values()):
+        axes[0].legend(loc="upper right", fontsize="small")
     axes[-1].set_xlabel("time [s]")
     return fig
 

@@ -6,8 +6,13 @@ plant is the discrete :class:`control.StateSpace` from
 interconnection of :mod:`~depth_design.controller`, the filter filterpy's
 ``KalmanFilter``. Within step ``k`` (``t_k = k·ts``), in this order:
 
-1. ``y_k = C x_k + v_k``, ``v_k ~ N(0, diag(noise_std²))``;
-2. filter update with ``y_k`` (the prior at k = 0 is ``x0``, ``diag(p0_diag)``);
+1. ``y_k = C x_k + v_k``, ``v_k ~ N(0, diag(noise_std²))``, through the sensor
+   faults of ``[faults]`` (:meth:`~depth_design.faults.FaultPlan.measure`: a
+   dropout gives NaN, a stuck sensor repeats its last reading, an outlier adds
+   a spike);
+2. filter update with ``y_k`` (the prior at k = 0 is ``x0``, ``diag(p0_diag)``)
+   when it is finite and passes the NIS gate, else prediction only
+   (:func:`~depth_design.faults.update_filter`);
 3. the controller computes ``delta_cmd,k`` from ``z_ref,k`` and the fed-back
    depth (posterior estimate, measurement or truth) and updates its state
    (integral with anti-windup, previous error);
@@ -43,9 +48,11 @@ import numpy as np
 
 from .config import Config
 from .controller import build_controller, initial_state
+from .diagnostics import warn_design
 from .discretization import DiscreteModel, filter_model, plant_model
-from .errors import ConfigError
+from .errors import ConfigError, SimulationDivergedError
 from .estimator import kalman_filter
+from .faults import FaultLog, fault_plan, update_filter
 from .scenario import ScenarioSignals, scenario_signals
 
 __all__ = ["SimulationResult", "draw_measurement_noise", "draw_noise", "simulate"]
@@ -69,21 +76,25 @@ class SimulationResult:
     x : ndarray, shape (n, 4)
         True state ``[z, theta, q, delta_act]`` at ``t_k``.
     y : ndarray, shape (n, 3)
-        Measurements ``[z, theta, q]``.
+        Measurements ``[z, theta, q]`` as delivered (NaN where missing).
     x_hat : ndarray, shape (n, 4)
         Posterior estimate at step k (after the update with ``y_k``).
     P_diag : ndarray, shape (n, 4)
         Diagonal of the posterior covariance.
     innovation : ndarray, shape (n, 3)
-        ``y_k − C x̂⁻_k``.
+        ``y_k − C x̂⁻_k`` (NaN where the measurement is missing).
     nis : ndarray, shape (n,)
-        Normalised innovation squared ``rᵀ S⁻¹ r``.
+        Normalised innovation squared ``rᵀ S⁻¹ r`` (NaN where missing; computed
+        also for a measurement the NIS gate rejected).
     delta_cmd : ndarray, shape (n,)
         Saturated command sent to the actuator [rad].
     u_unsat : ndarray, shape (n,)
         Command before saturation [rad].
     saturated : ndarray of bool, shape (n,)
         Whether the command was clipped at step k.
+    fault_log : FaultLog or None
+        The sensor faults applied and the filter's status at each step
+        (:mod:`~depth_design.faults`); None from an engine that records none.
     """
 
     config: Config
@@ -97,6 +108,7 @@ class SimulationResult:
     delta_cmd: np.ndarray
     u_unsat: np.ndarray
     saturated: np.ndarray
+    fault_log: FaultLog | None = None
     extra: dict[str, Any] = field(default_factory=dict)
 
     @property
@@ -193,6 +205,7 @@ def simulate(
     -------
     SimulationResult
     """
+    warn_design(config)  # stated warnings: coarse Euler sampling, unstable loop, model mismatch
     signals = scenario_signals(config.scenario)
     n = config.n_steps
     plant = plant or plant_model(config)
@@ -207,6 +220,13 @@ def simulate(
     i_u = out_labels.index("u") if "u" in out_labels else i_cmd
     feedback = config.controller.feedback
     C = plant.C
+    plan = fault_plan(config)
+    status = np.zeros(n, dtype=np.int8)
+    nonfinite = np.zeros(n, dtype=bool)
+    last: np.ndarray | None = None  # last finite measurement delivered
+    # Fed back under feedback = "measurement" while y_k is missing: the last finite
+    # measurement, or the filter's prior before the first one.
+    y_held = C @ np.asarray(config.kalman.x0, dtype=float)
 
     x = np.array(config.scenario.x0, dtype=float)
     xc = initial_state(ctrl)
@@ -220,23 +240,33 @@ def simulate(
     U = np.empty(n)
     for k in range(n):
         t = signals.t[k]
-        # 1. measure
-        y = C @ x + v[k]
-        # 2. filter update (filterpy, Joseph form)
-        kf.update(y.reshape(3, 1))
+        # 1. measure, through the sensor faults of the plan
+        y = plan.measure(k, C @ x + v[k], last)
+        # 2. filter update (filterpy, Joseph form) if y is finite and passes the gate
+        status[k], innovation, nis = update_filter(kf, y, plan.nis_gate)
+        if np.all(np.isfinite(y)):
+            last = y_held = y
+        else:
+            nonfinite[k] = not plan.dropout[k]
         x_hat = kf.x[:, 0]
         # 3. controller: fed-back signals chosen by `feedback`
-        fb = {"estimate": x_hat[:3], "measurement": y, "truth": x[:3]}[feedback]
+        fb = {"estimate": x_hat[:3], "measurement": y_held, "truth": x[:3]}[feedback]
         available = {"z_ref": signals.z_ref[k], "z": fb[0], "theta": fb[1], "q": fb[2]}
         uc = np.array([available[name] for name in ctrl.input_labels])
         yc = ctrl.output(t, xc, uc)
         xc = ctrl.dynamics(t, xc, uc)
         delta_cmd = float(yc[i_cmd])
         X[k], Y[k], XH[k], PD[k] = x, y, x_hat, np.diag(kf.P)
-        R[k], NIS[k] = kf.y[:, 0], float(kf.y[:, 0] @ kf.SI @ kf.y[:, 0])
+        R[k], NIS[k] = innovation, nis
         CMD[k], U[k] = delta_cmd, float(yc[i_u])
         # 4. plant
         x = plant.sys.dynamics(t, x, [delta_cmd, signals.w_z[k]]) + w[k]
+        if not np.all(np.isfinite(x)):
+            t_next = signals.t[k] + config.scenario.ts
+            raise SimulationDivergedError(
+                f"the simulated state is not finite at t = {t_next:g} s "
+                "(the closed loop diverged beyond the floating-point range)"
+            )
         # 5. filter predict
         kf.predict(u=np.array([[delta_cmd]]))
     return SimulationResult(
@@ -251,4 +281,5 @@ def simulate(
         delta_cmd=CMD,
         u_unsat=U,
         saturated=CMD != U,
+        fault_log=FaultLog(plan=plan, status=status, nonfinite=nonfinite),
     )

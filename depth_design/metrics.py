@@ -21,6 +21,8 @@ from typing import Any
 
 import numpy as np
 
+from .diagnostics import filter_health
+from .faults import fault_metrics
 from .loop import SimulationResult
 
 __all__ = [
@@ -181,7 +183,12 @@ def _longest_run(mask: np.ndarray) -> int:
 
 
 def metrics_dict(result: SimulationResult) -> dict[str, Any]:
-    """Everything of ``metrics.json``: tracking, estimation, control and step figures."""
+    """Everything of ``metrics.json``: tracking, estimation, control, filter, faults, steps.
+
+    ``"filter"`` holds the windowed NIS test (:func:`~depth_design.diagnostics.filter_health`,
+    with ``"diverging"``); ``"faults"`` the counts and windows of the sensor faults
+    (:func:`~depth_design.faults.fault_metrics`).
+    """
     ts = result.config.scenario.ts
     s = result.signals
     return {
@@ -193,10 +200,8 @@ def metrics_dict(result: SimulationResult) -> dict[str, Any]:
             "max_abs_delta_cmd": float(np.max(np.abs(result.delta_cmd))),
             "u_limit": result.config.controller.u_limit,
         },
-        "filter": {
-            "mean_nis": float(np.mean(result.nis)),
-            "nis_dof": 3,
-        },
+        "filter": {"nis_dof": 3, **filter_health(result).to_dict()},
+        "faults": fault_metrics(result),
         "steps": [
             asdict(f) for f in step_figures(s.t, result.x[:, 0], s.z_ref, s.z_base, s.step_indices)
         ],

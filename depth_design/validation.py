@@ -5,39 +5,85 @@ metadata (``field(metadata={"constraint": Interval(0, None, "neither")})``).
 The same declarations validate values at construction and generate invalid
 values for the tests, so no key can be left out of either.
 
-Messages have one form: ``section.key must be <what is allowed>; got <value>``.
+Public functions declare the constraints on their arguments the same way,
+with the :func:`checked` decorator; their messages name the function and the
+argument: ``discretize: ts must be a float in the range (0, inf); got -1.0``.
+
+Messages have one form: ``<name> must be <what is allowed>; got <value>``,
+where the name is ``section.key`` for a configuration key and
+``function: argument`` for a function argument.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
+import importlib
+import inspect
 import math
-from collections.abc import Sequence
+import os
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any, Literal, ParamSpec, TypeVar
+
+import numpy as np
 
 from .errors import ConfigError
 
 __all__ = [
+    "ANY",
+    "Array",
     "Constraint",
+    "Covariance",
     "Events",
+    "Flag",
+    "InstanceOf",
     "IntInterval",
     "Interval",
     "OneOf",
+    "Optional",
     "OptionalInterval",
+    "PathLike",
     "Vector",
+    "Windows",
+    "checked",
     "validate_dataclass",
 ]
 
 Closed = Literal["both", "left", "right", "neither"]
 
 
+#: Longest rendering of a value in a message (a fuzzed value may be megabytes long).
+MAX_VALUE_CHARS = 80
+
+
+def _article(word: str) -> str:
+    return ("an " if word[:1].lower() in "aeiou" else "a ") + word
+
+
 def _fmt(value: Any) -> str:
-    if isinstance(value, str):
-        return repr(value)
-    if isinstance(value, tuple):
-        return "[" + ", ".join(_fmt(v) for v in value) + "]"
-    return repr(value) if not isinstance(value, float) else f"{value!r}"
+    """A value as a message shows it: on one line, at most :data:`MAX_VALUE_CHARS` long."""
+    if isinstance(value, _Rendered):
+        text = str(value)
+    elif isinstance(value, str):
+        text = repr(value)
+    elif isinstance(value, tuple):
+        text = "[" + ", ".join(_fmt(v) for v in value) + "]"
+    elif isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 64:
+        text = f"an integer of {len(str(abs(value)))} digits"
+    elif isinstance(value, np.ndarray):
+        kind = "" if value.dtype.kind in "biuf" else f" of {value.dtype}"
+        text = f"an array{kind} of shape {value.shape}"
+    elif value is None or isinstance(value, bool | int | float | list | dict):
+        text = repr(value)
+    else:
+        text = _article(type(value).__name__)
+    text = " ".join(text.split())  # one line, whatever the value holds
+    return text if len(text) <= MAX_VALUE_CHARS else text[: MAX_VALUE_CHARS - 1] + "…"
+
+
+class _Rendered(str):
+    """A description that stands in for a value in a message (printed as is)."""
 
 
 class Constraint:
@@ -59,6 +105,16 @@ class Constraint:
 
 def _is_real(value: Any) -> bool:
     return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+def _is_finite_real(value: Any) -> bool:
+    """A real number that converts to a finite float (a TOML integer may have 400 digits)."""
+    if not _is_real(value):
+        return False
+    try:
+        return math.isfinite(float(value))
+    except OverflowError:
+        return False
 
 
 @dataclass(frozen=True)
@@ -89,12 +145,12 @@ class Interval(Constraint):
         return True
 
     def check(self, name: str, value: Any) -> float:
-        if not _is_real(value) or not math.isfinite(value) or not self.contains(float(value)):
+        if not _is_finite_real(value) or not self.contains(float(value)):
             raise self.fail(name, value)
         return float(value)
 
     def invalid_examples(self) -> list[Any]:
-        out: list[Any] = ["1.0", None, True, math.nan, math.inf, [1.0]]
+        out: list[Any] = ["1.0", None, True, math.nan, math.inf, -math.inf, 10**400, [1.0]]
         if self.lo is not None:
             out.append(self.lo - 1.0 if self.closed in ("both", "left") else self.lo)
         if self.hi is not None:
@@ -188,9 +244,7 @@ class Vector(Constraint):
     def check(self, name: str, value: Any) -> tuple[float, ...]:
         if isinstance(value, str) or not isinstance(value, Sequence) or len(value) != self.length:
             raise self.fail(name, value)
-        if not all(
-            _is_real(v) and math.isfinite(v) and self.element.contains(float(v)) for v in value
-        ):
+        if not all(_is_finite_real(v) and self.element.contains(float(v)) for v in value):
             raise self.fail(name, tuple(value))
         return tuple(float(v) for v in value)
 
@@ -200,7 +254,7 @@ class Vector(Constraint):
         out.append([ok] * (self.length - 1) + [math.nan])
         out.append([ok] * (self.length - 1) + ["1"])
         for bad in self.element.invalid_examples():
-            if _is_real(bad) and not isinstance(bad, bool) and math.isfinite(bad):
+            if _is_finite_real(bad):
                 out.append([ok] * (self.length - 1) + [bad])
         return out
 
@@ -236,7 +290,7 @@ class Events(Constraint):
                 isinstance(row, str)
                 or not isinstance(row, Sequence)
                 or len(row) != self.width
-                or not all(_is_real(v) and math.isfinite(v) for v in row)
+                or not all(_is_finite_real(v) for v in row)
             ):
                 raise self.fail(name, value)
             rows.append(tuple(float(v) for v in row))
@@ -273,3 +327,320 @@ def validate_dataclass(obj: Any, section: str) -> None:
             continue
         value = getattr(obj, f.name)
         object.__setattr__(obj, f.name, constraint.check(f"{section}.{f.name}", value))
+
+
+@dataclass(frozen=True)
+class Windows(Constraint):
+    """A list of time windows ``[[t_start, t_end], ...]`` [s].
+
+    Times are finite and ≥ 0, ``t_end > t_start``, and the windows are ordered
+    and do not overlap (each starts at or after the previous one's end).
+    """
+
+    def describe(self) -> str:
+        return (
+            "a list of [t_start, t_end] rows of finite floats, times ≥ 0, t_end > t_start, "
+            "ordered and not overlapping"
+        )
+
+    def check(self, name: str, value: Any) -> tuple[tuple[float, float], ...]:
+        if isinstance(value, str) or not isinstance(value, Sequence):
+            raise self.fail(name, value)
+        rows: list[tuple[float, float]] = []
+        for row in value:
+            if (
+                isinstance(row, str)
+                or not isinstance(row, Sequence)
+                or len(row) != 2
+                or not all(_is_finite_real(v) for v in row)
+            ):
+                raise self.fail(name, value)
+            rows.append((float(row[0]), float(row[1])))
+        for i, (t0, t1) in enumerate(rows):
+            if t0 < 0 or t1 <= t0 or (i and t0 < rows[i - 1][1]):
+                raise self.fail(name, tuple(rows))
+        return tuple(rows)
+
+    def invalid_examples(self) -> list[Any]:
+        return [
+            1.0, "x", [1.0, 2.0], [[1.0]], [[1.0, 2.0, 3.0]], [[math.nan, 1.0]],
+            [[1.0, math.inf]], [[-1.0, 1.0]], [[2.0, 1.0]], [[1.0, 1.0]],
+            [[3.0, 4.0], [1.0, 2.0]], [[1.0, 3.0], [2.0, 4.0]], [["1", 2.0]],
+        ]  # fmt: skip
+
+
+@dataclass(frozen=True)
+class Optional(Constraint):
+    """``None``, or a value ``inner`` allows."""
+
+    inner: Constraint
+
+    def describe(self) -> str:
+        return f"None or {self.inner.describe()}"
+
+    def check(self, name: str, value: Any) -> Any:
+        if value is None:
+            return None
+        try:
+            return self.inner.check(name, value)
+        except ConfigError:
+            raise self.fail(name, value) from None
+
+    def invalid_examples(self) -> list[Any]:
+        return [v for v in self.inner.invalid_examples() if v is not None]
+
+
+@dataclass(frozen=True)
+class InstanceOf(Constraint):
+    """An instance of one of ``classes``, described as ``label``.
+
+    A class may be given as ``"module:Name"``, imported when first checked
+    (for a module that cannot import the class without a cycle).
+    """
+
+    classes: type | str | tuple[type | str, ...]
+    label: str
+
+    def _resolved(self) -> tuple[type, ...]:
+        out = []
+        for c in self.classes if isinstance(self.classes, tuple) else (self.classes,):
+            if isinstance(c, str):
+                module, _, name = c.partition(":")
+                c = getattr(importlib.import_module(module), name)
+            out.append(c)
+        return tuple(out)
+
+    def describe(self) -> str:
+        return self.label
+
+    def check(self, name: str, value: Any) -> Any:
+        if not isinstance(value, self._resolved()):
+            raise self.fail(name, value)
+        return value
+
+    def invalid_examples(self) -> list[Any]:
+        return [None, "x", 1.5, object()]
+
+
+@dataclass(frozen=True)
+class Flag(Constraint):
+    """``True`` or ``False`` (not 0, 1 or a string)."""
+
+    def describe(self) -> str:
+        return "True or False"
+
+    def check(self, name: str, value: Any) -> bool:
+        if not isinstance(value, bool | np.bool_):
+            raise self.fail(name, value)
+        return bool(value)
+
+    def invalid_examples(self) -> list[Any]:
+        return [None, 1, "yes"]
+
+
+@dataclass(frozen=True)
+class PathLike(Constraint):
+    """A file-system path: ``str`` or :class:`os.PathLike`, not empty."""
+
+    def describe(self) -> str:
+        return "a path (str or os.PathLike), not empty"
+
+    def check(self, name: str, value: Any) -> Any:
+        if not isinstance(value, str | os.PathLike) or str(value) == "":
+            raise self.fail(name, value)
+        return value
+
+    def invalid_examples(self) -> list[Any]:
+        return [None, 1, 1.5, ""]
+
+
+@dataclass(frozen=True)
+class Array(Constraint):
+    """An array of reals of a given shape (``None`` for any size along an axis).
+
+    ``finite=False`` lets NaN and infinities through (e.g. measurement noise that
+    models a sensor returning garbage, which the loop treats as missing).
+    ``min_len`` is the least size of the first axis.
+    """
+
+    shape: tuple[int | None, ...]
+    finite: bool = True
+    min_len: int = 1
+
+    def _shape(self) -> str:
+        names = iter("nmkl")
+        dims = [str(d) if d is not None else next(names) for d in self.shape]
+        return "(" + ", ".join(dims) + ("," if len(dims) == 1 else "") + ")"
+
+    def describe(self) -> str:
+        kind = "finite floats" if self.finite else "floats"
+        least = f", at least {self.min_len} along the first axis" if self.min_len > 1 else ""
+        return f"an array of {kind} with shape {self._shape()}{least}"
+
+    def check(self, name: str, value: Any) -> np.ndarray:
+        if value is None or isinstance(value, str | bytes):
+            raise self.fail(name, value)
+        try:
+            arr = np.asarray(value, dtype=float)
+        except (TypeError, ValueError, OverflowError):
+            raise self.fail(name, value) from None
+        if arr.ndim != len(self.shape) or any(
+            want is not None and got != want
+            for got, want in zip(arr.shape, self.shape, strict=True)
+        ):
+            raise self.fail(name, _Rendered(f"an array of shape {arr.shape}"))
+        if arr.ndim and arr.shape[0] < self.min_len:
+            raise self.fail(name, _Rendered(f"an array of shape {arr.shape}"))
+        if self.finite and not np.all(np.isfinite(arr)):
+            raise self.fail(name, _Rendered("an array with non-finite values"))
+        return arr
+
+    def invalid_examples(self) -> list[Any]:
+        ok = [d if d is not None else max(self.min_len, 2) for d in self.shape]
+        out: list[Any] = ["x", None, np.zeros([*ok, 2]), np.zeros(ok[:-1]) if ok[1:] else 1.0]
+        if any(d is not None for d in self.shape):
+            out.append(np.zeros([d + 1 for d in ok]))
+        if self.min_len > 1:
+            out.append(np.zeros([self.min_len - 1, *ok[1:]]))
+        if self.finite:
+            bad = np.zeros(ok)
+            bad.flat[0] = math.nan
+            out.append(bad)
+        out.append(np.full(ok, "a"))
+        return out
+
+
+@dataclass(frozen=True)
+class Covariance(Constraint):
+    """A ``size × size`` covariance: finite, symmetric, positive (semi)definite.
+
+    Symmetry is checked to ``1e-12`` relative to the largest entry; definiteness
+    by Cholesky (``definite="positive"``) or by the smallest eigenvalue being
+    ≥ ``−1e-12·max|λ|`` (``"semi"``).
+    """
+
+    size: int
+    definite: Literal["positive", "semi"] = "positive"
+
+    def describe(self) -> str:
+        kind = "positive definite" if self.definite == "positive" else "positive semidefinite"
+        return f"a symmetric {kind} {self.size}×{self.size} matrix of finite floats"
+
+    def check(self, name: str, value: Any) -> np.ndarray:
+        try:
+            arr = Array((self.size, self.size)).check(name, value)
+        except ConfigError:
+            raise self.fail(name, value) from None
+        scale = float(np.max(np.abs(arr))) or 1.0
+        if np.max(np.abs(arr - arr.T)) > 1e-12 * scale:
+            raise self.fail(name, _Rendered("a non-symmetric matrix"))
+        if self.definite == "positive":
+            try:
+                np.linalg.cholesky(arr)
+            except np.linalg.LinAlgError:
+                raise self.fail(
+                    name, _Rendered("a matrix that is not positive definite")
+                ) from None
+        else:
+            eig = np.linalg.eigvalsh(arr)
+            if eig[0] < -1e-12 * max(float(np.max(np.abs(eig))), 1e-300):
+                raise self.fail(name, _Rendered("a matrix with a negative eigenvalue"))
+        return arr
+
+    def invalid_examples(self) -> list[Any]:
+        n = self.size
+        asym = np.eye(n)
+        asym[0, -1] = 0.5
+        negative = np.eye(n)
+        negative[-1, -1] = -1.0
+        nan = np.eye(n)
+        nan[0, 0] = math.nan
+        out: list[Any] = ["x", np.eye(n + 1), np.ones(n), asym, negative, nan]
+        if self.definite == "positive":
+            out.append(np.zeros((n, n)))
+        return out
+
+
+@dataclass(frozen=True)
+class _Any(Constraint):
+    """Any value (declared explicitly, so a reader sees the argument was considered)."""
+
+    def describe(self) -> str:
+        return "any value"
+
+    def check(self, name: str, value: Any) -> Any:
+        return value
+
+    def invalid_examples(self) -> list[Any]:
+        return []
+
+
+#: The constraint of an argument that takes any value (e.g. data to serialise).
+ANY = _Any()
+
+_P = ParamSpec("_P")
+_R = TypeVar("_R")
+
+
+def checked(**constraints: Constraint) -> Callable[[Callable[_P, _R]], Callable[_P, _R]]:
+    """Validate a public function's arguments against declared constraints.
+
+    Every argument passed is checked before the function runs, and the
+    normalised value (a float for an int, an array for a list) is what the
+    function receives; defaults are not checked. A bad value raises
+    :class:`~depth_design.errors.ConfigError` naming the function, the
+    argument, what is allowed and the value; an unknown keyword raises
+    ``TypeError`` as Python does. The declarations are kept on the function as
+    ``__constraints__`` so the tests can generate invalid values from them.
+
+    Examples
+    --------
+    >>> @checked(ts=Interval(0.0, None, "neither"))
+    ... def half(ts: float) -> float:
+    ...     return ts / 2
+    >>> half(1)
+    0.5
+    >>> half(-1.0)
+    Traceback (most recent call last):
+    ...
+    depth_design.errors.ConfigError: half: ts must be a float in the range (0, inf); got -1.0
+    >>> half(tss=1.0)
+    Traceback (most recent call last):
+    ...
+    TypeError: half() got an unexpected keyword argument 'tss'
+    """
+
+    def decorate(func: Callable[_P, _R]) -> Callable[_P, _R]:
+        sig = inspect.signature(func)
+        unknown = set(constraints) - set(sig.parameters)
+        if unknown:
+            raise TypeError(f"{func.__qualname__} has no argument(s) {sorted(unknown)}")
+        label = func.__name__
+        keywords = {
+            n
+            for n, p in sig.parameters.items()
+            if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)
+        }
+        takes_any_keyword = any(p.kind is p.VAR_KEYWORD for p in sig.parameters.values())
+
+        @functools.wraps(func)
+        def wrapper(*args: _P.args, **kwargs: _P.kwargs) -> _R:
+            if not takes_any_keyword:
+                for key in kwargs:
+                    if key not in keywords:  # reported first, as Python does
+                        raise TypeError(f"{label}() got an unexpected keyword argument {key!r}")
+            try:
+                bound = sig.bind(*args, **kwargs)
+            except TypeError as exc:
+                raise TypeError(f"{label}() {exc}") from None
+            for name, constraint in constraints.items():
+                if name in bound.arguments:
+                    bound.arguments[name] = constraint.check(
+                        f"{label}: {name}", bound.arguments[name]
+                    )
+            return func(*bound.args, **bound.kwargs)
+
+        wrapper.__constraints__ = dict(constraints)  # type: ignore[attr-defined]
+        return wrapper
+
+    return decorate

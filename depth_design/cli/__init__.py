@@ -10,9 +10,11 @@ from __future__ import annotations
 
 import argparse
 import sys
+import warnings
 from collections.abc import Sequence
 
-from ..errors import ConfigError, OutputExistsError
+from ..diagnostics import DepthDesignWarning
+from ..errors import ConfigError, OutputExistsError, SimulationDivergedError
 from . import simulate
 
 __all__ = ["main"]
@@ -45,8 +47,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return int(args.run(args))
-    except (ConfigError, OutputExistsError) as exc:
+        with warnings.catch_warnings():
+            # The design's warnings are stated once, below, not at every simulation.
+            warnings.simplefilter("ignore", DepthDesignWarning)
+            status = int(args.run(args))
+        for w in getattr(args, "design_warnings", []):
+            sys.stderr.write(f"depth-design {args.command}: warning: {w.code}: {w.message}\n")
+        return status
+    except (ConfigError, OutputExistsError, SimulationDivergedError) as exc:
         if args.debug:
             raise
         sys.stderr.write(f"depth-design {args.command}: error: {exc}\n")

@@ -7,6 +7,7 @@ from pathlib import Path
 
 from ..config import Config
 from ..configio import load_config
+from ..diagnostics import design_warnings
 
 __all__ = ["add_config_argument", "config_from_args"]
 
@@ -21,5 +22,11 @@ def add_config_argument(parser: argparse.ArgumentParser) -> None:
 
 
 def config_from_args(args: argparse.Namespace) -> Config:
-    """The configuration named by ``--config``, or the paper's defaults."""
-    return Config() if args.config is None else load_config(args.config)
+    """The configuration named by ``--config``, or the paper's defaults.
+
+    Its stated warnings (:func:`~depth_design.diagnostics.design_warnings`) are
+    kept on ``args.design_warnings``; the command prints them on stderr when it ends.
+    """
+    config = Config() if args.config is None else load_config(args.config)
+    args.design_warnings = design_warnings(config)
+    return config

@@ -1,0 +1,415 @@
+"""Sensor faults of a scenario: dropouts, outliers with NIS gating, a stuck sensor.
+
+The ``[faults]`` section of the configuration (:class:`Faults`) describes what
+goes wrong with the measurements ``y_k = [z, theta, q]``; its default is no
+fault at all, so a configuration without the section runs exactly as before.
+From it and the run's seed, :func:`fault_plan` computes a :class:`FaultPlan`
+up front: which samples are missing, which repeat the last reading, and the
+spikes added to the others. Any engine applies the same plan the same way with
+:meth:`FaultPlan.measure` and :func:`update_filter`:
+
+1. a **dropout** sample (``dropout_probability`` per step, or inside a
+   ``dropout_windows`` window) delivers no measurement: NaN in ``y_k``;
+2. a **stuck** sample (inside a ``stuck_windows`` window) repeats the last
+   reading the sensors delivered (the current reading if there was none yet);
+3. otherwise an **outlier** spike ``±outlier_size[i]`` is added to channel ``i``
+   with probability ``outlier_rate`` (each channel and sample independently;
+   the sign is + or − with equal probability);
+4. a measurement with a non-finite value (a dropout, or noise that is NaN or
+   infinite) is **missing**: the filter only predicts, the paper's "if the
+   measurement is available" (eq. 15); non-finite values never reach the
+   filter or the controller;
+5. with ``nis_gate`` set, a measurement whose normalised innovation squared
+   ``rᵀ S⁻¹ r`` (eq. 15–16, 3 degrees of freedom) exceeds the gate is
+   **rejected**: the filter only predicts. ``scipy.stats.chi2.ppf(0.999, 3)``
+   ≈ 16.27 rejects one in a thousand good measurements.
+
+The plan's random draws come from their own generator,
+``default_rng(SeedSequence(seed).spawn(1)[0])``, in this order: the dropout
+uniforms ``(n,)`` (only when ``dropout_probability > 0``), then the outlier
+uniforms ``(n, 3)`` (only when ``outlier_rate > 0``; a uniform ``u < rate/2``
+is a positive spike, ``rate/2 ≤ u < rate`` a negative one). The run's
+measurement and process noise are therefore the same with faults and without.
+
+Examples
+--------
+>>> import numpy as np
+>>> from dataclasses import replace
+>>> from depth_design import Config
+>>> cfg = Config(faults=Faults(dropout_windows=((1.0, 1.5),), nis_gate=16.27))
+>>> cfg = replace(cfg, scenario=replace(cfg.scenario, ts=0.5, duration=3.0, steps=(),
+...                                        disturbance=()))
+>>> plan = fault_plan(cfg)
+>>> plan.dropout.tolist()
+[False, False, True, False, False, False, False]
+>>> plan.measure(2, np.array([1.0, 0.0, 0.0]), None).tolist()
+[nan, nan, nan]
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from .errors import ConfigError
+from .validation import (
+    Array,
+    InstanceOf,
+    Interval,
+    IntInterval,
+    OptionalInterval,
+    Vector,
+    Windows,
+    checked,
+    validate_dataclass,
+)
+
+if TYPE_CHECKING:  # pragma: no cover
+    from filterpy.kalman import KalmanFilter
+
+    from .config import Config
+    from .loop import SimulationResult
+
+__all__ = [
+    "MISSING",
+    "REJECTED",
+    "UPDATED",
+    "FaultLog",
+    "FaultPlan",
+    "Faults",
+    "fault_generator",
+    "fault_metrics",
+    "fault_plan",
+    "fault_spans",
+    "update_filter",
+]
+
+_RESULT = InstanceOf("depth_design.loop:SimulationResult", "a SimulationResult")
+
+#: Filter status of a step: updated with ``y_k``.
+UPDATED = 0
+#: Filter status of a step: no finite measurement, prediction only.
+MISSING = 1
+#: Filter status of a step: measurement rejected by the NIS gate, prediction only.
+REJECTED = 2
+
+
+def _f(default: Any, constraint: Any, doc: str, unit: str = "") -> Any:
+    meta = {"constraint": constraint, "doc": doc, "unit": unit}
+    if isinstance(default, tuple):
+        value = default
+        return field(default_factory=lambda: value, metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+@dataclass(frozen=True)
+class Faults:
+    """Sensor faults of the run (the ``[faults]`` section); default: none.
+
+    Attributes
+    ----------
+    dropout_probability : float
+        Probability per step, in [0, 1), that the whole measurement is missing.
+    dropout_windows : tuple of (t_start, t_end)
+        Windows [s] in which every measurement is missing (``t_start ≤ t < t_end``).
+    outlier_rate : float
+        Probability per step and channel, in [0, 1], of a spike on the measurement.
+    outlier_size : tuple of 3 floats
+        Spike sizes on depth [m], pitch [rad] and pitch rate [rad/s], ≥ 0.
+    nis_gate : float or None
+        χ² threshold (3 degrees of freedom) on the normalised innovation squared
+        above which a measurement is rejected; ``None``: no gating.
+    stuck_windows : tuple of (t_start, t_end)
+        Windows [s] in which the sensors repeat their last reading.
+
+    Examples
+    --------
+    >>> Faults().any
+    False
+    >>> Faults(outlier_rate=1.5)
+    Traceback (most recent call last):
+    ...
+    depth_design.errors.ConfigError: faults.outlier_rate must be a float in ... [0, 1]; got 1.5
+    """
+
+    dropout_probability: float = _f(
+        0.0, Interval(0.0, 1.0, "left"), "probability per step that the measurement is missing"
+    )
+    dropout_windows: tuple[tuple[float, float], ...] = _f(
+        (), Windows(), "windows in which every measurement is missing", "s, s"
+    )
+    outlier_rate: float = _f(
+        0.0, Interval(0.0, 1.0, "both"), "probability per step and channel of a spike"
+    )
+    outlier_size: tuple[float, ...] = _f(
+        (1.0, 0.1, 0.1),
+        Vector(3, Interval(0.0, None, "left")),
+        "spike sizes on z, theta, q",
+        "m, rad, rad/s",
+    )
+    nis_gate: float | None = _f(
+        None,
+        OptionalInterval(0.0, None, "neither"),
+        "chi-square threshold on the NIS above which a measurement is rejected",
+    )
+    stuck_windows: tuple[tuple[float, float], ...] = _f(
+        (), Windows(), "windows in which the sensors repeat their last reading", "s, s"
+    )
+
+    def __post_init__(self) -> None:
+        validate_dataclass(self, "faults")
+
+    @property
+    def any(self) -> bool:
+        """Whether any fault or the gate is configured."""
+        return bool(
+            self.dropout_probability > 0
+            or self.dropout_windows
+            or (self.outlier_rate > 0 and any(self.outlier_size))
+            or self.stuck_windows
+            or self.nis_gate is not None
+        )
+
+    def check_inside(self, duration: float) -> None:
+        """Raise :class:`ConfigError` when a window starts after the run's end [s]."""
+        for key in ("dropout_windows", "stuck_windows"):
+            for t0, _t1 in getattr(self, key):
+                if t0 > duration:
+                    raise ConfigError(
+                        f"faults.{key} must start inside the run [0, {duration:g}] s; "
+                        f"got a window starting at t = {t0!r}"
+                    )
+
+
+@dataclass(frozen=True)
+class FaultPlan:
+    """The faults of one run, sample by sample, computed before it starts.
+
+    Attributes
+    ----------
+    dropout : ndarray of bool, shape (n,)
+        Samples whose measurement is missing.
+    stuck : ndarray of bool, shape (n,)
+        Samples at which the sensors repeat their last reading.
+    spikes : ndarray, shape (n, 3)
+        Added to the reading of each channel (0 where there is no outlier).
+    nis_gate : float or None
+        The χ² gate, or None.
+    """
+
+    dropout: np.ndarray
+    stuck: np.ndarray
+    spikes: np.ndarray
+    nis_gate: float | None
+
+    @property
+    def has_spikes(self) -> bool:
+        return bool(np.any(self.spikes))
+
+    def measure(self, k: int, reading: np.ndarray, last: np.ndarray | None) -> np.ndarray:
+        """The measurement delivered at step ``k``.
+
+        Parameters
+        ----------
+        k : int
+            Step index.
+        reading : ndarray, shape (3,)
+            ``C x_k + v_k``, what healthy sensors would read.
+        last : ndarray or None
+            The last finite measurement delivered before step ``k`` (None if none yet).
+
+        Returns
+        -------
+        ndarray, shape (3,)
+            NaN when missing; ``reading`` itself (the same array) when no fault applies.
+        """
+        if self.dropout[k]:
+            return np.full(3, np.nan)
+        if self.stuck[k] and last is not None:
+            return last.copy()
+        if self.spikes[k].any():
+            return reading + self.spikes[k]
+        return reading
+
+
+def _window_mask(windows: tuple[tuple[float, float], ...], n: int, ts: float) -> np.ndarray:
+    from .scenario import event_index
+
+    mask = np.zeros(n, dtype=bool)
+    for t0, t1 in windows:
+        mask[event_index(t0, ts) : event_index(t1, ts)] = True
+    return mask
+
+
+@checked(seed=IntInterval(0, None))
+def fault_generator(seed: int) -> np.random.Generator:
+    """The generator of a run's fault draws: ``default_rng(SeedSequence(seed).spawn(1)[0])``."""
+    return np.random.default_rng(np.random.SeedSequence(seed).spawn(1)[0])
+
+
+@checked(config=InstanceOf("depth_design.config:Config", "a Config"))
+def fault_plan(config: Config) -> FaultPlan:
+    """The :class:`FaultPlan` of ``config``'s run (its faults, scenario and seed).
+
+    Examples
+    --------
+    >>> from depth_design import Config
+    >>> plan = fault_plan(Config())
+    >>> bool(plan.dropout.any() or plan.stuck.any() or plan.has_spikes), plan.nis_gate
+    (False, None)
+    """
+    f, n, ts = config.faults, config.n_steps, config.scenario.ts
+    rng = fault_generator(config.sensor.seed)
+    dropout = _window_mask(f.dropout_windows, n, ts)
+    if f.dropout_probability > 0:
+        dropout |= rng.random(n) < f.dropout_probability
+    spikes = np.zeros((n, 3))
+    if f.outlier_rate > 0:
+        u = rng.random((n, 3))
+        size = np.asarray(f.outlier_size)
+        spikes = np.where(u < f.outlier_rate, np.where(u < f.outlier_rate / 2, size, -size), 0.0)
+    return FaultPlan(
+        dropout=dropout,
+        stuck=_window_mask(f.stuck_windows, n, ts),
+        spikes=spikes,
+        nis_gate=f.nis_gate,
+    )
+
+
+@checked(
+    kf=InstanceOf("filterpy.kalman:KalmanFilter", "a filterpy KalmanFilter"),
+    y=Array((3,), finite=False),
+    nis_gate=OptionalInterval(0.0, None, "neither"),
+)
+def update_filter(
+    kf: KalmanFilter, y: np.ndarray, nis_gate: float | None
+) -> tuple[int, np.ndarray, float]:
+    """Update filterpy's ``kf`` with ``y`` when it is finite and passes the gate.
+
+    Returns
+    -------
+    status : int
+        :data:`UPDATED`, :data:`MISSING` or :data:`REJECTED`.
+    innovation : ndarray, shape (3,)
+        ``y − H x̂⁻`` (NaN when missing).
+    nis : float
+        ``rᵀ S⁻¹ r`` (NaN when missing).
+    """
+    if not np.all(np.isfinite(y)):
+        return MISSING, np.full(3, np.nan), math.nan
+    if nis_gate is not None:
+        # The gate needs the innovation before the update; filterpy computes it
+        # only inside update(), so form r and S here (eqs. 15-16).
+        r = y - (kf.H @ kf.x)[:, 0]
+        S = kf.H @ kf.P @ kf.H.T + kf.R
+        nis = float(r @ np.linalg.solve(S, r))
+        if not nis <= nis_gate:
+            return REJECTED, r, nis
+    kf.update(y.reshape(3, 1))
+    innovation = kf.y[:, 0]
+    return UPDATED, innovation.copy(), float(innovation @ kf.SI @ innovation)
+
+
+@dataclass(frozen=True)
+class FaultLog:
+    """What the faults did in a run.
+
+    Attributes
+    ----------
+    plan : FaultPlan
+        The plan that was applied.
+    status : ndarray of int8, shape (n,)
+        :data:`UPDATED`, :data:`MISSING` or :data:`REJECTED` for each step.
+    nonfinite : ndarray of bool, shape (n,)
+        Steps whose sensors delivered a non-finite value that was not a dropout.
+    """
+
+    plan: FaultPlan
+    status: np.ndarray
+    nonfinite: np.ndarray
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """Index ranges ``[start, end)`` of the runs of True in ``mask``."""
+    padded = np.concatenate([[False], np.asarray(mask, dtype=bool), [False]])
+    edges = np.flatnonzero(np.diff(padded.astype(np.int8)))
+    return [(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2], strict=True)]
+
+
+@checked(result=_RESULT)
+def fault_spans(result: SimulationResult) -> dict[str, list[tuple[float, float]]]:
+    """Time spans ``[t_start, t_end)`` [s] of the faults of a run, by kind.
+
+    Kinds: ``"missing"`` (no finite measurement), ``"stuck"``, ``"rejected"``
+    (by the NIS gate). Used by the figures to shade them.
+    """
+    log = result.fault_log
+    if log is None:
+        return {"missing": [], "stuck": [], "rejected": []}
+    ts = result.config.scenario.ts
+    t = result.t
+
+    def spans(mask: np.ndarray) -> list[tuple[float, float]]:
+        return [(float(t[a]), float(t[b - 1] + ts)) for a, b in _runs(mask)]
+
+    return {
+        "missing": spans(log.status == MISSING),
+        "stuck": spans(log.plan.stuck & (log.status != MISSING)),
+        "rejected": spans(log.status == REJECTED),
+    }
+
+
+@checked(result=_RESULT)
+def fault_metrics(result: SimulationResult) -> dict[str, Any]:
+    """The ``"faults"`` block of ``metrics.json``: counts and windows of every fault.
+
+    Sample counts are numbers of steps; ``longest_prediction_only_s`` is the
+    longest stretch in which the filter only predicted.
+    """
+    cfg = result.config.faults
+    log = result.fault_log
+    ts = result.config.scenario.ts
+    n = result.t.size
+    if log is None:
+        return {"recorded": False, "configured": cfg.any}
+    plan, status = log.plan, log.status
+    spiked = np.any(plan.spikes != 0, axis=1)
+    delivered = ~plan.dropout & ~(plan.stuck & (status != MISSING))
+    spiked_delivered = spiked & delivered
+    rejected = status == REJECTED
+    predict_only = status != UPDATED
+    runs = _runs(predict_only)
+    return {
+        "recorded": True,
+        "configured": cfg.any,
+        "samples": n,
+        "dropout": {
+            "probability": cfg.dropout_probability,
+            "windows": [list(w) for w in cfg.dropout_windows],
+            "samples": int(np.sum(plan.dropout)),
+        },
+        "stuck": {
+            "windows": [list(w) for w in cfg.stuck_windows],
+            "samples": int(np.sum(plan.stuck & ~plan.dropout)),
+        },
+        "outliers": {
+            "rate": cfg.outlier_rate,
+            "size": list(cfg.outlier_size),
+            "samples": int(np.sum(spiked_delivered)),
+            "rejected": int(np.sum(spiked_delivered & rejected)),
+        },
+        "nonfinite": {"samples": int(np.sum(log.nonfinite))},
+        "gate": {
+            "threshold": cfg.nis_gate,
+            "rejected": int(np.sum(rejected)),
+            "rejected_without_spike": int(np.sum(rejected & ~spiked_delivered)),
+        },
+        "filter": {
+            "updates": int(np.sum(status == UPDATED)),
+            "prediction_only": int(np.sum(predict_only)),
+            "longest_prediction_only_s": max((b - a for a, b in runs), default=0) * ts,
+        },
+    }
