@@ -1,9 +1,10 @@
 """TOML files ↔ :class:`~depth_design.config.Config`, one to one.
 
-Sections are ``[vehicle]``, ``[controller]``, ``[kalman]``, ``[sensor]`` and
-``[scenario]``; their keys are the fields of the dataclasses of the same name.
-Every key is optional; unknown sections and keys are errors with a "did you
-mean" suggestion. Loading parses data only (``tomllib``), it never executes code.
+Sections are ``[vehicle]``, ``[controller]``, ``[kalman]``, ``[sensor]``,
+``[scenario]`` and ``[faults]`` (among others); their keys are the fields of
+the dataclasses of the same name. Every key is optional; unknown sections and
+keys are errors with a "did you mean" suggestion. Loading parses data only
+(``tomllib``), it never executes code.
 
 Examples
 --------
@@ -32,6 +33,7 @@ import tomli_w
 
 from .config import SECTIONS, Config
 from .errors import ConfigError
+from .validation import InstanceOf, PathLike, checked
 
 __all__ = [
     "config_from_dict",
@@ -42,12 +44,15 @@ __all__ = [
     "save_config",
 ]
 
+_CONFIG = InstanceOf(Config, "a Config")
+
 
 def _suggest(word: str, allowed: list[str], fmt: str = "{}") -> str:
     close = difflib.get_close_matches(word, allowed, n=1)
     return f", did you mean {fmt.format(close[0])}?" if close else ""
 
 
+@checked(data=InstanceOf(Mapping, "a table (mapping) of sections"))
 def config_from_dict(data: Mapping[str, Any]) -> Config:
     """Build a :class:`Config` from nested mappings (the parsed TOML).
 
@@ -56,10 +61,6 @@ def config_from_dict(data: Mapping[str, Any]) -> Config:
     ConfigError
         On an unknown section or key, or a value its field does not allow.
     """
-    if not isinstance(data, Mapping):
-        raise ConfigError(
-            f"the configuration must be a table of sections; got {type(data).__name__}"
-        )
     sections: dict[str, Any] = {}
     allowed_sections = list(SECTIONS)
     for name, body in data.items():
@@ -82,15 +83,21 @@ def config_from_dict(data: Mapping[str, Any]) -> Config:
     return Config(**sections)
 
 
+@checked(text=InstanceOf(str, "a str (TOML text)"))
 def config_from_toml(text: str) -> Config:
     """Parse TOML text into a :class:`Config`."""
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"the configuration is not valid TOML: {exc}") from None
+    except RecursionError:  # tomllib recurses once per nesting level of arrays and tables
+        raise ConfigError(
+            "the configuration is not valid TOML: arrays or tables nested too deeply"
+        ) from None
     return config_from_dict(data)
 
 
+@checked(path=PathLike())
 def load_config(path: str | Path) -> Config:
     """Read a TOML file into a :class:`Config`.
 
@@ -111,6 +118,7 @@ def load_config(path: str | Path) -> Config:
     return config_from_toml(text)
 
 
+@checked(config=_CONFIG)
 def config_to_dict(config: Config) -> dict[str, dict[str, Any]]:
     """Every field of every section as plain TOML-able values (unset ``a2_est`` omitted)."""
     out: dict[str, dict[str, Any]] = {}
@@ -128,6 +136,7 @@ def config_to_dict(config: Config) -> dict[str, dict[str, Any]]:
     return out
 
 
+@checked(config=_CONFIG)
 def config_to_toml(config: Config) -> str:
     """The whole configuration as TOML text that :func:`config_from_toml` reads back equal."""
     header = "# depth_design configuration (every key; SI units, radians unless _deg)\n"
@@ -138,6 +147,7 @@ def config_to_toml(config: Config) -> str:
     return header + tomli_w.dumps(config_to_dict(config))
 
 
+@checked(config=_CONFIG, path=PathLike())
 def save_config(config: Config, path: str | Path) -> None:
     """Write :func:`config_to_toml` to ``path`` whole (temporary file, then rename)."""
     from .outputs import write_text_atomic

@@ -35,6 +35,7 @@ import control as ct
 import numpy as np
 
 from .config import Config, Controller
+from .validation import InstanceOf, Interval, checked
 
 __all__ = [
     "CONTROL_LAW_INPUTS",
@@ -46,10 +47,15 @@ __all__ = [
     "saturation_block",
 ]
 
+_CONFIG = InstanceOf(Config, "a Config")
+_GAINS = InstanceOf(Controller, "a Controller")
+_POSITIVE = Interval(0.0, None, "neither")
+
 #: Inputs of every control law's linear part: the reference and the fed-back signals.
 CONTROL_LAW_INPUTS = ["z_ref", "z", "theta", "q"]
 
 
+@checked(u_limit=_POSITIVE, ts=_POSITIVE, name=InstanceOf(str, "a str"))
 def saturation_block(u_limit: float, ts: float, name: str = "saturation") -> ct.NonlinearIOSystem:
     """Static saturation ``clip(u, −u_limit, u_limit)`` as a discrete nonlinear I/O system.
 
@@ -94,6 +100,7 @@ def _pid_block(gains: Controller, ts: float) -> ct.NonlinearIOSystem:
     )
 
 
+@checked(gains=_GAINS, ts=_POSITIVE)
 def pid_controller(gains: Controller, ts: float) -> ct.InterconnectedSystem:
     """Build the saturated PID with anti-windup as a discrete interconnection.
 
@@ -125,11 +132,13 @@ def pid_controller(gains: Controller, ts: float) -> ct.InterconnectedSystem:
     )
 
 
+@checked(controller=InstanceOf(ct.InputOutputSystem, "a control.InputOutputSystem"))
 def initial_state(controller: ct.InputOutputSystem) -> np.ndarray:
     """A controller's state at k = 0: all zero (for the PID: ``I_{−1} = 0``, not yet primed)."""
     return np.zeros(controller.nstates)
 
 
+@checked(gains=_GAINS, ts=_POSITIVE)
 def pid_law_ss(gains: Controller, ts: float) -> ct.StateSpace:
     """The PID's linear part (no saturation, primed) as a discrete state space.
 
@@ -158,12 +167,14 @@ def pid_law_ss(gains: Controller, ts: float) -> ct.StateSpace:
     )  # fmt: skip
 
 
+@checked(config=_CONFIG)
 def build_controller(config: Config) -> ct.InputOutputSystem:
     """The controller the loop runs for ``config``: inputs among ``z_ref, z, theta, q``,
     outputs ``delta_cmd`` (saturated) and ``u`` (before saturation)."""
     return pid_controller(config.controller, config.scenario.ts)
 
 
+@checked(config=_CONFIG)
 def control_law_ss(config: Config) -> ct.StateSpace:
     """The linear part of :func:`build_controller` (no saturation) as a discrete state space
     from ``z_ref, z, theta, q`` (the fed-back signals) to ``u``."""

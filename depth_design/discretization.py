@@ -28,11 +28,16 @@ import numpy as np
 from .config import Config
 from .errors import ConfigError
 from .plant import vehicle_ss
+from .validation import InstanceOf, Interval, OneOf, Optional, checked
 
 __all__ = ["METHODS", "DiscreteModel", "discretize", "filter_model", "plant_model"]
 
 #: Discretisation methods, by their names in the configuration.
 METHODS = {"euler": "euler", "zoh": "zoh", "tustin": "bilinear"}
+
+_CONFIG = InstanceOf(Config, "a Config")
+_POSITIVE = Interval(0.0, None, "neither")
+_METHOD = OneOf(tuple(METHODS))
 
 
 @dataclass(frozen=True)
@@ -73,6 +78,7 @@ class DiscreteModel:
         return float(self.sys.dt)
 
 
+@checked(sys=InstanceOf(ct.StateSpace, "a control.StateSpace"), ts=_POSITIVE, method=_METHOD)
 def discretize(sys: ct.StateSpace, ts: float, method: str) -> DiscreteModel:
     """Discretise a continuous vehicle model with :func:`control.c2d`.
 
@@ -88,25 +94,23 @@ def discretize(sys: ct.StateSpace, ts: float, method: str) -> DiscreteModel:
     Raises
     ------
     ConfigError
-        On an unknown method or a non-positive ``ts``.
+        On an unknown method, a non-positive ``ts`` or a system that is not continuous.
     """
-    if method not in METHODS:
-        raise ConfigError(
-            f"discretization must be one of {', '.join(repr(m) for m in METHODS)}; got {method!r}"
-        )
-    if not (isinstance(ts, int | float) and np.isfinite(ts) and ts > 0):
-        raise ConfigError(f"ts must be a float in the range (0, inf); got {ts!r}")
+    if not ct.isctime(sys, strict=True):
+        raise ConfigError(f"discretize: sys must be a continuous-time system; got dt = {sys.dt!r}")
     name = f"{sys.name}_{method}"
     sysd = ct.c2d(sys, ts, method=METHODS[method], name=name)
     return DiscreteModel(sys=sysd, method=method)
 
 
+@checked(config=_CONFIG, method=Optional(_METHOD))
 def plant_model(config: Config, method: str | None = None) -> DiscreteModel:
     """The true plant of ``config``, discretised with the scenario's method (or ``method``)."""
     sys = vehicle_ss(config.vehicle, name="plant")
     return discretize(sys, config.scenario.ts, method or config.scenario.discretization)
 
 
+@checked(config=_CONFIG, method=Optional(_METHOD))
 def filter_model(config: Config, method: str | None = None) -> DiscreteModel:
     """The Kalman filter's model: the same code as the plant with ``a2 = a2_est``."""
     sys = vehicle_ss(config.vehicle, a2=config.a2_est, name="filter_model")

@@ -26,10 +26,15 @@ from filterpy.kalman import KalmanFilter
 
 from .config import Config
 from .discretization import DiscreteModel, filter_model
+from .validation import InstanceOf, Optional, checked
 
 __all__ = ["kalman_filter"]
 
 
+@checked(
+    config=InstanceOf(Config, "a Config"),
+    model=Optional(InstanceOf(DiscreteModel, "a DiscreteModel")),
+)
 def kalman_filter(config: Config, model: DiscreteModel | None = None) -> KalmanFilter:
     """A filterpy ``KalmanFilter`` for the depth loop, holding the prior at k = 0.
 

@@ -27,6 +27,7 @@ from matplotlib.figure import Figure
 from .faults import fault_spans
 from .loop import SimulationResult
 from .metrics import estimation_errors, running_stats, tracking_errors
+from .validation import InstanceOf, checked
 
 __all__ = ["PAPER_FIGURES", "paper_figures"]
 
@@ -163,6 +164,7 @@ PAPER_FIGURES: dict[str, Callable[[SimulationResult], Figure]] = {
 }
 
 
+@checked(result=InstanceOf(SimulationResult, "a SimulationResult"))
 def paper_figures(result: SimulationResult) -> dict[str, Figure]:
     """All seven figures, by file stem."""
     return {name: make(result) for name, make in PAPER_FIGURES.items()}

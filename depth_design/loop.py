@@ -54,8 +54,11 @@ from .errors import ConfigError, SimulationDivergedError
 from .estimator import kalman_filter
 from .faults import FaultLog, fault_plan, update_filter
 from .scenario import ScenarioSignals, scenario_signals
+from .validation import Array, InstanceOf, Optional, checked
 
 __all__ = ["SimulationResult", "draw_measurement_noise", "draw_noise", "simulate"]
+
+_CONFIG = InstanceOf(Config, "a Config")
 
 TRAJECTORY_COLUMNS = (
     "t", "z_ref", "z", "theta", "q", "delta_act", "z_meas", "theta_meas", "q_meas",
@@ -139,12 +142,14 @@ class SimulationResult:
         return "\n".join(lines) + "\n"
 
 
+@checked(config=_CONFIG, rng=Optional(InstanceOf(np.random.Generator, "a numpy Generator")))
 def draw_measurement_noise(config: Config, rng: np.random.Generator | None = None) -> np.ndarray:
     """The run's measurement noise, ``(n_steps, 3)``, from ``default_rng(seed)``."""
     rng = rng if rng is not None else np.random.default_rng(config.sensor.seed)
     return rng.standard_normal((config.n_steps, 3)) * np.asarray(config.sensor.noise_std)
 
 
+@checked(config=_CONFIG)
 def draw_noise(config: Config) -> tuple[np.ndarray, np.ndarray]:
     """The run's measurement noise ``(n_steps, 3)`` and process noise ``(n_steps, 4)``.
 
@@ -174,6 +179,13 @@ def _check_noise(noise: np.ndarray, n: int, width: int = 3, name: str = "noise")
     return arr
 
 
+@checked(
+    config=_CONFIG,
+    noise=Optional(Array((None, 3), finite=False)),
+    process_noise=Optional(Array((None, 4))),
+    controller=Optional(InstanceOf(ct.InputOutputSystem, "a control.InputOutputSystem")),
+    plant=Optional(InstanceOf(DiscreteModel, "a DiscreteModel")),
+)
 def simulate(
     config: Config,
     *,

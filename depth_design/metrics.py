@@ -24,6 +24,7 @@ import numpy as np
 from .diagnostics import filter_health
 from .faults import fault_metrics
 from .loop import SimulationResult
+from .validation import Array, InstanceOf, Interval, checked
 
 __all__ = [
     "SETTLING_BAND_FRACTION",
@@ -34,6 +35,9 @@ __all__ = [
     "running_stats",
     "step_figures",
 ]
+
+_SIGNAL = Array((None,))
+_RESULT = InstanceOf(SimulationResult, "a SimulationResult")
 
 #: Settling band as a fraction of the step size (2 %).
 SETTLING_BAND_FRACTION = 0.02
@@ -57,6 +61,7 @@ class ErrorStats:
     max_abs: float
 
 
+@checked(e=_SIGNAL)
 def error_stats(e: np.ndarray) -> ErrorStats:
     """MAE, RMSE, bias, STD and max |e| of an error signal."""
     e = np.asarray(e, dtype=float)
@@ -69,6 +74,7 @@ def error_stats(e: np.ndarray) -> ErrorStats:
     )
 
 
+@checked(e=_SIGNAL)
 def running_stats(e: np.ndarray) -> dict[str, np.ndarray]:
     """MAE, RMSE, bias and STD over ``[0, t_k]`` for every k (cumulative).
 
@@ -119,6 +125,14 @@ class StepFigures:
     overshoot_pct: float
 
 
+@checked(
+    t=_SIGNAL,
+    z=_SIGNAL,
+    z_ref=_SIGNAL,
+    z_base=_SIGNAL,
+    step_indices=InstanceOf((tuple, list), "a tuple of sample indices"),
+    band_fraction=Interval(0.0, 1.0, "neither"),
+)
 def step_figures(
     t: np.ndarray,
     z: np.ndarray,
@@ -163,11 +177,13 @@ def _stats_block(errors: dict[str, np.ndarray]) -> dict[str, dict[str, float]]:
     return {name: asdict(error_stats(e)) for name, e in errors.items()}
 
 
+@checked(result=_RESULT)
 def tracking_errors(result: SimulationResult) -> dict[str, np.ndarray]:
     """``z_ref − z``, ``−theta``, ``−q``."""
     return {"z": result.z_ref - result.x[:, 0], "theta": -result.x[:, 1], "q": -result.x[:, 2]}
 
 
+@checked(result=_RESULT)
 def estimation_errors(result: SimulationResult) -> dict[str, np.ndarray]:
     """``z − ẑ``, ``theta − θ̂``, ``q − q̂``."""
     e = result.x[:, :3] - result.x_hat[:, :3]
@@ -182,6 +198,7 @@ def _longest_run(mask: np.ndarray) -> int:
     return best
 
 
+@checked(result=_RESULT)
 def metrics_dict(result: SimulationResult) -> dict[str, Any]:
     """Everything of ``metrics.json``: tracking, estimation, control, filter, faults, steps.
 

@@ -17,6 +17,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from .errors import OutputExistsError
+from .validation import Flag, InstanceOf, PathLike, checked
 
 __all__ = ["check_output_dir", "staged_output_dir", "write_bytes_atomic", "write_text_atomic"]
 
@@ -27,6 +28,7 @@ def _umask() -> int:
     return mask
 
 
+@checked(path=PathLike(), data=InstanceOf((bytes, bytearray), "bytes"))
 def write_bytes_atomic(path: Path, data: bytes) -> None:
     """Write ``data`` to ``path`` through a temporary file and ``os.replace``.
 
@@ -48,11 +50,13 @@ def write_bytes_atomic(path: Path, data: bytes) -> None:
         raise
 
 
+@checked(path=PathLike(), text=InstanceOf(str, "a str"))
 def write_text_atomic(path: Path, text: str) -> None:
     """Write UTF-8 ``text`` to ``path`` whole."""
     write_bytes_atomic(path, text.encode("utf-8"))
 
 
+@checked(out=PathLike(), force=Flag())
 def check_output_dir(out: Path, force: bool) -> None:
     """Raise :class:`OutputExistsError` when ``out`` is a non-empty folder and not ``force``.
 
@@ -68,6 +72,7 @@ def check_output_dir(out: Path, force: bool) -> None:
         raise OutputExistsError(f"--out {str(out)!r} is not empty; pass --force to replace it")
 
 
+@checked(out=PathLike(), force=Flag())
 @contextlib.contextmanager
 def staged_output_dir(out: Path, force: bool = False) -> Iterator[Path]:
     """Yield a staging folder beside ``out`` that replaces ``out`` when the block succeeds.

@@ -22,8 +22,11 @@ import control as ct
 import numpy as np
 
 from .config import Vehicle
+from .validation import InstanceOf, OptionalInterval, checked
 
 __all__ = ["INPUTS", "MEASURED", "STATES", "depth_tf", "measurement_matrix", "vehicle_ss"]
+
+_VEHICLE = InstanceOf(Vehicle, "a Vehicle")
 
 STATES = ["z", "theta", "q", "delta_act"]
 INPUTS = ["delta_cmd", "w_z"]
@@ -35,6 +38,7 @@ def measurement_matrix() -> np.ndarray:
     return np.eye(3, 4)
 
 
+@checked(vehicle=_VEHICLE, a2=OptionalInterval(), name=InstanceOf(str, "a str"))
 def vehicle_ss(
     vehicle: Vehicle, *, a2: float | None = None, name: str = "vehicle"
 ) -> ct.StateSpace:
@@ -70,6 +74,7 @@ def vehicle_ss(
     return ct.ss(A, B, C, D, inputs=INPUTS, states=STATES, outputs=MEASURED, name=name)
 
 
+@checked(vehicle=_VEHICLE)
 def depth_tf(vehicle: Vehicle) -> ct.TransferFunction:
     """``G(s) = z(s) / delta_cmd(s)``, actuator included, in closed form.
 

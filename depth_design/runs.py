@@ -11,15 +11,19 @@ import json
 from pathlib import Path
 from typing import Any
 
+from matplotlib.figure import Figure
+
 from .configio import config_to_toml
 from .figures import paper_figures
 from .loop import SimulationResult
 from .metrics import metrics_dict
 from .outputs import staged_output_dir, write_bytes_atomic, write_text_atomic
+from .validation import ANY, Flag, InstanceOf, IntInterval, PathLike, checked
 
 __all__ = ["figure_png", "write_json", "write_simulation"]
 
 
+@checked(fig=InstanceOf(Figure, "a matplotlib Figure"), dpi=IntInterval(1, 2400))
 def figure_png(fig: Any, dpi: int = 110) -> bytes:
     """Render a matplotlib figure to PNG bytes (no timestamp metadata, so runs compare equal)."""
     buf = io.BytesIO()
@@ -27,11 +31,13 @@ def figure_png(fig: Any, dpi: int = 110) -> bytes:
     return buf.getvalue()
 
 
+@checked(path=PathLike(), data=ANY)
 def write_json(path: Path, data: Any) -> None:
     """Write ``data`` as indented JSON, whole."""
     write_text_atomic(path, json.dumps(data, indent=2, allow_nan=False) + "\n")
 
 
+@checked(result=InstanceOf(SimulationResult, "a SimulationResult"), out=PathLike(), force=Flag())
 def write_simulation(
     result: SimulationResult, out: Path, *, force: bool = False
 ) -> dict[str, Any]:

@@ -26,12 +26,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from .config import Scenario
+from .validation import InstanceOf, Interval, checked
 
 __all__ = ["ScenarioSignals", "event_index", "scenario_signals"]
 
 EVENT_TOLERANCE = 1e-9
 
 
+@checked(t=Interval(), ts=Interval(0.0, None, "neither"))
 def event_index(t: float, ts: float) -> int:
     """Index of the first sample with ``t_k ≥ t − 1e-9·ts``."""
     return max(0, math.ceil(t / ts - EVENT_TOLERANCE))
@@ -62,6 +64,7 @@ class ScenarioSignals:
     step_indices: tuple[int, ...]
 
 
+@checked(scenario=InstanceOf(Scenario, "a Scenario"))
 def scenario_signals(scenario: Scenario) -> ScenarioSignals:
     """Sample the reference and disturbance of ``scenario`` on its time grid."""
     n = scenario.n_steps

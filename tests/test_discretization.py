@@ -87,7 +87,7 @@ def test_discretize_rejects_bad_method_and_ts() -> None:
     from depth_design import ConfigError
 
     sys = vehicle_ss(Vehicle())
-    with pytest.raises(ConfigError, match=r"discretization must be one of .*got 'rk4'"):
+    with pytest.raises(ConfigError, match=r"discretize: method must be one of .*got 'rk4'"):
         discretize(sys, 0.02, "rk4")
     with pytest.raises(ConfigError, match=r"ts must be a float in the range \(0, inf\); got -0.1"):
         discretize(sys, -0.1, "zoh")
