@@ -1,0 +1,326 @@
+"""The CI gate: every loop stable and inside its margin thresholds, with a JUnit XML report.
+
+Criteria, for each loop (``continuous``, ``discrete``, ``estimator_loop``):
+
+``stable``
+    the closed loop is stable (checked first; the margins of an unstable loop
+    cannot pass, whatever their values);
+``gain_margin``
+    ``min |GM_dB| ≥ min_gm_db`` over every phase crossover: the gain may rise
+    by ``min_gm_db`` (the nearest upper margin) and, where the loop has a lower
+    margin, fall by as much;
+``phase_margin``
+    ``|PM| ≥ min_pm_deg`` at the critical gain crossover (the smallest ``|PM|``);
+``disk_margin``
+    ``α ≥ min_disk_margin``, when a threshold is given.
+
+Examples
+--------
+>>> from depth_design import Config
+>>> from depth_design.analysis import continuous_loop, loop_margins
+>>> result = check_margins({"continuous": loop_margins(continuous_loop(Config()))})
+>>> result.passed
+False
+>>> print(result.failures[0].message)
+continuous: stable FAILED: closed loop unstable (largest Re(p) = 1.273, needs Re(p) < 0)
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from ..outputs import write_text_atomic
+from ..validation import Interval, OptionalInterval, validate_dataclass
+from .margins import LoopMargins
+
+__all__ = ["CriterionResult", "GateResult", "GateThresholds", "check_margins", "junit_error_xml"]
+
+
+def _f(default: Any, constraint: Any, doc: str, unit: str = "") -> Any:
+    """A dataclass field with its constraint, unit and one-line doc in metadata."""
+    return field(default=default, metadata={"constraint": constraint, "doc": doc, "unit": unit})
+
+
+@dataclass(frozen=True)
+class GateThresholds:
+    """Thresholds of the gate.
+
+    Attributes
+    ----------
+    min_gm_db : float
+        Smallest allowed gain margin [dB], ≥ 0 (default 6).
+    min_pm_deg : float
+        Smallest allowed phase margin [deg], in [0, 180) (default 45).
+    min_disk_margin : float or None
+        Smallest allowed balanced disk margin ``α``, in [0, 2); ``None`` (default)
+        does not check it.
+    """
+
+    min_gm_db: float = _f(6.0, Interval(0.0, None, "left"), "smallest gain margin", "dB")
+    min_pm_deg: float = _f(45.0, Interval(0.0, 180.0, "left"), "smallest phase margin", "deg")
+    min_disk_margin: float | None = _f(
+        None, OptionalInterval(0.0, 2.0, "left"), "smallest disk margin α"
+    )
+
+    def __post_init__(self) -> None:
+        validate_dataclass(self, "gate")
+
+
+@dataclass(frozen=True)
+class CriterionResult:
+    """One criterion on one loop.
+
+    Attributes
+    ----------
+    loop : str
+        The loop's key (``continuous``, ``discrete``, ``estimator_loop``).
+    criterion : str
+        ``stable``, ``gain_margin``, ``phase_margin`` or ``disk_margin``.
+    passed : bool
+        Whether it is met.
+    value : float or None
+        The measured value (dB, deg, α; for ``stable`` the largest ``Re(p)`` or ``|p|``).
+    threshold : float or None
+        The threshold it is compared with (for ``stable``: 0, or 1 for a discrete loop).
+    shortfall : float
+        By how much it misses (``threshold − value``; for ``stable`` how far the worst
+        pole lies past the bound), 0 when met, ``inf`` for a margin of an unstable
+        loop (meaningless).
+    message : str
+        One line saying what was checked and the outcome.
+    """
+
+    loop: str
+    criterion: str
+    passed: bool
+    value: float | None
+    threshold: float | None
+    shortfall: float
+    message: str
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "loop": self.loop,
+            "criterion": self.criterion,
+            "passed": self.passed,
+            "value": _num(self.value),
+            "threshold": self.threshold,
+            "shortfall": _num(self.shortfall),
+            "message": self.message,
+        }
+
+
+@dataclass(frozen=True)
+class GateResult:
+    """Every criterion on every loop.
+
+    Attributes
+    ----------
+    checks : tuple of CriterionResult
+        In loop order, each loop's criteria in the order stable, gain, phase, disk.
+    thresholds : GateThresholds
+        What was checked against.
+    """
+
+    checks: tuple[CriterionResult, ...]
+    thresholds: GateThresholds = field(default_factory=GateThresholds)
+
+    @property
+    def passed(self) -> bool:
+        return all(c.passed for c in self.checks)
+
+    @property
+    def failures(self) -> tuple[CriterionResult, ...]:
+        return tuple(c for c in self.checks if not c.passed)
+
+    def summary(self) -> str:
+        """``gate: PASSED`` or ``gate: FAILED`` and one line per failed criterion."""
+        head = f"gate: {'PASSED' if self.passed else 'FAILED'} ({len(self.checks)} checks, " + (
+            f"{len(self.failures)} failed)"
+        )
+        return "\n".join([head, *(f"  {c.message}" for c in self.failures)])
+
+    def to_dict(self) -> dict[str, Any]:
+        t = self.thresholds
+        return {
+            "passed": self.passed,
+            "thresholds": {
+                "min_gm_db": t.min_gm_db,
+                "min_pm_deg": t.min_pm_deg,
+                "min_disk_margin": t.min_disk_margin,
+            },
+            "checks": [c.to_dict() for c in self.checks],
+            "failures": [c.message for c in self.failures],
+        }
+
+    def to_junit_xml(self, suite: str = "depth-design margins") -> str:
+        """A JUnit XML report: one ``testcase`` per loop × criterion.
+
+        Examples
+        --------
+        >>> from depth_design import Config
+        >>> from depth_design.analysis import continuous_loop, loop_margins
+        >>> xml = check_margins({"continuous": loop_margins(continuous_loop(Config()))}
+        ...                     ).to_junit_xml()
+        >>> xml.count("<testcase"), xml.count("<failure")
+        (3, 3)
+        """
+        root = ET.Element("testsuites", name=suite)
+        ts = ET.SubElement(
+            root,
+            "testsuite",
+            name=suite,
+            tests=str(len(self.checks)),
+            failures=str(len(self.failures)),
+            errors="0",
+            skipped="0",
+        )
+        for c in self.checks:
+            case = ET.SubElement(
+                ts, "testcase", classname=f"margins.{c.loop}", name=c.criterion, time="0"
+            )
+            if not c.passed:
+                fail = ET.SubElement(case, "failure", message=c.message, type="MarginFailure")
+                fail.text = (
+                    f"value: {_text(c.value)}\nthreshold: {_text(c.threshold)}\n"
+                    f"shortfall: {_text(c.shortfall)}\n"
+                )
+            else:
+                ET.SubElement(case, "system-out").text = c.message
+        ET.indent(root)
+        return '<?xml version="1.0" encoding="utf-8"?>\n' + ET.tostring(root, "unicode") + "\n"
+
+    def write_junit(self, path: str | Path) -> None:
+        """Write :meth:`to_junit_xml` to ``path`` whole."""
+        write_text_atomic(Path(path), self.to_junit_xml())
+
+
+def junit_error_xml(message: str, suite: str = "depth-design margins") -> str:
+    """A JUnit XML report of a gate that could not run (bad input): one test case in error.
+
+    Examples
+    --------
+    >>> xml = junit_error_xml("controller.kp must be a float; got 'x'")
+    >>> 'errors="1"' in xml and "<error" in xml
+    True
+    """
+    root = ET.Element("testsuites", name=suite)
+    ts = ET.SubElement(
+        root, "testsuite", name=suite, tests="1", failures="0", errors="1", skipped="0"
+    )
+    case = ET.SubElement(
+        ts, "testcase", classname="margins.config", name="configuration", time="0"
+    )
+    err = ET.SubElement(case, "error", message=message, type="ConfigError")
+    err.text = message
+    ET.indent(root)
+    return '<?xml version="1.0" encoding="utf-8"?>\n' + ET.tostring(root, "unicode") + "\n"
+
+
+def _num(x: float | None) -> float | None:
+    return None if x is None or not math.isfinite(x) else float(x)
+
+
+def _text(x: float | None) -> str:
+    return "none" if x is None else f"{x:.6g}"
+
+
+def _loop_checks(key: str, m: LoopMargins, t: GateThresholds) -> list[CriterionResult]:
+    out = []
+    index = m.stability_index
+    what = "|p|" if m.dt is not None else "Re(p)"
+    bound = 1.0 if m.dt is not None else 0.0
+    need = f"needs {what} < {bound:g}"
+    if m.stable:
+        out.append(
+            CriterionResult(
+                key,
+                "stable",
+                True,
+                index,
+                bound,
+                0.0,
+                f"{key}: stable ok (largest {what} = {index:.4g}, {need})",
+            )
+        )
+    else:
+        out.append(
+            CriterionResult(
+                key,
+                "stable",
+                False,
+                index,
+                bound,
+                index - bound,
+                f"{key}: stable FAILED: closed loop unstable (largest {what} "
+                f"= {index:.4g}, {need})",
+            )
+        )
+    unstable = "" if m.stable else " (closed loop unstable: the margin is meaningless)"
+
+    gm = m.gm_min_abs_db
+    ok = m.stable and gm >= t.min_gm_db
+    short = 0.0 if ok else (math.inf if not m.stable else t.min_gm_db - gm)
+    msg = (
+        f"{key}: gain_margin {'ok' if ok else 'FAILED'}: min |GM| = {_fmt(gm, ' dB')} "
+        f"(GM {_fmt(m.gm_db, ' dB')} at {m.wpc_rad_s:.4g} rad/s), needs ≥ {t.min_gm_db:g} dB"
+        + ("" if ok or not m.stable else f", short by {short:.3g} dB")
+        + unstable
+    )
+    out.append(CriterionResult(key, "gain_margin", ok, gm, t.min_gm_db, short, msg))
+
+    pm = abs(m.pm_deg)
+    ok = m.stable and pm >= t.min_pm_deg
+    short = 0.0 if ok else (math.inf if not m.stable else t.min_pm_deg - pm)
+    msg = (
+        f"{key}: phase_margin {'ok' if ok else 'FAILED'}: PM = {_fmt(m.pm_deg, '°')} "
+        f"at {m.wgc_rad_s:.4g} rad/s, needs |PM| ≥ {t.min_pm_deg:g}°"
+        + ("" if ok or not m.stable else f", short by {short:.3g}°")
+        + unstable
+    )
+    out.append(CriterionResult(key, "phase_margin", ok, m.pm_deg, t.min_pm_deg, short, msg))
+
+    if t.min_disk_margin is not None:
+        dm = m.disk_margin
+        ok = m.stable and dm >= t.min_disk_margin
+        short = 0.0 if ok else (math.inf if not m.stable else t.min_disk_margin - dm)
+        msg = (
+            f"{key}: disk_margin {'ok' if ok else 'FAILED'}: α = {dm:.4g}, needs ≥ "
+            f"{t.min_disk_margin:g}"
+            + ("" if ok or not m.stable else f", short by {short:.3g}")
+            + unstable
+        )
+        out.append(CriterionResult(key, "disk_margin", ok, dm, t.min_disk_margin, short, msg))
+    return out
+
+
+def _fmt(x: float, unit: str) -> str:
+    return ("∞" if x > 0 else "−∞") if math.isinf(x) else f"{x:.4g}{unit}"
+
+
+def check_margins(
+    margins: Mapping[str, LoopMargins], thresholds: GateThresholds | None = None
+) -> GateResult:
+    """Check every loop against the thresholds.
+
+    Parameters
+    ----------
+    margins : mapping of str to LoopMargins
+        The loops to check, by key (their order is kept).
+    thresholds : GateThresholds, optional
+        Default GM ≥ 6 dB, PM ≥ 45°, no disk-margin check.
+
+    Returns
+    -------
+    GateResult
+    """
+    t = thresholds or GateThresholds()
+    checks: list[CriterionResult] = []
+    for key, m in margins.items():
+        checks.extend(_loop_checks(key, m, t))
+    return GateResult(checks=tuple(checks), thresholds=t)

@@ -1,0 +1,257 @@
+"""The whole loop analysis of one design: margins of every loop, limit cycle, discretisation.
+
+:func:`analyse_design` is what ``depth-design margins`` prints: the margins of
+the continuous loop, the discrete loop and the loop with the filter in it, the
+describing-function prediction against the simulated oscillation, and the
+discretisation study. :class:`DesignAnalysis` renders it as a table, as JSON and
+as figures.
+
+Examples
+--------
+>>> from depth_design import Config
+>>> a = analyse_design(Config(), simulate_run=False, discretization=False)
+>>> sorted(a.loops)
+['continuous', 'discrete', 'estimator_loop']
+>>> a.loops["continuous"].stable
+False
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from matplotlib.figure import Figure
+
+from ..config import Config
+from .discretization_study import DiscretizationStudy, discretization_study
+from .gate import GateResult, GateThresholds, check_margins
+from .limitcycle import LimitCycle, limit_cycle
+from .loops import continuous_loop, discrete_loop, estimator_loop
+from .margins import LoopMargins, loop_margins
+
+__all__ = ["LOOP_KEYS", "DesignAnalysis", "analyse_design"]
+
+#: The loops analysed, in order, by their keys in the JSON output.
+LOOP_KEYS = ("continuous", "discrete", "estimator_loop")
+
+
+@dataclass(frozen=True)
+class DesignAnalysis:
+    """Loop analysis of one configuration.
+
+    Attributes
+    ----------
+    config : Config
+        The design analysed.
+    loops : dict of str to LoopMargins
+        ``continuous``, ``discrete``, ``estimator_loop``.
+    limit_cycle : LimitCycle or None
+        Describing-function prediction and, when simulated, the measured oscillation.
+    discretization : DiscretizationStudy or None
+        Euler, ZOH and Tustin side by side.
+    """
+
+    config: Config
+    loops: dict[str, LoopMargins]
+    limit_cycle: LimitCycle | None = None
+    discretization: DiscretizationStudy | None = None
+
+    def gate(self, thresholds: GateThresholds | None = None) -> GateResult:
+        """:func:`~.gate.check_margins` on every loop."""
+        return check_margins(self.loops, thresholds)
+
+    def to_dict(self) -> dict[str, Any]:
+        """One JSON object: the three loops, ``limit_cycle``, ``discretization``, ``design``."""
+        c, sc = self.config.controller, self.config.scenario
+        out: dict[str, Any] = {k: m.to_dict() for k, m in self.loops.items()}
+        out["limit_cycle"] = None if self.limit_cycle is None else self.limit_cycle.to_dict()
+        out["discretization"] = (
+            None if self.discretization is None else self.discretization.to_dict()
+        )
+        out["design"] = {
+            "kp": c.kp,
+            "ki": c.ki,
+            "kd": c.kd,
+            "u_limit_deg": c.u_limit_deg,
+            "feedback": c.feedback,
+            "ts": sc.ts,
+            "discretization": sc.discretization,
+        }
+        return out
+
+    def table(self) -> str:
+        """A readable table of every loop's margins, then the limit cycle and discretisation."""
+        c, sc = self.config.controller, self.config.scenario
+        lines = [
+            f"design: kp {c.kp:g}, ki {c.ki:g}, kd {c.kd:g}, limit ±{c.u_limit_deg:g}°, "
+            f"ts {sc.ts:g} s ({sc.discretization}), feedback {c.feedback}",
+            "",
+            f"{'loop':<15}{'stable':>7}{'GM dB':>9}{'ω_pc':>9}{'PM deg':>9}{'ω_gc':>9}"
+            f"{'delay s':>9}{'disk α':>8}{'Ms':>8}{'pole':>9}",
+        ]
+        for key, m in self.loops.items():
+            lines.append(
+                f"{key:<15}{'yes' if m.stable else 'NO':>7}{_f(m.gm_db, 2):>9}"
+                f"{_f(m.wpc_rad_s, 3):>9}{_f(m.pm_deg, 2):>9}{_f(m.wgc_rad_s, 3):>9}"
+                f"{_f(m.delay_margin_s, 3):>9}{_f(m.disk_margin, 3):>8}{_f(m.ms, 3):>8}"
+                f"{_f(m.stability_index, 4):>9}"
+            )
+        lines.append(
+            "(ω in rad/s; GM/PM at the critical crossover; pole: largest Re(p) continuous, "
+            "largest |p| discrete)"
+        )
+        for key, m in self.loops.items():
+            extra = []
+            if len(m.phase_crossings) > 1:
+                extra.append(
+                    "phase crossovers "
+                    + ", ".join(f"{g:.2f} dB @ {w:.3g}" for w, g in m.phase_crossings)
+                )
+            if math.isfinite(m.gm_lower_db) and math.isfinite(m.gm_upper_db):
+                extra.append(f"GM up {m.gm_upper_db:.2f} dB, down {m.gm_lower_db:.2f} dB")
+            if extra:
+                lines.append(f"  {key}: " + "; ".join(extra))
+        lines += ["", "closed-loop poles:"]
+        for key, m in self.loops.items():
+            lines.append(f"  {key}: {_poles(m)}")
+        if self.limit_cycle is not None:
+            lines += ["", *self._limit_cycle_lines(self.limit_cycle)]
+        if self.discretization is not None:
+            lines += ["", *self._discretization_lines(self.discretization)]
+        return "\n".join(lines)
+
+    @staticmethod
+    def _limit_cycle_lines(lc: LimitCycle) -> list[str]:
+        p = lc.prediction
+        out = [f"limit cycle (describing function, {p.model}):"]
+        if p.predicted:
+            a = p.amplitudes
+            out.append(
+                f"  predicted: a = {p.amplitude:.4g} rad at the saturation input, "
+                f"ω = {p.frequency_rad_s:.4g} rad/s "
+                f"(period {2 * math.pi / p.frequency_rad_s:.3g} s); "
+                f"z {a['z']:.3g} m, θ {a['theta']:.3g} rad, q {a['q']:.3g} rad/s "
+                f"(command unclipped {100 * p.unsaturated_fraction:.1f} % of the cycle)"
+            )
+        else:
+            out.append(f"  predicted: none ({p.notes.get('predicted', '')})")
+        alt = lc.alternative
+        if alt is not None:
+            what = (
+                f"a = {alt.amplitude:.4g} rad, ω = {alt.frequency_rad_s:.4g} rad/s"
+                if alt.predicted
+                else "none"
+            )
+            out.append(f"  {alt.model}: {what}")
+        m = lc.measured
+        if m is not None:
+            if m.periodic:
+                h = m.first_harmonic
+                out.append(
+                    f"  simulated (t ≥ {m.t_from:g} s): ω = {m.frequency_rad_s:.4g} rad/s "
+                    f"(period {m.period_s:.3g} s, {m.n_cycles} cycles); first harmonic z "
+                    f"{h['z']:.3g} m, θ {h['theta']:.3g} rad, q {h['q']:.3g} rad/s, u "
+                    f"{h['u']:.4g} rad; half peak-to-peak z−z_ref "
+                    f"{m.amplitudes['z_error']:.3g} m, "
+                    f"θ {m.amplitudes['theta']:.3g} rad; command clipped "
+                    f"{100 * m.saturated_fraction:.0f} % of the tail"
+                )
+                diff = lc.comparison()
+                if diff:
+                    out.append(
+                        "  simulated/predicted − 1: "
+                        + ", ".join(
+                            f"{k} {100 * v:+.1f} %" for k, v in diff.items() if v is not None
+                        )
+                    )
+            else:
+                out.append(
+                    f"  simulated (t ≥ {m.t_from:g} s): no sustained oscillation "
+                    f"(θ half peak-to-peak {m.amplitudes['theta']:.3g} rad)"
+                )
+        return out
+
+    @staticmethod
+    def _discretization_lines(st: DiscretizationStudy) -> list[str]:
+        out = [f"discretisation at ts = {st.ts:g} s (plant poles vs exp(s·ts); depth loop):"]
+        for name, comp in st.methods.items():
+            m = comp.margins
+            out.append(
+                f"  {name:<7} max pole error {comp.max_pole_error:.2e}; GM {_f(m.gm_db, 2)} dB, "
+                f"PM {_f(m.pm_deg, 2)}°, stable {'yes' if m.stable else 'NO'}"
+            )
+        e = st.euler_stability
+        ts_max = "none" if e.ts_max is None else f"{e.ts_max:.4g} s"
+        out.append(f"  largest stable Euler ts: {ts_max} ({e.note})")
+        return out
+
+    def figures(self) -> dict[str, Figure]:
+        """The loop-shaping figures by file stem."""
+        from . import plots
+
+        ms = list(self.loops.values())
+        figs: dict[str, Figure] = {
+            "bode": plots.bode_figure(ms),
+            "nyquist": plots.nyquist_figure(ms),
+            "root_locus": plots.root_locus_figure(continuous_loop(self.config)),
+            "root_locus_discrete": plots.root_locus_figure(discrete_loop(self.config)),
+            "gang_of_four": plots.gang_of_four_figure(self.config),
+        }
+        if self.limit_cycle is not None and self.limit_cycle.predicted:
+            figs["describing_function"] = plots.describing_function_figure(
+                self.limit_cycle.prediction
+            )
+        if self.discretization is not None:
+            figs["discretization"] = plots.discretization_figure(self.discretization)
+        return figs
+
+
+def _f(x: float, digits: int) -> str:
+    if math.isnan(x):
+        return "-"
+    if math.isinf(x):
+        return "inf" if x > 0 else "-inf"
+    return f"{x:.{digits}f}"
+
+
+def _poles(m: LoopMargins) -> str:
+    seen: list[str] = []
+    for p in sorted(m.poles, key=lambda p: (-abs(p) if m.dt is not None else -p.real, p.imag)):
+        if p.imag < 0:
+            continue
+        if abs(p.imag) > 1e-12:
+            seen.append(f"{p.real:.4g}±{p.imag:.4g}j")
+        else:
+            seen.append(f"{p.real:.4g}")
+    return ", ".join(seen)
+
+
+def analyse_design(
+    config: Config, *, simulate_run: bool = True, discretization: bool = True
+) -> DesignAnalysis:
+    """Analyse ``config``: margins of the three loops, limit cycle, discretisation.
+
+    Parameters
+    ----------
+    config : Config
+        The design.
+    simulate_run : bool
+        Simulate the scenario to measure the oscillation (about a second for the
+        paper's 80 s run).
+    discretization : bool
+        Include the Euler/ZOH/Tustin study.
+
+    Returns
+    -------
+    DesignAnalysis
+    """
+    loops = {
+        "continuous": loop_margins(continuous_loop(config)),
+        "discrete": loop_margins(discrete_loop(config)),
+        "estimator_loop": loop_margins(estimator_loop(config)),
+    }
+    lc = limit_cycle(config, simulate_run=simulate_run)
+    study = discretization_study(config) if discretization else None
+    return DesignAnalysis(config=config, loops=loops, limit_cycle=lc, discretization=study)
