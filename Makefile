@@ -6,9 +6,16 @@ STAMP  := $(VENV)/.installed
 EXTRAS := test,dev,docs,dask
 DEMO_OUT ?= results/paper
 
-.PHONY: setup demo test lint clean
+.PHONY: setup browser demo test lint clean
 
-setup: $(STAMP)
+setup: $(STAMP) browser
+
+# Debian's chromium, for the report's browser test (Playwright drives it; it downloads nothing)
+browser:
+	@test -x /usr/bin/chromium || { \
+	  echo "installing Debian's chromium for the browser test"; \
+	  { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium; } \
+	    >/dev/null 2>&1 || echo "warning: could not install chromium (not root?)"; }
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -17,14 +24,16 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: setup
-	$(BIN)/depth-design simulate --out $(DEMO_OUT) --force
+	$(BIN)/depth-design simulate --out $(DEMO_OUT)/simulation --force
+	$(BIN)/depth-design report --out $(DEMO_OUT)/report --force
+	@echo $(DEMO_OUT)/report/report.html
 
 test: setup
 	$(BIN)/python -m pytest
 
 lint: setup
-	$(BIN)/ruff check depth_design tests
-	$(BIN)/ruff format --check depth_design tests
+	$(BIN)/ruff check depth_design tests docs notebooks
+	$(BIN)/ruff format --check depth_design tests docs notebooks
 	$(BIN)/mypy
 
 clean:

@@ -30,14 +30,30 @@ Examples
 from __future__ import annotations
 
 import base64
+import math
 import re
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
+import control as ct
 import jinja2
+import numpy as np
+from matplotlib.figure import Figure
 
+from .analysis.gate import GateResult, GateThresholds, check_margins
+from .analysis.limitcycle import limit_cycle
+from .analysis.loops import continuous_loop, discrete_loop, estimator_loop
+from .analysis.margins import LoopMargins, loop_margins
+from .analysis.plots import bode_figure, gang_of_four_figure, nyquist_figure, root_locus_figure
+from .config import Config
+from .configio import config_to_toml
+from .diagnostics import DepthDesignWarning, FilterHealth, design_warnings, filter_health
 from .errors import ConfigError, OutputExistsError
+from .figures import fig_command, fig_depth, fig_estimation_errors, fig_pitch
+from .loop import SimulationResult, simulate
+from .metrics import metrics_dict
 from .outputs import write_text_atomic
 from .runs import figure_png
 
@@ -49,6 +65,7 @@ __all__ = [
     "Section",
     "TableBlock",
     "TextBlock",
+    "design_report",
 ]
 
 Status = Literal["pass", "fail", "info"]
@@ -56,6 +73,8 @@ STATUSES = ("pass", "fail", "info")
 
 #: Resolution of the embedded figures [dots per inch].
 FIGURE_DPI = 100
+#: Largest fraction of NIS windows outside the χ² bounds (either side) of a consistent filter.
+CONSISTENT_OUTSIDE = 0.1
 
 
 @dataclass(frozen=True)
@@ -77,9 +96,10 @@ class TextBlock:
 
 @dataclass(frozen=True)
 class CodeBlock:
-    """Preformatted text, such as a TOML configuration."""
+    """Preformatted text, such as a TOML configuration; folded under ``summary`` when given."""
 
     text: str
+    summary: str = ""
     kind: str = field(default="code", init=False)
 
 
@@ -152,9 +172,9 @@ class Section:
         """Append a paragraph (``note=True`` renders it small and grey)."""
         self.blocks.append(TextBlock(text, "note" if note else ""))
 
-    def add_code(self, text: str) -> None:
-        """Append preformatted text."""
-        self.blocks.append(CodeBlock(text))
+    def add_code(self, text: str, *, summary: str = "") -> None:
+        """Append preformatted text (folded, with ``summary`` as its handle, when given)."""
+        self.blocks.append(CodeBlock(text, summary))
 
     def add_table(self, header: list[str], rows: list[list[Any]], caption: str = "") -> None:
         """Append a table; floats are shown to 4 significant digits, right-aligned.
@@ -276,3 +296,445 @@ class Report:
     def __repr__(self) -> str:
         titles = ", ".join(s.title for s in self.sections)
         return f"Report({self.title!r}, sections=[{titles}])"
+
+
+# --------------------------------------------------------------------------- the design report
+
+#: The loops of a design, by the keys the gate uses, with how the report names them.
+LOOP_TITLES = {
+    "continuous": "continuous, L(s) = C(s)·G(s)",
+    "discrete": "discrete, depth fed back",
+    "estimator_loop": "discrete, Kalman filter inside (broken at the plant input)",
+}
+
+
+def _fmt(x: float, unit: str = "", digits: int = 4) -> str:
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "—"
+    if math.isinf(x):
+        return "∞" if x > 0 else "−∞"
+    return f"{x:.{digits}g}{unit}"
+
+
+def _pole(p: complex) -> str:
+    return f"{p.real:.4g}" if abs(p.imag) < 1e-12 else f"{p.real:.4g} {p.imag:+.4g}j"
+
+
+def _critical_poles(m: LoopMargins, n: int = 4) -> list[complex]:
+    """The ``n`` closed-loop poles nearest instability (largest Re, or largest ``|p|``)."""
+    poles = np.asarray(m.poles, dtype=complex)
+    key = poles.real if m.dt is None else np.abs(poles)
+    order = np.argsort(-key, kind="stable")
+    picked: list[complex] = []
+    for p in poles[order]:
+        if p.imag < -1e-12 and any(abs(q - np.conj(p)) < 1e-9 for q in picked):
+            continue  # the conjugate is shown as ±
+        picked.append(complex(p))
+        if len(picked) == n:
+            break
+    return picked
+
+
+def _pole_list(m: LoopMargins) -> str:
+    parts = []
+    for p in _critical_poles(m):
+        if abs(p.imag) < 1e-12:
+            parts.append(f"{p.real:.4g}")
+        else:
+            parts.append(f"{p.real:.4g} ± {abs(p.imag):.4g}j")
+    what = "Re" if m.dt is None else "|p|"
+    return ", ".join(parts) + f" (largest {what} = {m.stability_index:.4g})"
+
+
+def _loops(config: Config) -> dict[str, ct.LTI]:
+    return {
+        "continuous": continuous_loop(config),
+        "discrete": discrete_loop(config),
+        "estimator_loop": estimator_loop(config),
+    }
+
+
+def design_report(
+    config: Config,
+    *,
+    thresholds: GateThresholds | None = None,
+    title: str | None = None,
+) -> Report:
+    """The loop-shaping report of a design, built from the library's analysis.
+
+    Sections: a pass/fail summary against the margin thresholds (and the
+    design's stated warnings), the configuration, the margins and critical
+    closed-loop poles of every loop, Bode and Nyquist plots, root loci against
+    the overall gain, the gang of four, the closed-loop time response over the
+    configuration's scenario with its metrics, the Kalman filter's consistency
+    (windowed NIS against χ² bounds, estimation errors), and, when a loop is
+    unstable, the describing-function prediction of the limit cycle beside the
+    simulated oscillation.
+
+    Parameters
+    ----------
+    config : Config
+        The design and the scenario it is simulated over.
+    thresholds : GateThresholds, optional
+        Margin thresholds of the summary (default GM ≥ 6 dB, PM ≥ 45°).
+    title : str, optional
+        The report's title.
+
+    Returns
+    -------
+    Report
+
+    Examples
+    --------
+    >>> from dataclasses import replace
+    >>> from depth_design import Config
+    >>> cfg = Config()
+    >>> cfg = replace(cfg, scenario=replace(cfg.scenario, duration=8.0, steps=((1.0, 10.0),),
+    ...                                     disturbance=()))
+    >>> report = design_report(cfg)
+    >>> report.sections[0].title, report.sections[0].status
+    ('Summary', 'fail')
+    >>> [s.title for s in report.sections][-1]
+    'Limit cycle'
+    """
+    thresholds = thresholds or GateThresholds()
+    loops = _loops(config)
+    margins = {key: loop_margins(L) for key, L in loops.items()}
+    gate = check_margins(margins, thresholds)
+    warned = design_warnings(config)
+    with warnings.catch_warnings():
+        # the design's warnings are stated in the summary; not printed again by the run
+        warnings.simplefilter("ignore", DepthDesignWarning)
+        result = simulate(config)
+    metrics = metrics_dict(result)
+    unstable = [key for key, m in margins.items() if not m.stable]
+
+    c = config.controller
+    structure = str(getattr(c, "structure", "pid"))
+    gains = (
+        f"PID kp = {c.kp:g} rad/m, ki = {c.ki:g} rad/(m·s), kd = {c.kd:g} rad·s/m"
+        if structure == "pid"
+        else f"{structure} design"
+    )
+    report = Report(
+        title or "Depth-loop design report",
+        subtitle=(
+            f"{gains}, "
+            f"limit ±{c.u_limit_deg:g}°; ts = {config.scenario.ts:g} s "
+            f"({config.scenario.discretization}); feedback: {c.feedback}"
+        ),
+    )
+    _summary_section(report, gate, margins, warned, metrics, unstable)
+    _configuration_section(report, config)
+    _margins_section(report, margins)
+    _frequency_sections(report, config, loops, margins)
+    _time_response_section(report, result, metrics)
+    _filter_section(report, result)
+    if unstable:
+        _limit_cycle_section(report, config, result, unstable)
+    return report
+
+
+def _summary_section(
+    report: Report,
+    gate: GateResult,
+    margins: dict[str, LoopMargins],
+    warned: list[Any],
+    metrics: dict[str, Any],
+    unstable: list[str],
+) -> None:
+    t = gate.thresholds
+    s = report.add_section("Summary", status="pass" if gate.passed else "fail")
+    n_failed = len(gate.failures)
+    if gate.passed:
+        s.add_text(
+            f"The design passes: every loop is stable, with gain margin ≥ {t.min_gm_db:g} dB and "
+            f"phase margin ≥ {t.min_pm_deg:g}°"
+            + (f" and disk margin ≥ {t.min_disk_margin:g}" if t.min_disk_margin else "")
+            + f" ({len(gate.checks)} checks)."
+        )
+    else:
+        verdict = f"The design fails {n_failed} of {len(gate.checks)} checks."
+        if unstable:
+            verdict += (
+                f" {len(unstable)} of {len(margins)} loops are unstable "
+                f"({', '.join(unstable)}): their margins are meaningless, and the saturated "
+                "loop is examined for a limit cycle below."
+            )
+        s.add_text(verdict)
+    rows = []
+    for check in gate.checks:
+        unit = {"gain_margin": " dB", "phase_margin": "°"}.get(check.criterion, "")
+        value = "—" if check.value is None else _fmt(check.value, unit)
+        threshold = "—" if check.threshold is None else _fmt(check.threshold, unit)
+        verdict_cell = Cell("PASS", "pass") if check.passed else Cell("FAIL", "fail")
+        rows.append([check.loop, check.criterion, value, threshold, verdict_cell, check.message])
+    s.add_table(
+        ["loop", "criterion", "value", "threshold", "result", "detail"],
+        rows,
+        caption="The CI gate's checks (depth-design margins --check).",
+    )
+    tr, co = metrics["tracking"], metrics["control"]
+    s.add_text(
+        f"Over the scenario: depth error max {tr['z']['max_abs']:.3g} m, RMSE "
+        f"{tr['z']['rmse']:.3g} m; command saturated {100 * co['saturated_fraction']:.1f} % "
+        f"of the run (longest {co['longest_saturation_s']:.2f} s)."
+    )
+    for w in warned:
+        s.add_text(f"Warning ({w.code}): {w.message}", note=True)
+
+
+def _configuration_section(report: Report, config: Config) -> None:
+    s = report.add_section("Configuration", status="info")
+    v, c, sc = config.vehicle, config.controller, config.scenario
+    s.add_table(
+        ["group", "values"],
+        [
+            ["vehicle", f"u0 = {v.u0:g} m/s, a1 = {v.a1:g} 1/s, a2 = {v.a2:g} 1/s², "
+                        f"b1 = {v.b1:g} 1/s², tau_act = {v.tau_act:g} s"],
+            ["controller", f"kp = {c.kp:g}, ki = {c.ki:g}, kd = {c.kd:g}, "
+                           f"u_limit = ±{c.u_limit_deg:g}°, feedback = {c.feedback}"],
+            ["filter", f"Q = diag{tuple(config.kalman.q_diag)}, "
+                       f"R = diag{tuple(float(f'{r:.4g}') for r in config.kalman.r_diag)}, "
+                       f"a2_est = {config.a2_est:g}"],
+            ["scenario", f"ts = {sc.ts:g} s ({sc.discretization}), duration = {sc.duration:g} s, "
+                         f"seed = {config.sensor.seed}"],
+        ],
+    )  # fmt: skip
+    s.add_code(
+        config_to_toml(config),
+        summary="The whole resolved configuration (config.toml, written beside this report)",
+    )
+
+
+def _margins_section(report: Report, margins: dict[str, LoopMargins]) -> None:
+    all_stable = all(m.stable for m in margins.values())
+    s = report.add_section("Margins of every loop", status="pass" if all_stable else "fail")
+    rows = []
+    for key, m in margins.items():
+        rows.append([
+            LOOP_TITLES.get(key, key),
+            Cell("yes", "pass") if m.stable else Cell("NO", "fail"),
+            f"{_fmt(m.gm_db, ' dB')} at {_fmt(m.wpc_rad_s, ' rad/s')}",
+            f"{_fmt(m.gm_upper_db, ' dB')} / {_fmt(m.gm_lower_db, ' dB')}",
+            f"{_fmt(m.pm_deg, '°')} at {_fmt(m.wgc_rad_s, ' rad/s')}",
+            _fmt(m.delay_margin_s, " s"),
+            f"{_fmt(m.disk_margin)} (±{_fmt(m.disk_gm_db, ' dB', 3)}, "
+            f"±{_fmt(m.disk_pm_deg, '°', 3)})",
+            _fmt(m.ms),
+        ])  # fmt: skip
+    s.add_table(
+        ["loop", "stable", "GM (critical)", "GM upper / lower", "PM", "delay margin",
+         "disk margin α", "Ms"],
+        rows,
+        caption="Margins of an unstable loop are distances from a boundary already crossed.",
+    )  # fmt: skip
+    s.add_table(
+        ["loop", "closed-loop poles nearest instability"],
+        [[LOOP_TITLES.get(k, k), _pole_list(m)] for k, m in margins.items()],
+    )
+    notes = sorted({f"{k}: {field_}: {text}" for k, m in margins.items()
+                    for field_, text in m.notes.items()})  # fmt: skip
+    for note in notes:
+        s.add_text(note, note=True)
+
+
+def _frequency_sections(
+    report: Report,
+    config: Config,
+    loops: dict[str, ct.LTI],
+    margins: dict[str, LoopMargins],
+) -> None:
+    ms = list(margins.values())
+    # one grid for every loop: two decades below the slowest plant mode to the Nyquist frequency
+    nyquist = math.pi / config.scenario.ts
+    omega = np.logspace(-2, math.log10(0.999 * nyquist), 800)
+    s = report.add_section("Bode and Nyquist")
+    s.add_figure(bode_figure(ms, omega), "Bode plot of every loop, gain and phase margins marked.")
+    s.add_figure(
+        nyquist_figure(ms),
+        "Nyquist plot with the unit circle, the −1 point and the 1/Ms circle of each loop.",
+    )
+    s = report.add_section("Root locus")
+    s.add_figure(
+        root_locus_figure(loops["continuous"]),
+        "Closed-loop poles of k·L(s) against the overall gain k; the design (k = 1) marked.",
+    )
+    s.add_figure(
+        root_locus_figure(loops["discrete"]),
+        "The same for the discrete loop, against the unit circle.",
+    )
+    s = report.add_section("Gang of four")
+    s.add_figure(
+        gang_of_four_figure(config),
+        "|S|, |PS|, |CS| and |T| of the depth PID loop, continuous and discrete.",
+    )
+
+
+def _time_response_section(
+    report: Report, result: SimulationResult, metrics: dict[str, Any]
+) -> None:
+    s = report.add_section("Closed-loop time response")
+    sc = result.config.scenario
+    s.add_text(
+        f"The nonlinear loop (saturation, anti-windup, Kalman filter) simulated over the "
+        f"configuration's scenario: {sc.duration:g} s at ts = {sc.ts:g} s, seed "
+        f"{result.config.sensor.seed}."
+    )
+    s.add_figure(fig_depth(result), "Reference, true, measured and estimated depth.")
+    s.add_figure(fig_command(result), "The rudder command, its limits and the saturated samples.")
+    s.add_figure(fig_pitch(result), "Pitch angle: true, measured and estimated.")
+    rows = []
+    units = {"z": "m", "theta": "rad", "q": "rad/s"}
+    for name, st in metrics["tracking"].items():
+        rows.append([name, units[name], st["mae"], st["rmse"], st["bias"], st["std"],
+                     st["max_abs"]])  # fmt: skip
+    s.add_table(
+        ["tracking error", "unit", "MAE", "RMSE", "bias", "STD", "max |e|"],
+        rows,
+        caption="Over the whole run; the pitch and rate references are 0.",
+    )
+    steps = [
+        [f"{st['t_step']:g} s", f"{st['size']:+g} m", _fmt(st["rise_time"], " s"),
+         "never" if st["settling_time"] is None else _fmt(st["settling_time"], " s"),
+         f"{st['overshoot_pct']:.1f} %", f"±{st['band']:.3g} m"]
+        for st in metrics["steps"]
+    ]  # fmt: skip
+    if steps:
+        s.add_table(
+            ["step at", "size", "rise time 10–90 %", "settling time", "overshoot", "band"],
+            steps,
+        )
+    co = metrics["control"]
+    s.add_text(
+        f"Command saturated {100 * co['saturated_fraction']:.1f} % of the run, longest stretch "
+        f"{co['longest_saturation_s']:.2f} s; max |δ_cmd| = {co['max_abs_delta_cmd']:.3f} rad "
+        f"(limit {co['u_limit']:.3f} rad)."
+    )
+
+
+def _filter_section(report: Report, result: SimulationResult) -> None:
+    health = filter_health(result)
+    if health.diverging:
+        status, verdict = "fail", "diverging: its last windows all lie above the upper bound"
+    elif health.below_fraction > CONSISTENT_OUTSIDE:
+        status, verdict = (
+            "info",
+            (
+                f"conservative: {100 * health.below_fraction:.0f} % of the windows lie below the "
+                "lower bound (its Q and R cover more than the errors it makes)"
+            ),
+        )
+    elif health.above_fraction > CONSISTENT_OUTSIDE:
+        status, verdict = (
+            "info",
+            (
+                f"over-confident: {100 * health.above_fraction:.0f} % of the windows lie above "
+                "the upper bound"
+            ),
+        )
+    else:
+        status, verdict = "pass", "consistent: its windowed NIS stays within the bounds"
+    s = report.add_section("Filter consistency", status=status)
+    s.add_text(f"The filter is {verdict}.")
+    lo, hi = (1 - health.confidence) / 2, 1 - (1 - health.confidence) / 2
+    s.add_text(
+        "The normalised innovation squared NIS = rᵀS⁻¹r of a consistent filter is χ² with 3 "
+        f"degrees of freedom (mean 3). Averaged over windows of {health.window_s:g} s and "
+        f"compared with two-sided χ² bounds at {100 * health.confidence:g} % confidence "
+        f"(quantiles {lo:g} and {hi:g}):"
+    )
+    s.add_table(
+        ["mean NIS", "windows", "above the upper bound", "below the lower bound",
+         "longest stretch above", "diverging"],
+        [[_fmt(health.mean_nis if health.mean_nis is not None else math.nan), health.windows,
+          f"{100 * health.above_fraction:.0f} %", f"{100 * health.below_fraction:.0f} %",
+          f"{health.longest_above_s:g} s",
+          Cell("yes", "fail") if health.diverging else Cell("no", "pass")]],
+    )  # fmt: skip
+    s.add_text(
+        "A mean NIS below 3 means the filter is conservative; above 3, over-confident. The "
+        "estimation error itself (true − estimated) is known in simulation:"
+    )
+    s.add_figure(fig_estimation_errors(result), "Estimation errors of z, θ and q.")
+    s.add_figure(_nis_figure(result, health), "NIS per sample and its windowed mean.")
+
+
+def _nis_figure(result: SimulationResult, health: FilterHealth) -> Figure:
+    """NIS per step and its windowed mean, with the windows' χ² bounds (scipy.stats.chi2)."""
+    from scipy.stats import chi2
+
+    ts = result.config.scenario.ts
+    m = max(1, round(health.window_s / ts))
+    nis = np.asarray(result.nis, dtype=float)
+    n_win = nis.size // m
+    fig = Figure(figsize=(9, 3.6), layout="constrained")
+    ax = fig.subplots()
+    ax.semilogy(result.t, np.where(nis > 0, nis, np.nan), ".", ms=1.5, color="0.6",
+                label="NIS per sample")  # fmt: skip
+    if n_win:
+        windows = nis[: n_win * m].reshape(n_win, m)
+        centres = (np.arange(n_win) + 0.5) * m * ts
+        ax.semilogy(centres, np.nanmean(windows, axis=1), "o-", color="C0", ms=3,
+                    label=f"mean over {health.window_s:g} s windows")  # fmt: skip
+        lo_q, hi_q = (1 - health.confidence) / 2, 1 - (1 - health.confidence) / 2
+        dof = 3 * m
+        ax.axhline(chi2.ppf(hi_q, dof) / m, color="C3", ls="--", lw=1,
+                   label=f"{100 * health.confidence:g} % bounds of the window mean")  # fmt: skip
+        ax.axhline(chi2.ppf(lo_q, dof) / m, color="C3", ls="--", lw=1)
+    ax.axhline(3.0, color="k", lw=0.8, label="expected mean (3)")
+    ax.set(xlabel="time [s]", ylabel="NIS [–]", title="Normalised innovation squared")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize="small", loc="upper right")
+    return fig
+
+
+def _limit_cycle_section(
+    report: Report, config: Config, result: SimulationResult, unstable: list[str]
+) -> None:
+    lc = limit_cycle(config, result)
+    p, meas = lc.prediction, lc.measured
+    s = report.add_section("Limit cycle", status="fail" if p.predicted else "info")
+    s.add_text(
+        f"The linear loop is unstable ({', '.join(unstable)}), so the small-signal response "
+        "grows until the rudder saturates. A describing-function analysis of the saturation "
+        f"against the linear part it sees ({p.model}) predicts whether the saturated loop "
+        "settles into a sustained oscillation, and with which amplitude and frequency."
+    )
+    rows = [["predicted", "yes" if p.predicted else "no", "—"]]
+    if p.predicted:
+        period = 2 * math.pi / p.frequency_rad_s
+        m_freq = meas.frequency_rad_s if meas is not None and meas.periodic else math.nan
+        rows += [
+            ["frequency", f"{p.frequency_rad_s:.4g} rad/s (period {period:.3g} s)",
+             _fmt(m_freq, " rad/s") + ("" if math.isnan(m_freq)
+                                       else f" (period {2 * math.pi / m_freq:.3g} s)")],
+            ["amplitude at the saturation input", f"{p.amplitude:.4g} rad",
+             _fmt(meas.first_harmonic["u"], " rad") if meas is not None else "—"],
+        ]  # fmt: skip
+        units = {"z": "m", "theta": "rad", "q": "rad/s"}
+        for key, unit in units.items():
+            measured = meas.first_harmonic.get(key, math.nan) if meas is not None else math.nan
+            rows.append([f"amplitude of {key}", _fmt(p.amplitudes.get(key, math.nan), f" {unit}"),
+                         _fmt(measured, f" {unit}")])  # fmt: skip
+    s.add_table(
+        ["", "describing function", "simulated (first harmonic over the tail)"],
+        rows,
+    )
+    if meas is not None:
+        s.add_text(
+            f"The simulation's tail from {meas.t_from:g} s holds {meas.n_cycles} cycles, "
+            f"{'regular' if meas.periodic else 'not regular'}; the command is saturated "
+            f"{100 * meas.saturated_fraction:.0f} % of it"
+            + (" — a saturation limit cycle." if meas.is_limit_cycle else ".")
+        )
+    diff = lc.comparison()
+    if diff:
+        s.add_text(
+            "Simulated relative to predicted: "
+            + ", ".join(f"{k} {100 * v:+.1f} %" for k, v in diff.items() if v is not None)
+            + "."
+        )
+    for key, text in sorted(p.notes.items()):
+        s.add_text(f"{key}: {text}", note=True)
+    s.add_figure(lc.plot(), "H(jω) of the loop seen by the saturation against −1/N(a).")

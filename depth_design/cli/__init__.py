@@ -15,11 +15,11 @@ from collections.abc import Sequence
 
 from ..diagnostics import DepthDesignWarning
 from ..errors import ConfigError, OutputExistsError, SimulationDivergedError
-from . import simulate
+from . import report, simulate
 
 __all__ = ["main"]
 
-SUBCOMMANDS = [simulate]
+SUBCOMMANDS = [simulate, report]
 
 
 class _Parser(argparse.ArgumentParser):

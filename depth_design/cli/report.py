@@ -1,0 +1,73 @@
+"""``depth-design report``: write the self-contained HTML loop-shaping report of a design."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from ..analysis.gate import GateThresholds
+from ..configio import config_to_toml
+from ..outputs import check_output_dir, staged_output_dir, write_text_atomic
+from ..report import design_report
+from ._common import add_config_argument, config_from_args
+
+REPORT_NAME = "report.html"
+
+
+def add_parser(sub: Any) -> None:
+    p = sub.add_parser(
+        "report",
+        help="write the self-contained HTML loop-shaping report of a design",
+        description=(
+            "Write DIR/report.html (one file, figures embedded): the configuration, a pass/fail "
+            "summary against the margin thresholds, margins of every loop, Bode, Nyquist, root "
+            "locus, gang of four, the closed-loop time response and metrics, the filter's "
+            "consistency and, when the loop is unstable, the limit-cycle prediction; and "
+            "DIR/config.toml, the resolved configuration."
+        ),
+    )
+    add_config_argument(p)
+    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
+    p.add_argument("--force", action="store_true", help="replace a non-empty output folder")
+    defaults = GateThresholds()
+    p.add_argument(
+        "--min-gm-db",
+        type=float,
+        default=defaults.min_gm_db,
+        metavar="X",
+        help="gain-margin threshold of the summary [dB] (default %(default)s)",
+    )
+    p.add_argument(
+        "--min-pm-deg",
+        type=float,
+        default=defaults.min_pm_deg,
+        metavar="Y",
+        help="phase-margin threshold of the summary [deg] (default %(default)s)",
+    )
+    p.add_argument(
+        "--min-disk-margin",
+        type=float,
+        default=None,
+        metavar="Z",
+        help="disk-margin threshold α of the summary (default: not checked)",
+    )
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    config = config_from_args(args)
+    thresholds = GateThresholds(
+        min_gm_db=args.min_gm_db, min_pm_deg=args.min_pm_deg, min_disk_margin=args.min_disk_margin
+    )
+    check_output_dir(args.out, args.force)  # fail before the analysis, not after it
+    report = design_report(config, thresholds=thresholds)
+    with staged_output_dir(args.out, force=args.force) as stage:
+        report.save(stage / REPORT_NAME)
+        write_text_atomic(stage / "config.toml", config_to_toml(config))
+    summary = report.sections[0]
+    verdict = (summary.status or "").upper()
+    counts = f"{len(report.sections)} sections, {len(report.figures)} figures"
+    print(f"{summary.title}: {verdict}; {counts}")
+    print(f"wrote {args.out / REPORT_NAME}")
+    return 0
