@@ -6,6 +6,7 @@ strict: true
 
 theme:
   name: material
+  font: false  # the system fonts: the site loads nothing from elsewhere
   features:
     - navigation.sections
     - navigation.top

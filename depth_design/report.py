@@ -58,6 +58,7 @@ from .outputs import write_text_atomic
 from .runs import figure_png
 
 __all__ = [
+    "DESIGN_SECTIONS",
     "Cell",
     "CodeBlock",
     "FigureBlock",
@@ -299,6 +300,29 @@ class Report:
 
 
 # --------------------------------------------------------------------------- the design report
+
+#: The sections of :func:`design_report`, in order, with what each shows.
+DESIGN_SECTIONS = {
+    "Summary": "pass or fail against the margin thresholds, every check of the CI gate with "
+    "its value and threshold, the headline figures of the run and the design's stated "
+    "warnings",
+    "Configuration": "the main parameters, and the whole resolved configuration (config.toml)",
+    "Margins of every loop": "stability, gain margins (critical, upper and lower), phase "
+    "margin, delay margin, disk margin and peak sensitivity of the continuous loop, the "
+    "discrete loop and the loop with the Kalman filter inside, and the closed-loop poles "
+    "nearest instability",
+    "Bode and Nyquist": "the frequency responses of every loop with the margins marked, and "
+    "their Nyquist curves with the −1 point and the 1/Ms circles",
+    "Root locus": "the closed-loop poles against the overall loop gain, continuous and "
+    "discrete, with the design point",
+    "Gang of four": "|S|, |PS|, |CS| and |T|, continuous and discrete",
+    "Closed-loop time response": "the nonlinear loop simulated over the configuration's "
+    "scenario: depth, command and pitch, tracking-error indices and step figures",
+    "Filter consistency": "the windowed NIS of the Kalman filter against two-sided χ² bounds "
+    "(consistent, conservative, over-confident or diverging), its estimation errors",
+    "Limit cycle": "only when a loop is unstable: the describing-function prediction "
+    "(frequency, amplitudes) beside the oscillation measured in the simulation",
+}
 
 #: The loops of a design, by the keys the gate uses, with how the report names them.
 LOOP_TITLES = {

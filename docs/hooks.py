@@ -20,8 +20,10 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import importlib
 import inspect
+import math
 import os
 import pkgutil
 import re
@@ -277,14 +279,52 @@ def loop_step_order() -> str:
     return rst_to_md(f"{body}\n\n{after}\n")
 
 
-def paper_run_measured() -> str:
-    """The paper's scenario with its published gains, simulated: the figures beside its claims."""
+@functools.cache
+def _paper_run() -> tuple[Any, list[warnings.WarningMessage]]:
+    """The paper's scenario simulated once per build, with the warnings it raised."""
     from depth_design import Config, simulate
-    from depth_design.metrics import metrics_dict
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        m = metrics_dict(simulate(Config()))
+        result = simulate(Config())
+    return result, list(caught)
+
+
+def paper_limit_cycle() -> str:
+    """The describing function's limit cycle of the paper's design beside the simulated one."""
+    from depth_design import Config
+    from depth_design.analysis.limitcycle import limit_cycle
+
+    result, _ = _paper_run()
+    lc = limit_cycle(Config(), result)
+    p, m = lc.prediction, lc.measured
+    if not p.predicted or m is None:
+        return "The describing function predicts no limit cycle for this design.\n"
+    rows = [
+        ("frequency", f"{p.frequency_rad_s:.4g} rad/s", f"{m.frequency_rad_s:.4g} rad/s"),
+        ("period", f"{2 * math.pi / p.frequency_rad_s:.3g} s", f"{m.period_s:.3g} s"),
+        ("depth amplitude", f"{p.amplitudes['z']:.3g} m", f"{m.first_harmonic['z']:.3g} m"),
+        (
+            "pitch amplitude",
+            f"{p.amplitudes['theta']:.3g} rad",
+            f"{m.first_harmonic['theta']:.3g} rad",
+        ),
+        ("rate amplitude", f"{p.amplitudes['q']:.3g} rad/s", f"{m.first_harmonic['q']:.3g} rad/s"),
+    ]
+    lines = [
+        f"| limit cycle | describing function ({p.model}) | simulated (from {m.t_from:g} s) |",
+        "|---|---|---|",
+    ]
+    lines += [f"| {a} | {b} | {c} |" for a, b, c in rows]
+    return "\n".join(lines) + "\n"
+
+
+def paper_run_measured() -> str:
+    """The paper's scenario with its published gains, simulated: the figures beside its claims."""
+    from depth_design.metrics import metrics_dict
+
+    result, caught = _paper_run()
+    m = metrics_dict(result)
     tr, co = m["tracking"], m["control"]
     rows = [
         ("depth error, max", f"{tr['z']['max_abs']:.2f} m", "13 m (Fig. 5)"),
@@ -344,11 +384,44 @@ def paper_loop_analysis() -> str:
     return "\n".join(lines) + "\n"
 
 
+def report_sections() -> str:
+    """The sections of the design report, from :data:`depth_design.report.DESIGN_SECTIONS`."""
+    from depth_design.report import DESIGN_SECTIONS
+
+    return (
+        "\n".join(
+            f"{i}. **{title}**: {what}."
+            for i, (title, what) in enumerate(DESIGN_SECTIONS.items(), 1)
+        )
+        + "\n"
+    )
+
+
+def paper_gate() -> str:
+    """The CI gate's verdict on the paper's design, as ``depth-design margins --check`` says it."""
+    from depth_design import Config
+    from depth_design.analysis import continuous_loop, discrete_loop, estimator_loop
+    from depth_design.analysis.gate import check_margins
+    from depth_design.analysis.margins import loop_margins
+
+    cfg = Config()
+    loops = {
+        "continuous": continuous_loop(cfg),
+        "discrete": discrete_loop(cfg),
+        "estimator_loop": estimator_loop(cfg),
+    }
+    gate = check_margins({key: loop_margins(L) for key, L in loops.items()})
+    return "```text\n" + gate.summary() + "\n```\n"
+
+
 def _markers() -> dict[str, Callable[[], str]]:
     return {
         "loop-step-order": loop_step_order,
         "paper-run-measured": paper_run_measured,
         "paper-loop-analysis": paper_loop_analysis,
+        "paper-gate": paper_gate,
+        "paper-limit-cycle": paper_limit_cycle,
+        "report-sections": report_sections,
     }
 
 
@@ -392,7 +465,7 @@ def on_page_markdown(markdown: str, page: Page, config: MkDocsConfig, files: Fil
     def replace(m: re.Match[str]) -> str:
         name = m.group(1)
         if name not in makers:
-            return ""  # TEMP
+            raise KeyError(f"{page.file.src_uri}: no generator for marker {name!r}")
         return makers[name]()
 
     return MARKER.sub(replace, markdown)

@@ -15,7 +15,7 @@ from depth_design.analysis.loops import continuous_loop
 from depth_design.analysis.margins import loop_margins
 from depth_design.cli import main
 from depth_design.configio import save_config
-from depth_design.report import Cell, Report, design_report
+from depth_design.report import DESIGN_SECTIONS, Cell, Report, design_report
 from tests.conftest import short_config
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -89,17 +89,7 @@ def paper_report() -> Report:
 
 def test_design_report_has_every_section(paper_report: Report) -> None:
     titles = [s.title for s in paper_report.sections]
-    assert titles == [
-        "Summary",
-        "Configuration",
-        "Margins of every loop",
-        "Bode and Nyquist",
-        "Root locus",
-        "Gang of four",
-        "Closed-loop time response",
-        "Filter consistency",
-        "Limit cycle",
-    ]
+    assert titles == list(DESIGN_SECTIONS)  # the docs list the sections from this mapping
     figures = {s.title: len(s.figures) for s in paper_report.sections}
     assert figures["Bode and Nyquist"] == 2
     assert figures["Root locus"] == 2
