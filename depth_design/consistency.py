@@ -213,7 +213,7 @@ def ensemble_test(
     tested = avg[first_step:]
     below = float(np.mean(tested < lower))
     above = float(np.mean(tested > upper))
-    inside = 1.0 - below - above
+    inside = float(np.mean((tested >= lower) & (tested <= upper)))
     passed = inside >= required_inside
     if passed:
         verdict = "consistent"
