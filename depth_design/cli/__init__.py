@@ -15,11 +15,11 @@ from collections.abc import Sequence
 
 from ..diagnostics import DepthDesignWarning
 from ..errors import ConfigError, OutputExistsError, SimulationDivergedError
-from . import report, simulate
+from . import montecarlo, report, simulate
 
 __all__ = ["main"]
 
-SUBCOMMANDS = [simulate, report]
+SUBCOMMANDS = [simulate, report, montecarlo]
 
 
 class _Parser(argparse.ArgumentParser):

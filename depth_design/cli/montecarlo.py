@@ -1,0 +1,169 @@
+"""``depth-design montecarlo``: many seeded runs, sampled parameters, their statistics."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from ..configio import config_to_toml
+from ..montecarlo import ENGINES, MonteCarloResult, run_montecarlo
+from ..outputs import check_output_dir, staged_output_dir, write_bytes_atomic, write_text_atomic
+from ..runs import figure_png
+from ._common import add_config_argument, config_from_args
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer; got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be ≥ 1; got {value}")
+    return value
+
+
+def add_parser(sub: Any) -> None:
+    p = sub.add_parser(
+        "montecarlo",
+        help="Monte Carlo campaign: metric statistics, stability, margins, NEES/NIS",
+        description=(
+            "Run N closed loops with independent noise seeds derived from the config's seed "
+            "and, with --vary, parameters sampled uniformly within ± the given widths (vehicle "
+            "parameters of the true plant; the controller and filter keep the nominal design). "
+            "Reports each metric's mean, std, percentiles and 95 %% CI on the mean, the stable "
+            "fraction, the gain/phase margins over the samples and the filter's NEES/NIS "
+            "consistency."
+        ),
+    )
+    add_config_argument(p)
+    p.add_argument(
+        "-n", "--runs", type=_positive_int, required=True, metavar="N", help="number of runs (≥ 2)"
+    )
+    p.add_argument(
+        "--vary",
+        metavar="SPEC",
+        help="parameters to sample, e.g. 'u0=±10%%,a2=±20%%,b1=±20%%,tau_act=±30%%' "
+        "(also kp, ki, kd, u_limit_deg; '+-' for '±'; no %% for an absolute width)",
+    )
+    p.add_argument(
+        "--engine",
+        choices=ENGINES,
+        default="batch",
+        help="batch (vectorised, default) or reference (run by run, slow)",
+    )
+    p.add_argument(
+        "--scheduler",
+        metavar="local|ADDRESS",
+        help="run the chunks on Dask: 'local' starts a LocalCluster, else a scheduler address",
+    )
+    p.add_argument(
+        "--chunk-size",
+        type=_positive_int,
+        default=1000,
+        metavar="M",
+        help="runs per chunk / Dask task (default 1000)",
+    )
+    p.add_argument(
+        "--tail-bound",
+        type=float,
+        default=1.0,
+        metavar="METRES",
+        help="bound on |z_ref - z| over the last quarter of a run (default 1 m)",
+    )
+    bar = p.add_mutually_exclusive_group()
+    bar.add_argument(
+        "--progress",
+        dest="progress",
+        action="store_true",
+        default=None,
+        help="show a progress bar (default: when stderr is a terminal)",
+    )
+    bar.add_argument("--no-progress", dest="progress", action="store_false")
+    p.add_argument("--json", action="store_true", help="print the result as one JSON object")
+    p.add_argument(
+        "--out",
+        type=Path,
+        metavar="DIR",
+        help="write montecarlo.json, runs.csv, the figures and config.toml",
+    )
+    p.add_argument("--force", action="store_true", help="replace a non-empty output folder")
+    p.set_defaults(run=run)
+
+
+def summary(result: MonteCarloResult) -> str:
+    """A few lines a person reads after a campaign."""
+    d = result.to_dict()
+    vary = ", ".join(d["vary"]) or "noise seeds only"
+    lines = [
+        f"{result.n} runs ({vary}), engine {result.engine}"
+        + (f" on Dask ({result.scheduler})" if result.scheduler else "")
+        + f", {result.elapsed_s:.2f} s of simulation",
+    ]
+    for name in (
+        "tracking.z.rmse", "tracking.z.max_abs", "estimation.z.rmse",
+        "estimation.theta.rmse", "control.saturated_fraction",
+    ):  # fmt: skip
+        s = result.metrics.get(name)
+        if s is not None:
+            lines.append(
+                f"{name:28s} mean {s.mean:.4g} ± {s.std:.3g} (95 % CI {s.ci_low:.4g} … "
+                f"{s.ci_high:.4g}); p5 {s.p5:.4g}, p50 {s.p50:.4g}, p95 {s.p95:.4g}"
+            )
+    st = d["stability"]
+    lines.append(
+        f"stable fraction {st['stable_fraction']:.3f} (linear discrete loop); bounded fraction "
+        f"{st['bounded_fraction']:.3f} ({st['bounded_definition']})"
+    )
+    gm, pm = d["margins"]["gm_db"], d["margins"]["pm_deg"]
+    if gm["count"]:
+        lines.append(
+            f"GM [dB] p5 {gm['percentiles']['p5']:.2f}, p50 {gm['percentiles']['p50']:.2f}, "
+            f"p95 {gm['percentiles']['p95']:.2f}; PM [deg] p5 {pm['percentiles']['p5']:.2f}, "
+            f"p50 {pm['percentiles']['p50']:.2f}, p95 {pm['percentiles']['p95']:.2f}"
+        )
+    for name, t in result.consistency.items():
+        lines.append(
+            f"{name.upper():4s} mean {t.mean:.3f}, {100 * t.confidence:g} % interval "
+            f"[{t.lower:.3f}, {t.upper:.3f}] for {t.runs} runs; {100 * t.inside_fraction:.1f} % "
+            f"of steps inside → {'passed' if t.passed else 'failed'} ({t.verdict})"
+        )
+    return "\n".join(lines)
+
+
+def write_outputs(result: MonteCarloResult, out: Path, *, force: bool = False) -> None:
+    """``montecarlo.json``, ``runs.csv``, the figures as PNG and ``config.toml``, all or none."""
+    with staged_output_dir(out, force=force) as stage:
+        text = json.dumps(result.to_dict(), indent=2, allow_nan=False) + "\n"
+        write_text_atomic(stage / "montecarlo.json", text)
+        write_text_atomic(stage / "runs.csv", result.runs_csv())
+        for name, fig in result.plot().items():
+            write_bytes_atomic(stage / f"{name}.png", figure_png(fig))
+        write_text_atomic(stage / "config.toml", config_to_toml(result.config))
+
+
+def run(args: argparse.Namespace) -> int:
+    config = config_from_args(args)
+    if args.out is not None:
+        check_output_dir(args.out, args.force)  # fail before the campaign, not after it
+    result = run_montecarlo(
+        config,
+        args.runs,
+        vary=args.vary,
+        engine=args.engine,
+        scheduler=args.scheduler,
+        chunk_size=args.chunk_size,
+        progress=args.progress,
+        tail_bound_m=args.tail_bound,
+    )
+    if args.out is not None:
+        write_outputs(result, args.out, force=args.force)
+    if args.json:
+        sys.stdout.write(json.dumps(result.to_dict(), indent=2, allow_nan=False) + "\n")
+    else:
+        print(summary(result))
+        if args.out is not None:
+            print(f"wrote {args.out}")
+    return 0
