@@ -100,20 +100,14 @@ display(fig)
 
 # %%
 diff = lc.comparison()
-display(
-    Markdown(
-        "| quantity | predicted | simulated | simulated / predicted − 1 |\n|---|---|---|---|\n"
-        + f"| frequency [rad/s] | {held.frequency_rad_s:.4g} | {measured.frequency_rad_s:.4g} "
-        f"| {100 * diff['frequency']:+.2f} % |\n"
-        + f"| u (saturation input) [rad] | {held.amplitude:.4g} | {measured.first_harmonic['u']:.4g} "
-        f"| {100 * diff['u']:+.2f} % |\n"
-        + "\n".join(
-            f"| {k} | {held.amplitudes[k]:.4g} | {measured.first_harmonic[k]:.4g} "
-            f"| {100 * diff[k]:+.2f} % |"
-            for k in ("z", "theta", "q")
-        )
-    )
-)
+compared = [
+    ("frequency [rad/s]", held.frequency_rad_s, measured.frequency_rad_s, diff["frequency"]),
+    ("u, saturation input [rad]", held.amplitude, measured.first_harmonic["u"], diff["u"]),
+    *((k, held.amplitudes[k], measured.first_harmonic[k], diff[k]) for k in ("z", "theta", "q")),
+]
+lines = ["| quantity | predicted | simulated | simulated / predicted − 1 |", "|---|---|---|---|"]
+lines += [f"| {a} | {p:.4g} | {m:.4g} | {100 * d:+.2f} % |" for a, p, m, d in compared]
+display(Markdown("\n".join(lines)))
 
 # %% [markdown]
 # ## Changing the command limit
