@@ -54,6 +54,7 @@ from .errors import ConfigError, OutputExistsError
 from .figures import fig_command, fig_depth, fig_estimation_errors, fig_pitch
 from .loop import SimulationResult, simulate
 from .metrics import metrics_dict
+from .montecarlo import run_montecarlo
 from .outputs import write_text_atomic
 from .runs import figure_png
 
@@ -74,8 +75,8 @@ STATUSES = ("pass", "fail", "info")
 
 #: Resolution of the embedded figures [dots per inch].
 FIGURE_DPI = 100
-#: Largest fraction of NIS windows outside the χ² bounds (either side) of a consistent filter.
-CONSISTENT_OUTSIDE = 0.1
+#: Monte Carlo runs of the filter's NEES/NIS consistency test.
+CONSISTENCY_RUNS = 50
 
 
 @dataclass(frozen=True)
@@ -318,8 +319,9 @@ DESIGN_SECTIONS = {
     "Gang of four": "|S|, |PS|, |CS| and |T|, continuous and discrete",
     "Closed-loop time response": "the nonlinear loop simulated over the configuration's "
     "scenario: depth, command and pitch, tracking-error indices and step figures",
-    "Filter consistency": "the windowed NIS of the Kalman filter against two-sided χ² bounds "
-    "(consistent, conservative, over-confident or diverging), its estimation errors",
+    "Filter consistency": "NEES and NIS of the Kalman filter averaged over a Monte Carlo "
+    "campaign against their two-sided χ² bounds (consistent, conservative or optimistic), "
+    "and the run's own windowed NIS, estimation errors and divergence check",
     "Limit cycle": "only when a loop is unstable: the describing-function prediction "
     "(frequency, amplitudes) beside the oscillation measured in the simulation",
 }
@@ -383,6 +385,7 @@ def design_report(
     *,
     thresholds: GateThresholds | None = None,
     title: str | None = None,
+    consistency_runs: int = CONSISTENCY_RUNS,
 ) -> Report:
     """The loop-shaping report of a design, built from the library's analysis.
 
@@ -391,7 +394,8 @@ def design_report(
     closed-loop poles of every loop, Bode and Nyquist plots, root loci against
     the overall gain, the gang of four, the closed-loop time response over the
     configuration's scenario with its metrics, the Kalman filter's consistency
-    (windowed NIS against χ² bounds, estimation errors), and, when a loop is
+    (NEES/NIS over a Monte Carlo campaign against χ² bounds, the run's windowed
+    NIS and estimation errors), and, when a loop is
     unstable, the describing-function prediction of the limit cycle beside the
     simulated oscillation.
 
@@ -403,6 +407,8 @@ def design_report(
         Margin thresholds of the summary (default GM ≥ 6 dB, PM ≥ 45°).
     title : str, optional
         The report's title.
+    consistency_runs : int
+        Monte Carlo runs of the NEES/NIS consistency test (batch engine), ≥ 2.
 
     Returns
     -------
@@ -453,7 +459,7 @@ def design_report(
     _margins_section(report, margins)
     _frequency_sections(report, config, loops, margins)
     _time_response_section(report, result, metrics)
-    _filter_section(report, result)
+    _filter_section(report, result, consistency_runs)
     if unstable:
         _limit_cycle_section(report, config, result, unstable)
     return report
@@ -637,51 +643,66 @@ def _time_response_section(
     )
 
 
-def _filter_section(report: Report, result: SimulationResult) -> None:
+def _filter_section(report: Report, result: SimulationResult, runs: int) -> None:
+    config = result.config
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DepthDesignWarning)
+        mc = run_montecarlo(config, runs, progress=False)
+    tests = mc.consistency
+    verdicts = {t.verdict for t in tests.values()}
+    if all(t.passed for t in tests.values()):
+        status = "pass"
+    elif "optimistic" in verdicts:
+        status = "fail"
+    else:
+        status = "info"
     health = filter_health(result)
     if health.diverging:
-        status, verdict = "fail", "diverging: its last windows all lie above the upper bound"
-    elif health.below_fraction > CONSISTENT_OUTSIDE:
-        status, verdict = (
-            "info",
-            (
-                f"conservative: {100 * health.below_fraction:.0f} % of the windows lie below the "
-                "lower bound (its Q and R cover more than the errors it makes)"
-            ),
-        )
-    elif health.above_fraction > CONSISTENT_OUTSIDE:
-        status, verdict = (
-            "info",
-            (
-                f"over-confident: {100 * health.above_fraction:.0f} % of the windows lie above "
-                "the upper bound"
-            ),
-        )
-    else:
-        status, verdict = "pass", "consistent: its windowed NIS stays within the bounds"
+        status = "fail"
     s = report.add_section("Filter consistency", status=status)
-    s.add_text(f"The filter is {verdict}.")
-    lo, hi = (1 - health.confidence) / 2, 1 - (1 - health.confidence) / 2
+    first = next(iter(tests.values()))
     s.add_text(
-        "The normalised innovation squared NIS = rᵀS⁻¹r of a consistent filter is χ² with 3 "
-        f"degrees of freedom (mean 3). Averaged over windows of {health.window_s:g} s and "
-        f"compared with two-sided χ² bounds at {100 * health.confidence:g} % confidence "
-        f"(quantiles {lo:g} and {hi:g}):"
+        f"Monte Carlo over {mc.n} runs of the scenario (independent noise seeds derived from "
+        f"seed {config.sensor.seed}): for a consistent filter the run-averaged NEES "
+        "(x − x̂)ᵀP⁻¹(x − x̂) is χ²(4N)/N and the NIS rᵀS⁻¹r χ²(3N)/N at every step. Tested "
+        f"from t = {mc.signals.t[first.first_step]:g} s (after the start-up transient) against "
+        f"two-sided bounds at {100 * first.confidence:g} % confidence; the filter passes when "
+        f"at least {100 * first.required_inside:g} % of the steps fall inside."
     )
+    rows = []
+    for name, t in tests.items():
+        verdict = Cell(t.verdict, "pass" if t.passed else "fail")
+        rows.append([name.upper(), t.dof, t.mean, f"[{t.lower:.4g}, {t.upper:.4g}]",
+                     f"{100 * t.inside_fraction:.1f} %", f"{100 * t.below_fraction:.1f} %",
+                     f"{100 * t.above_fraction:.1f} %", verdict])  # fmt: skip
     s.add_table(
-        ["mean NIS", "windows", "above the upper bound", "below the lower bound",
-         "longest stretch above", "diverging"],
-        [[_fmt(health.mean_nis if health.mean_nis is not None else math.nan), health.windows,
-          f"{100 * health.above_fraction:.0f} %", f"{100 * health.below_fraction:.0f} %",
-          f"{health.longest_above_s:g} s",
-          Cell("yes", "fail") if health.diverging else Cell("no", "pass")]],
+        ["statistic", "dof", "mean", "interval of the run average", "steps inside", "below",
+         "above", "verdict"],
+        rows,
     )  # fmt: skip
     s.add_text(
-        "A mean NIS below 3 means the filter is conservative; above 3, over-confident. The "
-        "estimation error itself (true − estimated) is known in simulation:"
+        "Below the interval the covariance is larger than the errors (a conservative filter: "
+        "its Q covers process noise the simulated plant does not have); above it, smaller "
+        "(an optimistic filter, whose estimates are trusted more than they deserve)."
     )
-    s.add_figure(fig_estimation_errors(result), "Estimation errors of z, θ and q.")
-    s.add_figure(_nis_figure(result, health), "NIS per sample and its windowed mean.")
+    for name, t in tests.items():
+        s.add_figure(t.plot(mc.signals.t), f"Run-averaged {name.upper()} and its interval.")
+    if health.diverging:
+        s.add_text(f"The run's filter is diverging: {_divergence_text(health)}")
+    else:
+        s.add_text(f"In the run of the scenario itself: {_divergence_text(health)}")
+    s.add_figure(fig_estimation_errors(result), "Estimation errors of z, θ and q in the run.")
+    s.add_figure(_nis_figure(result, health), "The run's NIS per sample and its windowed mean.")
+
+
+def _divergence_text(health: FilterHealth) -> str:
+    mean = "—" if health.mean_nis is None else f"{health.mean_nis:.3g}"
+    return (
+        f"mean NIS {mean} (3 expected); of its {health.windows} windows of "
+        f"{health.window_s:g} s, {100 * health.above_fraction:.0f} % lie above and "
+        f"{100 * health.below_fraction:.0f} % below the {100 * health.confidence:g} % bounds of "
+        f"a window's mean; longest stretch above {health.longest_above_s:g} s."
+    )
 
 
 def _nis_figure(result: SimulationResult, health: FilterHealth) -> Figure:
