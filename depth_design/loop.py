@@ -272,7 +272,8 @@ def simulate(
         R[k], NIS[k] = innovation, nis
         CMD[k], U[k] = delta_cmd, float(yc[i_u])
         # 4. plant
-        x = plant.sys.dynamics(t, x, [delta_cmd, signals.w_z[k]]) + w[k]
+        with np.errstate(over="ignore", invalid="ignore"):  # overflow is reported just below
+            x = plant.sys.dynamics(t, x, [delta_cmd, signals.w_z[k]]) + w[k]
         if not np.all(np.isfinite(x)):
             t_next = signals.t[k] + config.scenario.ts
             raise SimulationDivergedError(

@@ -1,0 +1,290 @@
+"""The batch engine against the reference loop, run by run.
+
+Reference: :func:`depth_design.simulate` (python-control interconnection and
+filterpy) on each run's configuration and the same noise. Tolerance 1e-9 on
+every trajectory (the same arithmetic in another order over a few hundred
+steps; measured differences are about 1e-12), 1e-9 relative on the metrics of
+:func:`depth_design.metrics.metrics_dict`. Short scenarios keep the reference
+runs fast.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from depth_design import Config, ConfigError, simulate
+from depth_design import batch as batch_mod
+from depth_design.batch import (
+    BatchSpec,
+    FilterGains,
+    check_supported,
+    flatten_metrics,
+    metric_names,
+    simulate_batch,
+)
+from depth_design.discretization import plant_model
+from depth_design.estimator import kalman_filter
+from depth_design.loop import draw_noise
+from depth_design.metrics import metrics_dict, step_figures
+from depth_design.scenario import scenario_signals
+from depth_design.stacked import vehicle_params
+
+from .conftest import short_config
+
+TRAJECTORIES = ("x", "y", "x_hat", "P_diag", "innovation", "nis", "delta_cmd", "u_unsat")
+
+
+# simulate() states the paper design's warnings (unstable loop) on every run
+pytestmark = pytest.mark.filterwarnings("ignore::depth_design.diagnostics.DepthDesignWarning")
+
+
+def assert_run_equal(result: object, traj: batch_mod.BatchTrajectories, i: int) -> None:
+    for key in TRAJECTORIES:
+        np.testing.assert_allclose(
+            getattr(traj, key)[i], getattr(result, key), rtol=0, atol=1e-9, err_msg=key
+        )
+    np.testing.assert_array_equal(traj.saturated[i], result.saturated)  # type: ignore[attr-defined]
+
+
+def with_seeds(cfg: Config, seeds: list[int]) -> list[Config]:
+    return [replace(cfg, sensor=replace(cfg.sensor, seed=s)) for s in seeds]
+
+
+@pytest.mark.parametrize("method", ["euler", "zoh"])
+@pytest.mark.parametrize("feedback", ["estimate", "measurement", "truth"])
+def test_equal_to_reference_for_the_same_noise_arrays(feedback: str, method: str) -> None:
+    cfg = short_config(3.0, steps=((0.5, 10.0), (2.0, 5.0)), discretization=method)
+    cfg = replace(cfg, controller=replace(cfg.controller, feedback=feedback))
+    configs = with_seeds(cfg, [3, 4])
+    noise = np.stack([draw_noise(c)[0] for c in configs])
+    out = simulate_batch(configs, noise=noise, keep="trajectories")
+    assert out.trajectories is not None
+    for i, c in enumerate(configs):
+        ref = simulate(c, noise=noise[i])
+        assert ref.saturated.any() and not ref.saturated.all()  # both branches of the clip
+        assert_run_equal(ref, out.trajectories, i)
+
+
+@pytest.mark.parametrize("method", ["euler", "zoh"])
+def test_equal_to_reference_without_noise(method: str) -> None:
+    cfg = short_config(3.0, steps=((0.5, 10.0), (2.0, 5.0)), discretization=method)
+    cfg = replace(cfg, sensor=replace(cfg.sensor, noise_std=(0.0, 0.0, 0.0)))
+    out = simulate_batch([cfg], keep="trajectories")
+    assert out.trajectories is not None
+    assert_run_equal(simulate(cfg), out.trajectories, 0)
+
+
+def test_noise_drawn_from_the_seeds_block_by_block_is_the_references() -> None:
+    # measurement noise, then process noise (skipped ahead per run), in blocks of 16 steps
+    cfg = short_config(2.0, steps=((0.5, 10.0),))
+    std = tuple(math.sqrt(q) for q in cfg.kalman.q_diag)
+    cfg = replace(cfg, scenario=replace(cfg.scenario, process_noise_std=std))
+    configs = with_seeds(cfg, [0, 11, 2**62])
+    out = simulate_batch(configs, keep="trajectories", block_steps=16)
+    assert out.trajectories is not None
+    for i, c in enumerate(configs):
+        assert_run_equal(simulate(c), out.trajectories, i)
+
+
+def test_mixed_batch_of_gains_vehicles_filters_seeds_and_process_noise() -> None:
+    base = short_config(2.5, steps=((0.5, 10.0), (1.5, 5.0)))
+    configs = [
+        base,
+        replace(base, controller=replace(base.controller, kp=0.6, kd=0.5, u_limit_deg=10.0)),
+        replace(base, vehicle=replace(base.vehicle, a2=1.5, tau_act=0.3), sensor=replace(
+            base.sensor, seed=7, noise_std=(0.05, 0.01, 0.02))),
+        replace(base, kalman=replace(base.kalman, a2_est=0.9, x0=(0.5, 0.0, 0.0, 0.0))),
+        replace(base, scenario=replace(base.scenario, process_noise_std=(0.01, 0.0, 0.001, 0.0))),
+    ]  # fmt: skip
+    out = simulate_batch(configs, keep="trajectories")
+    assert out.trajectories is not None
+    for i, c in enumerate(configs):
+        assert_run_equal(simulate(c), out.trajectories, i)
+
+
+def test_true_plant_other_than_the_filters_model() -> None:
+    cfg = short_config(2.0, steps=((0.5, 10.0),))
+    plants = [replace(cfg.vehicle, u0=11.0, b1=2.0), replace(cfg.vehicle, a1=0.6)]
+    out = simulate_batch(BatchSpec.from_configs([cfg, cfg], plants=plants), keep="trajectories")
+    assert out.trajectories is not None
+    for i, v in enumerate(plants):
+        ref = simulate(cfg, plant=plant_model(replace(cfg, vehicle=v)))
+        assert_run_equal(ref, out.trajectories, i)
+
+
+def test_streamed_metrics_equal_metrics_dict() -> None:
+    cfg = short_config(4.0, steps=((0.5, 10.0), (2.5, 5.0)))
+    gentle = replace(cfg, controller=replace(cfg.controller, kp=0.3, ki=0.0, kd=0.6))
+    configs = [*with_seeds(cfg, [0, 1]), gentle]
+    out = simulate_batch(configs, block_steps=37)  # blocks that do not divide the run
+    names = set(metric_names(scenario_signals(cfg.scenario)))
+    assert set(out.metrics) == names
+    for i, c in enumerate(configs):
+        ref = flatten_metrics(metrics_dict(simulate(c)))
+        shared = [k for k in names if k in ref]
+        # every metric of the tracking, estimation, control and step blocks is streamed
+        assert {k for k in ref if k.split(".")[0] in ("tracking", "estimation", "control")} <= (
+            set(shared)
+        )
+        assert {k for k in ref if k.startswith("steps.")} <= set(shared)
+        for k in shared:
+            np.testing.assert_allclose(out.metrics[k][i], ref[k], rtol=1e-9, atol=1e-12, err_msg=k)
+
+
+def test_nees_is_that_of_the_filterpy_covariance() -> None:
+    # independent NEES: the posterior covariance of filterpy's own filter over the run
+    cfg = short_config(2.0, steps=((0.5, 10.0),))
+    out = simulate_batch([cfg], keep="trajectories")
+    assert out.trajectories is not None
+    kf = kalman_filter(cfg)
+    ref = simulate(cfg)
+    e = ref.x - ref.x_hat
+    nees = np.empty(cfg.n_steps)
+    for k in range(cfg.n_steps):
+        kf.update(np.zeros(3))
+        nees[k] = e[k] @ np.linalg.solve(kf.P, e[k])
+        kf.predict(u=np.zeros((1, 1)))
+    np.testing.assert_allclose(out.trajectories.nees[0], nees, rtol=1e-8)
+    np.testing.assert_allclose(out.nees_step_sum, nees, rtol=1e-8)
+    assert out.metrics["filter.mean_nees"][0] == pytest.approx(np.mean(nees), rel=1e-8)
+
+
+def test_step_figures_streamed_across_blocks_equal_step_figures() -> None:
+    # synthetic responses that rise, overshoot and settle (or not) inside one window
+    cfg = short_config(6.0, steps=((0.5, 1.0), (3.0, 0.5)), sine_amplitude=0.0, disturbance=())
+    sig = scenario_signals(cfg.scenario)
+    n, t = cfg.n_steps, sig.t
+    tau = np.array([0.2, 0.5, 3.0])  # settles, settles later, never settles in the window
+    z = np.zeros((n, 3))
+    for k0, k1 in ((sig.step_indices[0], sig.step_indices[1]), (sig.step_indices[1], n)):
+        before, level = sig.z_base[k0 - 1], sig.z_base[k0]
+        s = t[k0:k1, None] - t[k0]
+        z[k0:k1] = level + (before - level) * np.exp(-s / tau) * np.cos(2 * s)
+    acc = batch_mod._Accumulator(3, n, sig, tail_start=n - 1)
+    for k0 in range(0, n, 23):
+        k1 = min(k0 + 23, n)
+        X = np.zeros((k1 - k0, 4, 3))
+        X[:, 0] = z[k0:k1]
+        zeros = np.zeros((k1 - k0, 3))
+        acc.add(k0, sig.z_ref[k0:k1], X, X.copy(), zeros, zeros.astype(bool), zeros, zeros)
+    spec = BatchSpec.from_config(cfg, seeds=[0, 1, 2])
+    got = acc.result(spec, cfg.scenario.ts)
+    for i in range(3):
+        ref = step_figures(t, z[:, i], sig.z_ref, sig.z_base, sig.step_indices)
+        for j, fig in enumerate(ref):
+            for name, value in dataclasses.asdict(fig).items():
+                expected = math.nan if value is None else value
+                np.testing.assert_allclose(got[f"steps.{j}.{name}"][i], expected, rtol=1e-12)
+    assert np.isnan(got["steps.0.settling_time"][2]) and np.isfinite(
+        got["steps.0.settling_time"][0]
+    )
+
+
+def test_blocks_threads_and_groups_do_not_change_the_numbers() -> None:
+    cfg = short_config(2.0, steps=((0.5, 10.0),))
+    spec = BatchSpec.from_config(cfg, seeds=np.arange(5))
+    a = simulate_batch(spec, keep="trajectories")
+    b = simulate_batch(spec, keep="trajectories", threads=False)
+    c = simulate_batch(spec, keep="trajectories", block_steps=9, max_runs=2)
+    assert a.trajectories is not None and b.trajectories is not None
+    assert c.trajectories is not None
+    for key in TRAJECTORIES:
+        np.testing.assert_array_equal(getattr(a.trajectories, key), getattr(b.trajectories, key))
+        np.testing.assert_allclose(
+            getattr(a.trajectories, key), getattr(c.trajectories, key), rtol=0, atol=1e-12
+        )
+    for k in a.metrics:
+        np.testing.assert_array_equal(a.metrics[k], b.metrics[k])
+        np.testing.assert_allclose(a.metrics[k], c.metrics[k], rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(a.nees_step_sum, c.nees_step_sum, rtol=1e-12)
+
+
+def test_filter_gains_follow_filterpy_and_stop_at_the_fixed_point() -> None:
+    cfg = Config()
+    n = 1000
+    gains = FilterGains(
+        vehicle_params(cfg.vehicle, a2=cfg.a2_est)[None, :],
+        np.array([[*cfg.kalman.q_diag, *cfg.kalman.r_diag, *cfg.kalman.p0_diag]]),
+        cfg.scenario.ts, "euler", n,
+    )  # fmt: skip
+    block = gains.block(0, n)
+    kf = kalman_filter(cfg)
+    for k in range(n):
+        kf.update(np.zeros(3))
+        np.testing.assert_allclose(block.UK[k, :, 4:, 0], kf.K, rtol=1e-10, atol=1e-14)
+        np.testing.assert_allclose(block.Pdiag[k, :, 0], np.diag(kf.P), rtol=1e-10)
+        np.testing.assert_allclose(block.SI[k, :, :, 0], kf.SI, rtol=1e-10)
+        kf.predict(u=np.zeros((1, 1)))
+    assert gains.fixed_step is not None and 0 < gains.fixed_step < n
+    np.testing.assert_array_equal(block.UK[gains.fixed_step], block.UK[-1])
+    assert 0 < gains.settled_step() <= gains.fixed_step
+
+
+def test_block_by_block_filter_recursion_equals_the_kept_sequence(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    cfg = short_config(2.0, steps=((0.5, 10.0),))
+    configs = [cfg, replace(cfg, kalman=replace(cfg.kalman, a2_est=1.0))]
+    kept = simulate_batch(configs, keep="trajectories")
+    monkeypatch.setattr(batch_mod, "_FILTER_BUDGET_BYTES", 0)
+    monkeypatch.setattr(batch_mod, "_gain_cache", {})
+    stepped = simulate_batch(configs, keep="trajectories", block_steps=13)
+    assert kept.trajectories is not None and stepped.trajectories is not None
+    for key in TRAJECTORIES:
+        np.testing.assert_allclose(
+            getattr(kept.trajectories, key), getattr(stepped.trajectories, key), atol=1e-12
+        )
+
+
+def test_metrics_only_keeps_no_trajectories() -> None:
+    cfg = short_config(2.0, steps=((0.5, 10.0),))
+    out = simulate_batch(BatchSpec.from_config(cfg, seeds=[1, 2, 3]), sample_every=10)
+    assert out.trajectories is None
+    assert out.depth_samples is not None and out.depth_samples.shape == (3, 11)
+    assert out.nees_step_sum.shape == (cfg.n_steps,)
+    assert all(v.shape == (3,) for v in out.metrics.values())
+    assert out.to_dict()["n_runs"] == 3
+    assert out.plot().axes
+
+
+@pytest.mark.parametrize(
+    ("change", "pattern"),
+    [
+        (lambda c: replace(c, faults=replace(c.faults, dropout_probability=0.1)), r"faults"),
+        (
+            lambda c: replace(c, controller=replace(c.controller, structure="cascade")),
+            r"controller\.structure is not supported by the batch engine; got 'cascade'",
+        ),
+    ],
+)
+def test_unmodelled_settings_are_refused(change: object, pattern: str) -> None:
+    cfg = change(short_config(2.0, steps=((0.5, 10.0),)))  # type: ignore[operator]
+    with pytest.raises(ConfigError, match=pattern):
+        check_supported(cfg)
+    with pytest.raises(ConfigError, match=pattern):
+        simulate_batch([cfg])
+
+
+def test_bad_batches_are_refused_naming_what() -> None:
+    cfg = short_config(2.0, steps=((0.5, 10.0),))
+    other = replace(cfg, scenario=replace(cfg.scenario, ts=0.01))
+    with pytest.raises(ConfigError, match=r"configs\[1\]\.scenario differs"):
+        simulate_batch([cfg, other])
+    fb = replace(cfg, controller=replace(cfg.controller, feedback="truth"))
+    with pytest.raises(ConfigError, match=r"configs\[1\]\.controller\.feedback"):
+        simulate_batch([cfg, fb])
+    with pytest.raises(ConfigError, match=r"noise must be an array of shape \(1, 101, 3\)"):
+        simulate_batch([cfg], noise=np.zeros((1, 100, 3)))
+    with pytest.raises(ConfigError, match=r"keep must be one of 'metrics', 'trajectories'"):
+        simulate_batch([cfg], keep="all")
+    with pytest.raises(ConfigError, match=r"plant must have shape \(2, 5\)"):
+        BatchSpec.from_config(cfg, seeds=[0, 1], plant=np.ones((2, 4)))
+    with pytest.raises(ConfigError, match=r"seeds must be integers"):
+        BatchSpec.from_config(cfg, seeds=[-1])
+    with pytest.raises(ConfigError, match=r"u0 and tau_act must be > 0"):
+        BatchSpec.from_config(cfg, seeds=[0], plant=np.array([[10.0, 0.8, 1.2, 2.5, 0.0]]))
