@@ -41,6 +41,7 @@ Examples
 
 from __future__ import annotations
 
+import itertools
 import os
 import sys
 import warnings
@@ -325,7 +326,8 @@ def filter_divergence(
     rejected : ndarray of bool, shape (n,), optional
         Steps whose measurement the NIS gate rejected (default: none).
     window_s : float
-        Window length [s] (at least one sample).
+        Window length [s] (at least one sample); the run is cut into
+        ``n // round(window_s/ts)`` windows of equal length to a sample.
     confidence : float
         Two-sided confidence level of the χ² bounds, in (0, 1).
 
@@ -354,16 +356,18 @@ def filter_divergence(
     used = finite & ~gated
     above: list[bool] = []
     below: list[bool] = []
-    for start in range(0, nis.size, m):
-        ok = used[start : start + m]
-        count, n_gated = int(np.sum(ok)), int(np.sum(gated[start : start + m]))
+    # windows of m samples, the remainder spread over them (no short last window)
+    edges = np.linspace(0, nis.size, max(1, nis.size // m) + 1).round().astype(int)
+    for start, stop in itertools.pairwise(edges):
+        ok = used[start:stop]
+        count, n_gated = int(np.sum(ok)), int(np.sum(gated[start:stop]))
         if n_gated > count:  # mostly rejected: the filter disagrees with its sensors
             above.append(True)
             below.append(False)
             continue
         if count == 0:
             continue
-        total = float(np.sum(nis[start : start + m][ok]))
+        total = float(np.sum(nis[start:stop][ok]))
         dof = 3 * count
         above.append(total > chi2.ppf(hi_q, dof))
         below.append(total < chi2.ppf(lo_q, dof))
@@ -384,6 +388,7 @@ def filter_divergence(
     )
 
 
+@checked(result=InstanceOf("depth_design.loop:SimulationResult", "a SimulationResult"))
 def filter_health(result: SimulationResult) -> FilterHealth:
     """:func:`filter_divergence` of a run's NIS (and of its gate's rejections)."""
     from .faults import REJECTED

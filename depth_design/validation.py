@@ -419,7 +419,8 @@ class InstanceOf(Constraint):
         return value
 
     def invalid_examples(self) -> list[Any]:
-        return [None, "x", 1.5, object()]
+        candidates: list[Any] = [None, "x", 1.5, object()]
+        return [v for v in candidates if not isinstance(v, self._resolved())]
 
 
 @dataclass(frozen=True)
@@ -460,17 +461,20 @@ class Array(Constraint):
 
     ``finite=False`` lets NaN and infinities through (e.g. measurement noise that
     models a sensor returning garbage, which the loop treats as missing).
-    ``min_len`` is the least size of the first axis.
+    ``min_len`` is the least size of the first axis; ``stack=True`` also accepts
+    a stack of such arrays (one more leading axis, of any size ≥ 1).
     """
 
     shape: tuple[int | None, ...]
     finite: bool = True
     min_len: int = 1
+    stack: bool = False
 
     def _shape(self) -> str:
         names = iter("nmkl")
         dims = [str(d) if d is not None else next(names) for d in self.shape]
-        return "(" + ", ".join(dims) + ("," if len(dims) == 1 else "") + ")"
+        text = "(" + ", ".join(dims) + ("," if len(dims) == 1 else "") + ")"
+        return f"{text} or (B, {text[1:]}" if self.stack else text
 
     def describe(self) -> str:
         kind = "finite floats" if self.finite else "floats"
@@ -484,12 +488,17 @@ class Array(Constraint):
             arr = np.asarray(value, dtype=float)
         except (TypeError, ValueError, OverflowError):
             raise self.fail(name, value) from None
-        if arr.ndim != len(self.shape) or any(
-            want is not None and got != want
-            for got, want in zip(arr.shape, self.shape, strict=True)
+        core = arr.shape[1:] if self.stack and arr.ndim == len(self.shape) + 1 else arr.shape
+        if (
+            len(core) != len(self.shape)
+            or any(
+                want is not None and got != want
+                for got, want in zip(core, self.shape, strict=True)
+            )
+            or (arr.ndim and min(arr.shape[:1]) < 1)
         ):
             raise self.fail(name, _Rendered(f"an array of shape {arr.shape}"))
-        if arr.ndim and arr.shape[0] < self.min_len:
+        if core and core[0] < self.min_len:
             raise self.fail(name, _Rendered(f"an array of shape {arr.shape}"))
         if self.finite and not np.all(np.isfinite(arr)):
             raise self.fail(name, _Rendered("an array with non-finite values"))
@@ -497,7 +506,7 @@ class Array(Constraint):
 
     def invalid_examples(self) -> list[Any]:
         ok = [d if d is not None else max(self.min_len, 2) for d in self.shape]
-        out: list[Any] = ["x", None, np.zeros([*ok, 2]), np.zeros(ok[:-1]) if ok[1:] else 1.0]
+        out: list[Any] = ["x", None, np.zeros([2, 2, *ok]), np.zeros(ok[:-1]) if ok[1:] else 1.0]
         if any(d is not None for d in self.shape):
             out.append(np.zeros([d + 1 for d in ok]))
         if self.min_len > 1:
