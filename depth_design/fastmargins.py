@@ -21,17 +21,20 @@ crossover (``|L| = 1``); of several crossings the critical one is reported, the
 also counts a crossing at ``ω = 0``, where a double integrator's phase starts;
 here only ``ω > 0`` counts.)
 
-How: the crossing functions ``|N|² − |D|²`` and ``Im(N·conj(D))`` of
-``L = N/D`` are evaluated on a log-spaced frequency grid for all loops at once
-(numpy over the stack); every sign change is refined by a vectorised
+How: the loop is a rational function ``L = N/D`` of ``s`` (continuous) or of
+the delta variable ``δ = (z − 1)/ts`` (discrete, :func:`~depth_design.stacked.delta_stack`:
+polynomials in ``z`` lose digits when the poles crowd near ``z = 1``; in
+``δ`` they do not). The crossing functions ``|N|² − |D|²`` and
+``Im(N·conj(D))`` are evaluated on a log-spaced frequency grid for all loops at
+once (numpy over the stack); every sign change is refined by a vectorised
 Illinois (bracketing secant) iteration in ``log ω``. The continuous grid spans
 Cauchy's bounds on the positive roots of those two polynomials in ``ω``, so
 no crossing lies outside it; the discrete grid spans ``(1e-6, 1)·π/ts``.
 Two crossings closer than one grid cell can be missed (the tests check the
 results against :func:`control.stability_margins` on samples). Stability is
 read from the roots of the closed-loop polynomial ``D + N`` (companion-matrix
-eigenvalues on the stack): all in the open left half-plane, or inside the unit
-circle for the discrete loops.
+eigenvalues on the stack): all in the open left half-plane, or, for the
+discrete loops, ``z = 1 + ts·δ`` inside the unit circle.
 
 Examples
 --------
@@ -57,7 +60,7 @@ from .config import Config
 from .errors import ConfigError
 from .stacked import (
     VEHICLE_FIELDS,
-    discretize_stack,
+    delta_stack,
     polymul_stack,
     polyval_stack,
     roots_stack,
@@ -177,6 +180,9 @@ def loop_polynomials(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Numerator and denominator of each loop ``L = N/D`` (highest power first).
 
+    Polynomials in ``s`` for the continuous loop, in ``δ = (z − 1)/ts`` for the
+    discrete ones.
+
     Parameters
     ----------
     vehicles : ndarray, shape (N, 5)
@@ -189,9 +195,7 @@ def loop_polynomials(
 
     Returns
     -------
-    num, den : ndarray, shape (N, 6)
-        The continuous loop has degree 5, the discrete ones degree 6 with
-        ``den[:, -1] = 0`` (the PID's pole at ``z = 0``).
+    num, den : ndarray, shape (N, 6) (continuous) or (N, 7) (discrete)
     """
     if loop not in LOOPS:
         raise ConfigError(f"loop must be one of {', '.join(map(repr, LOOPS))}; got {loop!r}")
@@ -212,11 +216,12 @@ def loop_polynomials(
     else:
         if ts is None or not (math.isfinite(ts) and ts > 0):
             raise ConfigError(f"ts must be a float in the range (0, inf); got {ts!r}")
-        Ad, Bd = discretize_stack(A, B, ts, loop)
-        num_g, den_g = ss2tf_stack(Ad, Bd[:, :, :1], cz)
-        # kp + ki·ts·z/(z−1) + kd·(z−1)/(ts·z) over the common denominator ts·z·(z−1)
-        num_c = np.hstack([kp * ts + ki * ts**2 + kd, -kp * ts - 2 * kd, kd])
-        den_c = np.tile([ts, -ts, 0.0], (N, 1))
+        Adl, Bdl = delta_stack(A, B, ts, loop)
+        num_g, den_g = ss2tf_stack(Adl, Bdl[:, :, :1], cz)
+        # kp + ki·ts·z/(z−1) + kd·(z−1)/(ts·z) with z = 1 + ts·δ, over δ·(1 + ts·δ):
+        # kp·δ(1 + ts·δ) + ki·(1 + ts·δ)² + kd·δ²
+        num_c = np.hstack([kp * ts + ki * ts**2 + kd, kp + 2 * ki * ts, ki])
+        den_c = np.tile([ts, 1.0, 0.0], (N, 1))
     num = polymul_stack(num_c, num_g)
     den = polymul_stack(den_c, den_g)
     width = max(num.shape[1], den.shape[1])
@@ -286,8 +291,8 @@ def _frequency_grid(
 def _response(
     num: np.ndarray, den: np.ndarray, w: np.ndarray, loop: str, ts: float | None
 ) -> tuple[np.ndarray, np.ndarray]:
-    """``N`` and ``D`` at ``jω`` (or ``e^{jω·ts}``), row by row against ``w``."""
-    x = 1j * w if loop == "continuous" or ts is None else np.exp(1j * w * ts)
+    """``N`` and ``D`` at ``s = jω`` (or ``δ = (e^{jω·ts} − 1)/ts``), row by row against ``w``."""
+    x = 1j * w if loop == "continuous" or ts is None else np.expm1(1j * w * ts) / ts
     return polyval_stack(num, x), polyval_stack(den, x)
 
 
@@ -379,7 +384,11 @@ def _margins_chunk(
     gm_loop, wpc = _critical(r_p, score, gm_all, wp, N, math.inf)
     # closed-loop poles: roots of D + N
     poles = roots_stack(den + num)
-    pole_max = poles.real.max(axis=1) if loop == "continuous" else np.abs(poles).max(axis=1)
+    if loop == "continuous":
+        pole_max = poles.real.max(axis=1)
+    else:
+        assert ts is not None
+        pole_max = np.abs(1.0 + ts * poles).max(axis=1)  # z = 1 + ts·δ
     stable = pole_max < 0 if loop == "continuous" else pole_max < 1
     return gm_loop, pm_loop, wpc, wgc, stable, pole_max
 
@@ -463,13 +472,16 @@ def reference_margins(
     The loop is built with python-control: the continuous plant is
     :func:`~depth_design.plant.depth_tf` (closed form), the discrete one
     ``control.ss2tf(control.c2d(vehicle_ss(...)))``, the PID a transfer function;
-    closed-loop stability from ``control.feedback(L, 1).poles()``. Used to check
+    closed-loop stability from ``control.feedback(L, 1).poles()`` (for the
+    discrete loops, of the state-space series of ``c2d`` and
+    :func:`~depth_design.controller.pid_law_ss`). Used to check
     :func:`batch_margins` and as the benchmark's reference. ``method`` is passed
     to ``stability_margins``.
     """
     import control as ct
 
-    from .config import Vehicle
+    from .config import Controller, Vehicle
+    from .controller import pid_law_ss
     from .plant import depth_tf, vehicle_ss
 
     V = np.atleast_2d(np.asarray(vehicles, dtype=float))
@@ -490,12 +502,18 @@ def reference_margins(
                 C = ct.tf([kd, kp, ki], [1.0, 0.0])
             else:
                 assert ts is not None
-                G = ct.ss2tf(ct.c2d(vehicle_ss(vehicle), ts, method=loop)[0, 0])
+                G_ss = ct.c2d(vehicle_ss(vehicle), ts, method=loop)[0, 0]
+                G = ct.ss2tf(G_ss)
                 num_c = [kp * ts + ki * ts**2 + kd, -kp * ts - 2 * kd, kd]
                 C = ct.tf(num_c, [ts, -ts, 0.0], ts)
             L = C * G
             gm, pm, _sm, wpc, wgc, _wms = ct.stability_margins(L, method=method)
-            poles = ct.feedback(L, 1).poles()
+            if loop == "continuous":
+                poles = ct.feedback(L, 1).poles()
+            else:
+                # in state space: the transfer function's z-polynomials lose digits near z = 1
+                law = pid_law_ss(Controller(kp=kp, ki=ki, kd=kd), ts)[0, 0]
+                poles = ct.feedback(ct.series(G_ss, law), 1).poles()
             pmax = poles.real.max() if loop == "continuous" else np.abs(poles).max()
             out["gm"][i], out["pm_deg"][i] = gm, pm
             out["wpc"][i], out["wgc"][i], out["pole_max"][i] = wpc, wgc, pmax

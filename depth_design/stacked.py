@@ -11,6 +11,7 @@ checked against the python-control path in the tests:
   :func:`scipy.signal.cont2discrete` (Euler: ``I + ts·A``, ``ts·B``; ZOH: the
   exponential of the block matrix ``ts·[[A, B], [0, 0]]``, with
   :func:`scipy.linalg.expm` over the stack);
+- :func:`delta_stack` gives the discrete models in delta form (``δ = (z − 1)/ts``);
 - :func:`ss2tf_stack` is ``control.ss2tf`` by the Faddeev–LeVerrier recursion;
 - :func:`roots_stack` is ``numpy.roots`` (companion-matrix eigenvalues) on a stack.
 
@@ -39,6 +40,7 @@ from .errors import ConfigError
 
 __all__ = [
     "VEHICLE_FIELDS",
+    "delta_stack",
     "discretize_stack",
     "polymul_stack",
     "polyval_stack",
@@ -118,6 +120,41 @@ def discretize_stack(
         block[..., :n, n:] = B
         phi = scipy.linalg.expm(ts * block)
         return phi[..., :n, :n], phi[..., :n, n:]
+    raise ConfigError(f"discretization must be one of 'euler', 'zoh'; got {method!r}")
+
+
+def delta_stack(
+    A: np.ndarray, B: np.ndarray, ts: float, method: str
+) -> tuple[np.ndarray, np.ndarray]:
+    """The discretised stack in delta form: ``A_δ = (A_d − I)/ts``, ``B_δ = B_d/ts``.
+
+    With ``δ = (z − 1)/ts``, ``C (zI − A_d)⁻¹ B_d = C (δI − A_δ)⁻¹ B_δ``: the
+    discrete transfer function as a rational function of ``δ``, whose
+    coefficients stay well conditioned when the poles crowd near ``z = 1``
+    (small ``ts``), where polynomials in ``z`` lose digits. Euler gives
+    ``A_δ = A``, ``B_δ = B`` exactly; ZOH gives ``A_δ = A Γ/ts``, ``B_δ = Γ B/ts``
+    with ``Γ = ∫₀^ts e^{As} ds`` from the exponential of ``ts·[[A, I], [0, 0]]``
+    (``e^{A ts} − I = A Γ``, so no difference of nearly equal numbers is formed).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from depth_design import Vehicle
+    >>> A, B = vehicle_matrices(vehicle_params(Vehicle())[None, :])
+    >>> Ad, Bd = discretize_stack(A, B, 0.1, "zoh")
+    >>> Adl, Bdl = delta_stack(A, B, 0.1, "zoh")
+    >>> bool(np.allclose(np.eye(4) + 0.1 * Adl, Ad, rtol=0, atol=1e-14))
+    True
+    """
+    if method == "euler":
+        return A.copy(), B.copy()
+    if method == "zoh":
+        n = A.shape[-1]
+        block = np.zeros((*A.shape[:-2], 2 * n, 2 * n))
+        block[..., :n, :n] = A
+        block[..., :n, n:] = np.eye(n)
+        gamma = scipy.linalg.expm(ts * block)[..., :n, n:]
+        return A @ gamma / ts, gamma @ B / ts
     raise ConfigError(f"discretization must be one of 'euler', 'zoh'; got {method!r}")
 
 
