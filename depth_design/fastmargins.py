@@ -484,6 +484,9 @@ def reference_margins(
     from .controller import pid_law_ss
     from .plant import depth_tf, vehicle_ss
 
+    if loop != "continuous" and ts is None:
+        raise ConfigError(f"ts must be a float in the range (0, inf); got {ts!r}")
+    dt = 0.0 if ts is None else float(ts)
     V = np.atleast_2d(np.asarray(vehicles, dtype=float))
     K = np.atleast_2d(np.asarray(gains, dtype=float))
     N = max(V.shape[0], K.shape[0])
@@ -501,18 +504,17 @@ def reference_margins(
                 G = depth_tf(vehicle)
                 C = ct.tf([kd, kp, ki], [1.0, 0.0])
             else:
-                assert ts is not None
-                G_ss = ct.c2d(vehicle_ss(vehicle), ts, method=loop)[0, 0]
+                G_ss = ct.c2d(vehicle_ss(vehicle), dt, method=loop)[0, 0]
                 G = ct.ss2tf(G_ss)
-                num_c = [kp * ts + ki * ts**2 + kd, -kp * ts - 2 * kd, kd]
-                C = ct.tf(num_c, [ts, -ts, 0.0], ts)
+                num_c = [kp * dt + ki * dt**2 + kd, -kp * dt - 2 * kd, kd]
+                C = ct.tf(num_c, [dt, -dt, 0.0], dt)
             L = C * G
             gm, pm, _sm, wpc, wgc, _wms = ct.stability_margins(L, method=method)
             if loop == "continuous":
                 poles = ct.feedback(L, 1).poles()
             else:
                 # in state space: the transfer function's z-polynomials lose digits near z = 1
-                law = pid_law_ss(Controller(kp=kp, ki=ki, kd=kd), ts)[0, 0]
+                law = pid_law_ss(Controller(kp=kp, ki=ki, kd=kd), dt)[0, 0]
                 poles = ct.feedback(ct.series(G_ss, law), 1).poles()
             pmax = poles.real.max() if loop == "continuous" else np.abs(poles).max()
             out["gm"][i], out["pm_deg"][i] = gm, pm
