@@ -1,0 +1,177 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: py:percent
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # 4 · The Kalman filter: estimation errors and consistency
+#
+# The paper's filter (eqs. 13–20) estimates depth, pitch, pitch rate and the actuator angle
+# from noisy depth, pitch and rate measurements. This notebook shows its estimation errors in
+# one run, then asks whether its covariance is honest: the NEES `(x − x̂)ᵀP⁻¹(x − x̂)` and the
+# NIS `rᵀS⁻¹r` averaged over a Monte Carlo campaign, against their two-sided χ² bounds
+# (`depth_design.montecarlo`, `depth_design.consistency`). Then what goes wrong when the
+# filter's model is not the plant: a `Q` that does not match the process noise, an `R` that
+# does not match the sensors, and a restoring coefficient `a2_est ≠ a2` (the paper's eq. 14
+# allows one; notes item 3). The design is the stable `examples/passing_pid.toml` on the
+# paper's scenario, and, for the model mismatch, the paper's own limit-cycling gains too.
+
+# %%
+# %matplotlib inline
+import math
+import warnings
+from dataclasses import replace
+from pathlib import Path
+
+import matplotlib as mpl
+from IPython.display import Markdown, display
+from matplotlib.figure import Figure
+
+from depth_design import Config, load_config, simulate
+from depth_design.diagnostics import DepthDesignWarning, filter_health
+from depth_design.figures import fig_estimation_errors
+from depth_design.metrics import metrics_dict
+from depth_design.montecarlo import run_montecarlo
+
+warnings.simplefilter("ignore", DepthDesignWarning)
+mpl.rcParams["figure.dpi"] = 80
+RUNS = 60  # Monte Carlo runs per campaign (batch engine)
+
+design = load_config(Path("..") / "examples" / "passing_pid.toml")
+print(f"Q = diag{design.kalman.q_diag}, R = diag"
+      f"{tuple(float(f'{r:.4g}') for r in design.kalman.r_diag)}")  # fmt: skip
+
+# %% [markdown]
+# ## Estimation errors in one run
+
+# %%
+result = simulate(design)
+est = metrics_dict(result)["estimation"]
+display(fig_estimation_errors(result))
+display(Markdown(
+    "| state | RMSE | max \\|e\\| | measurement noise std |\n|---|---|---|---|\n"
+    + "\n".join(f"| {k} | {est[k]['rmse']:.4g} | {est[k]['max_abs']:.4g} | {s:.4g} |"
+                for k, s in zip(("z", "theta", "q"), design.sensor.noise_std, strict=True))
+))  # fmt: skip
+
+# %% [markdown]
+# The estimates are better than the raw measurements. The depth error grows during the
+# 15–17 s disturbance: the filter's model has no vertical-velocity input, so it learns of the
+# disturbance only through the innovations.
+#
+# ## Consistency over a Monte Carlo campaign
+#
+# Each campaign runs the scenario `RUNS` times with independent noise seeds. The paper's
+# simulation has no process noise, yet its filter assumes `Q > 0`; a filter that expects more
+# noise than there is carries a covariance larger than its errors: a *conservative* filter.
+# Adding process noise with exactly the filter's `Q` (`scenario.process_noise_std = √q_diag`)
+# should make it consistent.
+
+# %%
+matched_noise = tuple(math.sqrt(q) for q in design.kalman.q_diag)
+matched = replace(design, scenario=replace(design.scenario, process_noise_std=matched_noise))
+k = matched.kalman
+cases = {
+    "the paper's: no process noise, Q > 0": design,
+    "process noise = Q (matched)": matched,
+    "R ten times the sensor variance": replace(
+        matched, kalman=replace(k, r_diag=tuple(10 * r for r in k.r_diag))
+    ),
+    "Q a hundredth of the process noise": replace(
+        matched, kalman=replace(k, q_diag=tuple(q / 100 for q in k.q_diag))
+    ),
+}
+campaigns = {name: run_montecarlo(cfg, RUNS, progress=False) for name, cfg in cases.items()}
+
+
+def consistency_table(campaigns: dict) -> str:
+    lines = [
+        "| case | NEES mean | NEES verdict | NIS mean | NIS verdict | RMSE z [m] "
+        "| RMSE q [rad/s] |",
+        "|---" * 7 + "|",
+    ]
+    for name, mc in campaigns.items():
+        nees, nis = mc.consistency["nees"], mc.consistency["nis"]
+        lines.append(
+            f"| {name} | {nees.mean:.3g} | {nees.verdict} ({100 * nees.inside_fraction:.0f} % in) "
+            f"| {nis.mean:.3g} | {nis.verdict} ({100 * nis.inside_fraction:.0f} % in) "
+            f"| {mc.metrics['estimation.z.rmse'].mean:.4g} "
+            f"| {mc.metrics['estimation.q.rmse'].mean:.4g} |"
+        )
+    return "\n".join(lines)
+
+
+nees0 = campaigns["process noise = Q (matched)"].consistency["nees"]
+print(f"{RUNS} runs per case; NEES (4 dof) interval of the run average "
+      f"[{nees0.lower:.3f}, {nees0.upper:.3f}], at {100 * nees0.confidence:g} % confidence; "
+      f"a case passes with ≥ {100 * nees0.required_inside:g} % of the steps inside.")  # fmt: skip
+display(Markdown(consistency_table(campaigns)))
+
+# %%
+for name in ("the paper's: no process noise, Q > 0", "process noise = Q (matched)"):
+    mc = campaigns[name]
+    fig = mc.consistency["nees"].plot(mc.signals.t)
+    fig.suptitle(name)
+    display(fig)
+
+# %% [markdown]
+# ## A filter whose model is not the plant: `a2_est ≠ a2`
+#
+# With matched noise, the filter's restoring coefficient is set to half and to twice the
+# plant's. The effect depends on how far the vehicle pitches: the passing design keeps the
+# pitch within a few hundredths of a radian, the paper's gains swing it by ±1.2 rad in their
+# limit cycle, where the wrong `a2` predicts the pitch acceleration badly.
+
+# %%
+paper_matched = replace(Config(), scenario=replace(Config().scenario,
+                                                    process_noise_std=matched_noise))  # fmt: skip
+mismatch = {}
+for label, base in (("passing design", matched), ("paper gains", paper_matched)):
+    for factor in (1.0, 0.5, 2.0):
+        cfg = replace(base, kalman=replace(base.kalman, a2_est=factor * base.vehicle.a2))
+        mismatch[f"{label}, a2_est = {factor:g}·a2"] = run_montecarlo(cfg, RUNS, progress=False)
+display(Markdown(consistency_table(mismatch)))
+
+# %%
+fig = Figure(figsize=(9, 5), layout="constrained")
+ax1, ax2 = fig.subplots(2, 1, sharex=True)
+for factor, color in ((1.0, "C0"), (0.5, "C3")):
+    a2_est = factor * paper_matched.vehicle.a2
+    cfg = replace(paper_matched, kalman=replace(paper_matched.kalman, a2_est=a2_est))
+    r = simulate(cfg)
+    ax1.plot(r.t, r.x[:, 2] - r.x_hat[:, 2], color=color, lw=0.7, label=f"a2_est = {factor:g}·a2")
+    ax2.plot(r.t, r.nis, ".", color=color, ms=1.5, label=f"a2_est = {factor:g}·a2")
+    if factor == 0.5:
+        health = filter_health(r)
+ax1.set(ylabel="q − q̂ [rad/s]", title="Paper gains: pitch-rate estimation error and NIS")
+ax2.set(xlabel="time [s]", ylabel="NIS", yscale="log")
+for ax in (ax1, ax2):
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="upper right", fontsize="small")
+display(fig)
+
+# %% [markdown]
+# ## What it found
+
+# %%
+for name, mc in {**campaigns, **mismatch}.items():
+    nees, nis = mc.consistency["nees"], mc.consistency["nis"]
+    print(f"{name}: NEES mean {nees.mean:.3g} ({nees.verdict}, {100 * nees.inside_fraction:.0f} % "
+          f"of steps inside), NIS mean {nis.mean:.3g} ({nis.verdict}); estimation RMSE z "
+          f"{mc.metrics['estimation.z.rmse'].mean:.4f} m, q "
+          f"{mc.metrics['estimation.q.rmse'].mean:.4f} rad/s.")  # fmt: skip
+print(
+    f"One run: estimation RMSE z {est['z']['rmse']:.4f} m, θ {est['theta']['rmse']:.5f} rad, "
+    f"q {est['q']['rmse']:.5f} rad/s against sensor noise {design.sensor.noise_std[0]:g} m, "
+    f"{design.sensor.noise_std[1]:.5f} rad, {design.sensor.noise_std[2]:g} rad/s."
+)
+print(f"Paper gains with a2_est = 0.5·a2 in one run: {100 * health.above_fraction:.0f} % of the "
+      f"NIS windows above their bound, diverging: {health.diverging}.")  # fmt: skip
