@@ -844,6 +844,9 @@ class BatchResult:
         First step after the filter's start-up transient (:meth:`FilterGains.settled_step`).
     trajectories : BatchTrajectories or None
         With ``keep="trajectories"``.
+    diverged : ndarray of bool, shape (B,)
+        Runs whose state left the floating-point range (their metrics are NaN or
+        inf; the reference loop raises ``SimulationDivergedError`` for them).
     """
 
     spec: BatchSpec
@@ -856,6 +859,7 @@ class BatchResult:
     sample_index: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
     filter_settled_step: int = 0
     trajectories: BatchTrajectories | None = None
+    diverged: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
 
     def __len__(self) -> int:
         return len(self.spec)
@@ -1043,6 +1047,7 @@ def _concatenate(spec: BatchSpec, parts: list[BatchResult]) -> BatchResult:
         sample_index=first.sample_index,
         filter_settled_step=max(p.filter_settled_step for p in parts),
         trajectories=traj,
+        diverged=np.concatenate([p.diverged for p in parts]),
     )
 
 
@@ -1118,6 +1123,10 @@ def _simulate_group(
 
     def finish(buf: _Buffers, k0: int, k1: int, g: _GainBlock) -> None:
         """The streamed metrics (and kept trajectories) of steps k0 … k1−1."""
+        with np.errstate(over="ignore", invalid="ignore"):  # a diverging run's inf/NaN
+            _finish(buf, k0, k1, g)
+
+    def _finish(buf: _Buffers, k0: int, k1: int, g: _GainBlock) -> None:
         Tb = k1 - k0
         X, XH, Y, XP = buf.Xa[:Tb, :4], buf.XHd[:Tb, :4], buf.XY[:Tb, 4:], buf.XY[:Tb, :4]
         R = Y - np.einsum("ij,tjb->tib", H, XP)
@@ -1150,7 +1159,8 @@ def _simulate_group(
     # One helper thread draws the next block's noise and takes the last block's
     # metrics while this thread runs the steps (numpy releases the GIL in both);
     # its tasks run in submission order, so the numbers do not depend on it.
-    with _executor(threads) as pool:
+    # a diverging run overflows to inf/NaN: expected, reported through `diverged`
+    with _executor(threads) as pool, np.errstate(over="ignore", invalid="ignore"):
         noise_next = pool.submit(noise_src.block, *blocks[0])
         finishing: list[Future[None] | None] = [None, None]
         for b, (k0, k1) in enumerate(blocks):
@@ -1237,4 +1247,5 @@ def _simulate_group(
         sample_index=sample_index,
         filter_settled_step=gains_seq.settled_step(),
         trajectories=BatchTrajectories(**tr) if keep_traj else None,
+        diverged=~(np.isfinite(acc.maxabs).all(axis=0) & np.isfinite(acc.nees_sum)),
     )

@@ -291,9 +291,8 @@ def _batch_chunk(task: ChunkTask) -> ChunkResult:
     spec = BatchSpec.from_config(task.config, seeds=task.seeds, plant=task.plant, gains=gains)
     r = simulate_batch(spec, sample_every=task.sample_every)
     assert r.depth_samples is not None
-    finite = np.isfinite(r.metrics["tracking.z.rmse"]) & np.isfinite(r.metrics["filter.mean_nees"])
-    if not finite.all():
-        bad = task.start + np.flatnonzero(~finite)
+    if r.diverged.any():
+        bad = task.start + np.flatnonzero(r.diverged)
         seed = int(task.seeds[bad[0] - task.start])
         raise SimulationDivergedError(
             f"the closed loop diverged (non-finite state) in {bad.size} runs, the first run "

@@ -1,0 +1,182 @@
+"""Benchmark of the batch engine, the vectorised margins and the Monte Carlo memory.
+
+Prints each figure with its reference beside it, all measured in this run:
+
+1. the reference loop (:func:`depth_design.simulate`, python-control + filterpy):
+   seconds per paper-scenario run, from a few runs;
+2. :func:`depth_design.batch.simulate_batch` on 1,000 paper-scenario runs
+   (4,001 steps, filter + PID + saturation, streamed metrics): seconds, and the
+   ratio of the reference's time for as many runs to it (target ≤ 1 s, ≥ 300×);
+3. :func:`depth_design.fastmargins.batch_margins` on 10,000 sampled loops
+   against :func:`control.stability_margins` one loop at a time (timed on a
+   sample and scaled to 10,000, as printed), with their largest disagreement;
+4. the peak resident memory of a process that runs a 10,000-run Monte Carlo
+   campaign of the paper's scenario with streamed metrics (target < 1 GB).
+
+Usage::
+
+    python benchmarks/bench_batch.py           # the figures of the issue
+    python benchmarks/bench_batch.py --quick   # a short version that checks it runs
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import textwrap
+import time
+import warnings
+from dataclasses import replace
+
+import numpy as np
+
+from depth_design import Config, simulate
+from depth_design.batch import BatchSpec, simulate_batch
+from depth_design.fastmargins import batch_margins, reference_margins
+from depth_design.stacked import vehicle_params
+
+
+def _scenario(quick: bool) -> Config:
+    cfg = Config()
+    if not quick:
+        return cfg
+    short = replace(cfg.scenario, duration=4.0, steps=((0.5, 10.0), (2.0, 5.0)), disturbance=())
+    return replace(cfg, scenario=short)
+
+
+def reference_seconds_per_run(cfg: Config, runs: int) -> float:
+    """Wall time of one :func:`simulate` run, the mean of ``runs`` runs [s]."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the design warnings, the same every run
+        simulate(replace(cfg, sensor=replace(cfg.sensor, seed=10_000)))  # imports, caches
+        t0 = time.perf_counter()
+        for i in range(runs):
+            simulate(replace(cfg, sensor=replace(cfg.sensor, seed=i)))
+        return (time.perf_counter() - t0) / runs
+
+
+def batch_seconds(cfg: Config, runs: int, repeats: int) -> tuple[float, float]:
+    """Best wall time and its CPU time of ``simulate_batch`` on ``runs`` seeds [s]."""
+    simulate_batch(BatchSpec.from_config(cfg, seeds=[0, 1]))  # filter gains cached, imports
+    spec = BatchSpec.from_config(cfg, seeds=np.arange(runs))
+    best = (np.inf, np.inf)
+    for _ in range(repeats):
+        t0, c0 = time.perf_counter(), time.process_time()
+        simulate_batch(spec)
+        best = min(best, (time.perf_counter() - t0, time.process_time() - c0))
+    return best
+
+
+def margins_figures(n: int, n_ref: int) -> dict[str, float]:
+    """Vectorised margins of ``n`` sampled loops; ``control.stability_margins`` on ``n_ref``."""
+    rng = np.random.default_rng(5)
+    nominal = vehicle_params(Config().vehicle)
+    vehicles = nominal * rng.uniform(0.7, 1.3, (n, 5))
+    gains = np.column_stack(
+        [rng.uniform(0.005, 1.5, n), rng.uniform(0.0, 0.5, n), rng.uniform(0.02, 0.6, n)]
+    )
+    batch_margins(vehicles[:10], gains[:10])  # imports
+    t0 = time.perf_counter()
+    fast = batch_margins(vehicles, gains)
+    t_fast = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    ref = reference_margins(vehicles[:n_ref], gains[:n_ref])
+    t_ref = time.perf_counter() - t0
+    worst = 0.0
+    for key in ("gm", "pm_deg", "wpc", "wgc"):
+        a, b = getattr(fast, key)[:n_ref], ref[key]
+        both = np.isfinite(a) & np.isfinite(b)
+        worst = max(worst, float(np.max(np.abs(a[both] - b[both]) / np.abs(b[both]), initial=0.0)))
+    return {
+        "n": n,
+        "fast_s": t_fast,
+        "n_ref": n_ref,
+        "ref_s": t_ref,
+        "ref_scaled_s": t_ref / n_ref * n,
+        "max_rel_diff": worst,
+        "stable_agree": float(np.mean(fast.stable[:n_ref] == ref["stable"])),
+        "stable_fraction": float(np.mean(fast.stable)),
+    }
+
+
+_MEMORY_CHILD = textwrap.dedent(
+    """
+    import json, resource, sys, time, warnings
+    from dataclasses import replace
+    from depth_design import Config
+    from depth_design.montecarlo import run_montecarlo
+    n, quick = int(sys.argv[1]), sys.argv[2] == "1"
+    cfg = Config()
+    if quick:
+        cfg = replace(cfg, scenario=replace(cfg.scenario, duration=4.0,
+                      steps=((0.5, 10.0), (2.0, 5.0)), disturbance=()))
+    base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    t0 = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        mc = run_montecarlo(cfg, n, progress=False)
+    wall = time.perf_counter() - t0
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    print(json.dumps({"peak_kb": peak, "before_kb": base, "elapsed_s": mc.elapsed_s,
+                      "wall_s": wall}))
+    """
+)
+
+
+def memory_figures(n: int, quick: bool) -> dict[str, float]:
+    """Peak RSS of a fresh process running an ``n``-run campaign (``ru_maxrss``)."""
+    out = subprocess.run(
+        [sys.executable, "-c", _MEMORY_CHILD, str(n), "1" if quick else "0"],
+        check=True,
+        capture_output=True,
+        text=True,
+        env={**os.environ, "PYTHONWARNINGS": "ignore"},
+    )
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="short scenario, few runs")
+    args = parser.parse_args(argv)
+    quick = args.quick
+    cfg = _scenario(quick)
+    n_ref_runs = 1 if quick else 3
+    n_batch = 50 if quick else 1000
+    n_margins, n_margins_ref = (200, 20) if quick else (10_000, 200)
+    n_memory = 200 if quick else 10_000
+
+    print(f"scenario: {cfg.n_steps} steps of {cfg.scenario.ts:g} s"
+          f"{' (quick)' if quick else ' (the paper)'}; {os.cpu_count()} CPUs")  # fmt: skip
+    ref = reference_seconds_per_run(cfg, n_ref_runs)
+    print(f"reference loop (simulate): {ref:.3f} s per run (mean of {n_ref_runs} runs)")
+    wall, cpu = batch_seconds(cfg, n_batch, repeats=1 if quick else 3)
+    ratio = ref * n_batch / wall
+    print(
+        f"batch engine: {n_batch} runs in {wall:.3f} s wall ({cpu:.3f} s CPU), best of "
+        f"{1 if quick else 3}; reference for {n_batch} runs: {ref * n_batch:.1f} s; "
+        f"ratio {ratio:.0f}x (target: 1000 runs <= 1 s, >= 300x)"
+    )
+    m = margins_figures(n_margins, n_margins_ref)
+    print(
+        f"margins: {m['n']} loops vectorised in {m['fast_s']:.3f} s; "
+        f"control.stability_margins: {m['n_ref']} loops in {m['ref_s']:.3f} s, scaled to "
+        f"{m['n']}: {m['ref_scaled_s']:.1f} s; ratio {m['ref_scaled_s'] / m['fast_s']:.0f}x "
+        f"(target <= 2 s); largest relative difference on the sample {m['max_rel_diff']:.1e}, "
+        f"stability agrees on {100 * m['stable_agree']:.0f} %"
+    )
+    mem = memory_figures(n_memory, quick)
+    print(
+        f"memory: {n_memory}-run Monte Carlo campaign, streamed metrics: peak RSS "
+        f"{mem['peak_kb'] / 1024:.0f} MB (the process before the campaign: "
+        f"{mem['before_kb'] / 1024:.0f} MB; target < 1024 MB); simulation "
+        f"{mem['elapsed_s']:.2f} s, campaign {mem['wall_s']:.2f} s"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
