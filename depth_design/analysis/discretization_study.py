@@ -20,6 +20,8 @@ Examples
 ['euler', 'tustin', 'zoh']
 >>> study.methods["zoh"].max_pole_error < 1e-12
 True
+>>> study.euler_stability is not None
+True
 >>> study.euler_stability.ts_max is None  # the paper's gains: unstable at every ts
 True
 """
@@ -146,15 +148,15 @@ class DiscretizationStudy:
         By method name.
     continuous_margins : LoopMargins
         Margins of the continuous loop, for reference.
-    euler_stability : StableSampling
-        The largest ``ts`` for the Euler-discretised depth loop.
+    euler_stability : StableSampling or None
+        The largest ``ts`` for the Euler-discretised depth loop (``None`` when not scanned).
     """
 
     ts: float
     continuous_poles: tuple[complex, ...]
     methods: dict[str, MethodComparison]
     continuous_margins: LoopMargins
-    euler_stability: StableSampling
+    euler_stability: StableSampling | None
     notes: dict[str, str] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
@@ -163,7 +165,9 @@ class DiscretizationStudy:
             "continuous_poles": [[p.real, p.imag] for p in self.continuous_poles],
             "methods": {k: v.to_dict() for k, v in self.methods.items()},
             "continuous_margins": self.continuous_margins.to_dict(),
-            "euler_stability": self.euler_stability.to_dict(),
+            "euler_stability": (
+                None if self.euler_stability is None else self.euler_stability.to_dict()
+            ),
             "notes": dict(self.notes),
         }
 
@@ -290,7 +294,10 @@ def _match(poles: np.ndarray, exact: np.ndarray) -> tuple[np.ndarray, np.ndarray
 
 
 def discretization_study(
-    config: Config, methods: tuple[str, ...] = ("euler", "zoh", "tustin")
+    config: Config,
+    methods: tuple[str, ...] = ("euler", "zoh", "tustin"),
+    *,
+    scan_ts: bool = True,
 ) -> DiscretizationStudy:
     """Compare discretisations of the plant for ``config``.
 
@@ -300,6 +307,8 @@ def discretization_study(
         The design, at its own ``scenario.ts``.
     methods : tuple of str
         Methods to compare, among ``"euler"``, ``"zoh"``, ``"tustin"``.
+    scan_ts : bool
+        Also find the largest stable Euler ``ts`` (:func:`max_stable_ts`).
 
     Returns
     -------
@@ -323,7 +332,7 @@ def discretization_study(
         )
     cont = loop_margins(continuous_loop(config))
     notes = {}
-    if not cont.stable:
+    if scan_ts and not cont.stable:
         notes["euler_stability"] = (
             "the continuous loop is unstable, so no sampling time makes the Euler loop stable "
             "near ts → 0"
@@ -333,6 +342,6 @@ def discretization_study(
         continuous_poles=tuple(complex(v) for v in s),
         methods=out,
         continuous_margins=cont,
-        euler_stability=max_stable_ts(config, "euler"),
+        euler_stability=max_stable_ts(config, "euler") if scan_ts else None,
         notes=notes,
     )

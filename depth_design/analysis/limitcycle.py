@@ -222,12 +222,12 @@ class LimitCycle:
     def frequency_rad_s(self) -> float:
         return self.prediction.frequency_rad_s
 
-    def comparison(self) -> dict[str, float | None]:
+    def comparison(self) -> dict[str, float]:
         """Relative differences ``measured/predicted − 1`` of frequency and amplitudes."""
         m, p = self.measured, self.prediction
         if m is None or not p.predicted or not m.periodic:
             return {}
-        out: dict[str, float | None] = {
+        out: dict[str, float] = {
             "frequency": m.frequency_rad_s / p.frequency_rad_s - 1.0,
             "u": m.first_harmonic["u"] / p.amplitude - 1.0,
         }

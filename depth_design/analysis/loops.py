@@ -91,7 +91,8 @@ def continuous_loop(config: Config) -> ct.TransferFunction:
     ([17.5, 60.0, 20.0], [1.0, 2.8, 2.8, 2.4, 0.0, 0.0])
     """
     c = config.controller
-    if c.structure != "pid":  # the cascade and the LQI are discrete designs (issue 4)
+    # the cascade and the LQI are discrete designs (issue 4)
+    if getattr(c, "structure", "pid") != "pid":
         raise ConfigError(
             f"continuous_loop is the ideal PID's loop; controller.structure is "
             f"{c.structure!r}: use discrete_loop or estimator_loop"

@@ -208,11 +208,15 @@ def frequency_response(L: ct.LTI, omega: np.ndarray) -> np.ndarray:
         A, B = np.asarray(L.A, dtype=float), np.asarray(L.B, dtype=float)
         C, D = np.asarray(L.C, dtype=float), np.asarray(L.D, dtype=float)
         flat = x.reshape(-1)
-        M = flat[:, None, None] * np.eye(A.shape[0]) - A
-        with np.errstate(all="ignore"):
-            X = np.linalg.solve(M, np.broadcast_to(B, (flat.size, *B.shape)))
-        out = (C @ X)[:, 0, 0] + D[0, 0]
-        return np.asarray(out, dtype=complex).reshape(omega.shape)
+        out = np.empty(flat.size, dtype=complex)
+        eye = np.eye(A.shape[0])
+        for i in range(0, flat.size, 2048):  # bounded memory: 2048 n×n systems at a time
+            chunk = flat[i : i + 2048]
+            M = chunk[:, None, None] * eye - A
+            with np.errstate(all="ignore"):
+                X = np.linalg.solve(M, np.broadcast_to(B, (chunk.size, *B.shape)))
+            out[i : i + chunk.size] = (C @ X)[:, 0, 0] + D[0, 0]
+        return out.reshape(omega.shape)
     return np.asarray(L(x), dtype=complex).reshape(omega.shape)
 
 
@@ -329,6 +333,11 @@ def loop_margins(
     ang = np.angle(-Lw)
     near = np.abs(ang) < math.pi / 2
     w180 = _refine_roots(lambda x: float(np.angle(-resp(x))), w, ang, near[:-1] & near[1:])
+    if discrete and w[-1] >= _nyquist_frequency(float(L.dt)) * (1 - 1e-12):
+        # L(e^{jπ}) = L(−1) is real: a negative value is a crossing at the Nyquist frequency,
+        # where the curve ends on the axis and need not change sign on the grid
+        if abs(ang[-1]) < 1e-9 and not any(abs(x - w[-1]) <= 1e-9 * w[-1] for x in w180):
+            w180.append(float(w[-1]))
     phase_crossings = tuple(
         (x, float(-20.0 * math.log10(abs(resp(x))))) for x in w180 if abs(resp(x)) > 0
     )

@@ -112,8 +112,8 @@ def bode_figure(
     ax_ph.set_ylabel("phase [deg]")
     ax_ph.set_xlabel("ω [rad/s]")
     ax_mag.legend(fontsize=8, loc="lower left")
-    ax_mag.grid(True, which="both", alpha=0.3)
-    ax_ph.grid(True, which="both", alpha=0.3)
+    ax_mag.grid(True, which="major", alpha=0.3)
+    ax_ph.grid(True, which="major", alpha=0.3)
     fig.suptitle(title or "Bode plot of the loop, margins marked")
     return fig
 

@@ -162,9 +162,7 @@ class DesignAnalysis:
                 if diff:
                     out.append(
                         "  simulated/predicted − 1: "
-                        + ", ".join(
-                            f"{k} {100 * v:+.1f} %" for k, v in diff.items() if v is not None
-                        )
+                        + ", ".join(f"{k} {100 * v:+.1f} %" for k, v in diff.items())
                     )
             else:
                 out.append(
@@ -183,8 +181,9 @@ class DesignAnalysis:
                 f"PM {_f(m.pm_deg, 2)}°, stable {'yes' if m.stable else 'NO'}"
             )
         e = st.euler_stability
-        ts_max = "none" if e.ts_max is None else f"{e.ts_max:.4g} s"
-        out.append(f"  largest stable Euler ts: {ts_max} ({e.note})")
+        if e is not None:
+            ts_max = "none" if e.ts_max is None else f"{e.ts_max:.4g} s"
+            out.append(f"  largest stable Euler ts: {ts_max} ({e.note})")
         return out
 
     def figures(self) -> dict[str, Figure]:

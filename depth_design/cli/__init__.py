@@ -15,11 +15,11 @@ from collections.abc import Sequence
 
 from ..diagnostics import DepthDesignWarning
 from ..errors import ConfigError, OutputExistsError, SimulationDivergedError
-from . import montecarlo, report, simulate
+from . import margins, montecarlo, report, simulate
 
 __all__ = ["main"]
 
-SUBCOMMANDS = [simulate, report, montecarlo]
+SUBCOMMANDS = [simulate, margins, report, montecarlo]
 
 
 class _Parser(argparse.ArgumentParser):

@@ -1,0 +1,134 @@
+"""``depth-design margins``: loop margins, limit cycle and discretisation; the CI gate.
+
+Exit status: 0 when the analysis ran (and, with ``--check``, every loop passed),
+1 when ``--check`` found a loop unstable or short of a threshold (each failure
+listed, saying by how much: after the table, or on stderr with ``--json``), 2 on
+bad input (with ``--junit``, the report then holds one test case in error).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from ..analysis.gate import GateThresholds, junit_error_xml
+from ..analysis.summary import analyse_design
+from ..configio import config_to_toml
+from ..errors import ConfigError
+from ..outputs import check_output_dir, staged_output_dir, write_bytes_atomic, write_text_atomic
+from ..runs import figure_png
+from ._common import add_config_argument, config_from_args
+
+
+def add_parser(sub: Any) -> None:
+    defaults = GateThresholds()
+    p = sub.add_parser(
+        "margins",
+        help="stability margins of every loop, limit cycle, discretisation; --check gates CI",
+        description=(
+            "Margins of the continuous loop, the discrete loop and the loop with the Kalman "
+            "filter in it; the describing-function limit cycle against the simulation; Euler, "
+            "ZOH and Tustin side by side. --check exits 1 when a loop is unstable or short of "
+            "a threshold."
+        ),
+    )
+    add_config_argument(p)
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+    p.add_argument(
+        "--check",
+        action="store_true",
+        help="exit 1 unless every loop is stable and meets every threshold",
+    )
+    p.add_argument(
+        "--min-gm-db",
+        type=float,
+        default=defaults.min_gm_db,
+        metavar="X",
+        help=f"smallest gain margin [dB] (default {defaults.min_gm_db:g})",
+    )
+    p.add_argument(
+        "--min-pm-deg",
+        type=float,
+        default=defaults.min_pm_deg,
+        metavar="Y",
+        help=f"smallest phase margin [deg] (default {defaults.min_pm_deg:g})",
+    )
+    p.add_argument(
+        "--min-disk-margin",
+        type=float,
+        default=None,
+        metavar="Z",
+        help="smallest disk margin α (default: not checked)",
+    )
+    p.add_argument(
+        "--junit",
+        type=Path,
+        metavar="FILE",
+        help="write the gate's result as JUnit XML (one test case per loop × criterion)",
+    )
+    p.add_argument(
+        "--plots",
+        type=Path,
+        metavar="DIR",
+        help="write the loop-shaping figures, margins.json and config.toml",
+    )
+    p.add_argument("--force", action="store_true", help="replace a non-empty --plots folder")
+    p.add_argument(
+        "--no-simulate",
+        action="store_true",
+        help="skip the simulation that measures the oscillation",
+    )
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.junit is not None and args.junit.is_dir():
+        raise ConfigError(f"--junit must name a file; got the folder {str(args.junit)!r}")
+    try:
+        config = config_from_args(args)
+        thresholds = GateThresholds(
+            min_gm_db=args.min_gm_db,
+            min_pm_deg=args.min_pm_deg,
+            min_disk_margin=args.min_disk_margin,
+        )
+    except ConfigError as exc:  # CI still gets a report, with the reason
+        if args.junit is not None:
+            args.junit.parent.mkdir(parents=True, exist_ok=True)
+            write_text_atomic(args.junit, junit_error_xml(str(exc)))
+        raise
+    if args.plots is not None:
+        check_output_dir(args.plots, args.force)  # fail before the analysis, not after it
+    analysis = analyse_design(config, simulate_run=not args.no_simulate)
+    gate = analysis.gate(thresholds)
+    data = analysis.to_dict()
+    if args.check or args.junit is not None:
+        data["gate"] = gate.to_dict()
+
+    if args.json:
+        print(json.dumps(data, indent=2, allow_nan=False))
+    else:
+        print(analysis.table())
+        if args.check or args.junit is not None:
+            print()
+            print(gate.summary())
+    if args.junit is not None:
+        args.junit.parent.mkdir(parents=True, exist_ok=True)
+        gate.write_junit(args.junit)
+    if args.plots is not None:
+        with staged_output_dir(args.plots, force=args.force) as stage:
+            for name, fig in analysis.figures().items():
+                write_bytes_atomic(stage / f"{name}.png", figure_png(fig))
+            write_text_atomic(
+                stage / "margins.json", json.dumps(data, indent=2, allow_nan=False) + "\n"
+            )
+            write_text_atomic(stage / "config.toml", config_to_toml(config))
+        if not args.json:
+            print(f"wrote {args.plots}")
+    if args.check and not gate.passed:
+        if args.json:  # stdout holds the JSON only: say what failed on stderr
+            sys.stderr.write(gate.summary() + "\n")
+        return 1
+    return 0
