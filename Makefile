@@ -6,7 +6,7 @@ STAMP  := $(VENV)/.installed
 EXTRAS := test,dev,docs,dask
 DEMO_OUT ?= results/paper
 
-.PHONY: setup browser demo test lint clean
+.PHONY: setup browser demo test docs lint clean
 
 setup: $(STAMP) browser
 
@@ -30,6 +30,10 @@ demo: setup
 
 test: setup
 	$(BIN)/python -m pytest
+
+docs: setup
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict -d site
+	@echo site/index.html
 
 lint: setup
 	$(BIN)/ruff check depth_design tests docs notebooks
