@@ -33,7 +33,7 @@ import tomli_w
 
 from .config import SECTIONS, Config
 from .errors import ConfigError
-from .validation import InstanceOf, PathLike, checked
+from .validation import InstanceOf, PathLike, checked, format_value
 
 __all__ = [
     "config_from_dict",
@@ -45,6 +45,13 @@ __all__ = [
 ]
 
 _CONFIG = InstanceOf(Config, "a Config")
+
+
+def _label(name: Any) -> str:
+    """A section or key name for a message: as written when plain, else quoted on one line."""
+    text = str(name)
+    plain = text.isidentifier() and len(text) <= 40
+    return text if plain else format_value(text)
 
 
 def _suggest(word: str, allowed: list[str], fmt: str = "{}") -> str:
@@ -66,17 +73,17 @@ def config_from_dict(data: Mapping[str, Any]) -> Config:
     for name, body in data.items():
         if name not in SECTIONS:
             raise ConfigError(
-                f"unknown section [{name}]; allowed: {', '.join(allowed_sections)}"
+                f"unknown section [{_label(name)}]; allowed: {', '.join(allowed_sections)}"
                 + _suggest(str(name), allowed_sections, "[{}]")
             )
         cls = SECTIONS[name]
         if not isinstance(body, Mapping):
-            raise ConfigError(f"[{name}] must be a table of keys; got {body!r}")
+            raise ConfigError(f"[{name}] must be a table of keys; got {format_value(body)}")
         keys = [f.name for f in dataclasses.fields(cls)]
         for key in body:
             if key not in keys:
                 raise ConfigError(
-                    f"unknown key {name}.{key}; allowed: {', '.join(keys)}"
+                    f"unknown key {name}.{_label(key)}; allowed: {', '.join(keys)}"
                     + _suggest(str(key), keys, f"{name}.{{}}")
                 )
         sections[name] = cls(**body)

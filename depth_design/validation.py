@@ -47,6 +47,7 @@ __all__ = [
     "Vector",
     "Windows",
     "checked",
+    "format_value",
     "validate_dataclass",
 ]
 
@@ -80,6 +81,17 @@ def _fmt(value: Any) -> str:
         text = _article(type(value).__name__)
     text = " ".join(text.split())  # one line, whatever the value holds
     return text if len(text) <= MAX_VALUE_CHARS else text[: MAX_VALUE_CHARS - 1] + "…"
+
+
+def format_value(value: Any) -> str:
+    """A value as the messages show it: one line, at most :data:`MAX_VALUE_CHARS` characters.
+
+    Examples
+    --------
+    >>> format_value(10**400), format_value((1.0, 2.0)), len(format_value("x" * 500))
+    ('an integer of 401 digits', '[1.0, 2.0]', 80)
+    """
+    return _fmt(value)
 
 
 class _Rendered(str):
