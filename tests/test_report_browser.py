@@ -106,3 +106,17 @@ def test_report_renders_in_chromium(report_file: Path, tmp_path: Path) -> None:
     assert "depth" in title.lower()
     assert any("Summary" in s for s in sections), sections
     assert (ARTIFACTS / "report.png").stat().st_size > 10_000
+
+
+def test_missing_browser_fails_under_ci_and_skips_elsewhere(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import tests.test_report_browser as this
+
+    monkeypatch.setattr(this, "CHROMIUM", Path("/nonexistent/chromium"))
+    monkeypatch.setenv("CI", "true")
+    with pytest.raises(pytest.fail.Exception, match="no browser for the report test"):
+        this._require_browser()
+    monkeypatch.delenv("CI")
+    with pytest.raises(pytest.skip.Exception, match="make setup installs"):
+        this._require_browser()
