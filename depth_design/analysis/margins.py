@@ -31,6 +31,10 @@ Which crossing is reported, when there are several:
   −1, ``min (PM mod 360°)/ω_gc``; in seconds for discrete loops too (a delay
   of whole samples rounds it down to ``floor(dm/ts)`` samples).
 * Every crossing is kept in ``phase_crossings`` and ``gain_crossings``.
+* Only ``ω > 0`` counts: a type-2 loop's phase starts at −180° as ``ω → 0``
+  (where ``|L| → ∞``), which is not a crossing of the negative real axis; a
+  discrete loop's curve ends on the real axis at ``π/ts``, which is one when
+  ``L(−1) < 0``.
 
 Examples
 --------
