@@ -39,7 +39,7 @@ from typing import Any
 import numpy as np
 
 from .errors import ConfigError
-from .validation import Array, IntInterval, checked
+from .validation import Array, Covariance, IntInterval, checked
 
 __all__ = ["CovarianceRun", "covariance_run"]
 
@@ -138,13 +138,21 @@ def covariance_run(
     Raises
     ------
     ConfigError
-        On arrays of the wrong shapes.
+        On arrays of the wrong shapes, or covariances that are not symmetric positive
+        semidefinite (``R``: definite).
     """
     n, b = updates.shape
     Fs = _stack("F", F, (4, 4), b)
     Qs = _stack("Q", Q, (4, 4), b)
     Rs = _stack("R", R, (3, 3), b)
     P = _stack("P0", P0, (4, 4), b).copy()
+    for name, stack, constraint in (
+        ("Q", Qs, Covariance(4, "semi")),
+        ("R", Rs, Covariance(3)),
+        ("P0", P, Covariance(4, "semi")),
+    ):
+        for i, matrix in enumerate(stack):
+            constraint.check(f"covariance_run: {name}[{i}]", matrix)
     gain_on = updates.astype(bool)[:, :, None, None].astype(float)
     Ft = Fs.swapaxes(1, 2)
     IKH = np.broadcast_to(np.eye(4), (b, 4, 4)).copy()

@@ -262,6 +262,14 @@ def test_cross_argument_checks() -> None:
 
     with pytest.raises(ConfigError, match=r"covariance_run: R must have shape \(3, 3\)"):
         covariance_run(np.eye(4), np.eye(4), np.eye(4), np.eye(4), np.ones((2, 1), dtype=bool))
+    with pytest.raises(
+        ConfigError, match=r"covariance_run: R\[0\] must be a symmetric positive def"
+    ):
+        covariance_run(np.eye(4), np.eye(4), -np.eye(3), np.eye(4), np.ones((2, 1), dtype=bool))
+    asymmetric = np.eye(4)
+    asymmetric[0, 1] = 1.0
+    with pytest.raises(ConfigError, match=r"covariance_run: Q\[0\] must be .*; got a non-symm"):
+        covariance_run(np.eye(4), asymmetric, np.eye(3), np.eye(4), np.ones((2, 1), dtype=bool))
     from depth_design.diagnostics import filter_divergence
 
     with pytest.raises(ConfigError, match="rejected must have the shape of nis"):
