@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import atexit
 import functools
+import math
 import os
 import shutil
 import tempfile
@@ -44,11 +45,15 @@ class ExecutedNotebook:
         The executed notebook, outputs included.
     seconds : float
         Wall time of the execution (kernel start to last cell) [s].
+    cpu_seconds : float
+        CPU time (user + system) of the kernel process [s]: the notebook's own cost,
+        whatever else the machine is running.
     """
 
     source: Path
     notebook: Any
     seconds: float
+    cpu_seconds: float = math.nan
 
     def write_ipynb(self, path: Path) -> Path:
         """Write the executed notebook as ``.ipynb``."""
@@ -62,6 +67,14 @@ class ExecutedNotebook:
 def notebook_sources(root: Path) -> list[Path]:
     """Every ``notebooks/*.py`` under the repository ``root``, sorted by name."""
     return sorted((Path(root) / "notebooks").glob("*.py"))
+
+
+def _process_cpu(pid: int) -> float:
+    """CPU time (user + system) a live process has used so far [s]."""
+    import psutil  # type: ignore[import-untyped]  # an ipykernel dependency
+
+    times = psutil.Process(pid).cpu_times()
+    return float(times.user + times.system)
 
 
 @functools.cache
@@ -111,8 +124,19 @@ def execute_notebook(source: Path, *, timeout: int = CELL_TIMEOUT_S) -> Executed
         kernel_name="python3",
         resources={"metadata": {"path": str(source.parent)}},
     )
+    cpu = [math.nan]
+
+    def after_cell(**_: Any) -> None:
+        # the kernel's CPU time after each cell, while it is alive; the last one is the total
+        process = getattr(km.provisioner, "process", None)  # LocalProvisioner's Popen
+        if process is not None:
+            cpu[0] = _process_cpu(process.pid)
+
+    client.on_cell_executed = after_cell
     start = time.perf_counter()
     client.execute(env=env, cwd=str(source.parent))
-    result = ExecutedNotebook(source=source, notebook=nb, seconds=time.perf_counter() - start)
+    result = ExecutedNotebook(
+        source=source, notebook=nb, seconds=time.perf_counter() - start, cpu_seconds=cpu[0]
+    )
     _CACHE[source] = result
     return result

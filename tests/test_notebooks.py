@@ -36,11 +36,11 @@ def test_exactly_the_six_notebooks_are_executed() -> None:
     assert [p.stem for p in SOURCES] == list(EXPECTED)
 
 
-def _record_time(name: str, seconds: float) -> None:
+def _record_time(name: str, seconds: float, cpu_seconds: float) -> None:
     ARTIFACTS.mkdir(exist_ok=True)
     path = ARTIFACTS / "notebook_times.json"
     times = json.loads(path.read_text()) if path.exists() else {}
-    times[name] = round(seconds, 2)
+    times[name] = {"wall_s": round(seconds, 2), "kernel_cpu_s": round(cpu_seconds, 2)}
     path.write_text(json.dumps(dict(sorted(times.items())), indent=2) + "\n")
 
 
@@ -53,8 +53,8 @@ def _text(cell: dict) -> str:
 @pytest.mark.parametrize("source", SOURCES, ids=[p.stem for p in SOURCES])
 def test_notebook_runs_and_reports_what_it_found(source: Path) -> None:
     run = execute_notebook(source)
-    _record_time(source.stem, run.seconds)
-    print(f"{source.stem}: {run.seconds:.1f} s")
+    _record_time(source.stem, run.seconds, run.cpu_seconds)
+    print(f"{source.stem}: {run.seconds:.1f} s wall, {run.cpu_seconds:.1f} s kernel CPU")
     cells = run.notebook.cells
     errors = [o for c in cells for o in c.get("outputs", []) if o["output_type"] == "error"]
     assert not errors
