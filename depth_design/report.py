@@ -557,7 +557,10 @@ def _margins_section(report: Report, margins: dict[str, LoopMargins]) -> None:
         ["loop", "stable", "GM (critical)", "GM upper / lower", "PM", "delay margin",
          "disk margin α", "Ms"],
         rows,
-        caption="Margins of an unstable loop are distances from a boundary already crossed.",
+        caption=(
+            "" if all_stable
+            else "Margins of an unstable loop are distances from a boundary already crossed."
+        ),
     )  # fmt: skip
     s.add_table(
         ["loop", "closed-loop poles nearest instability"],
