@@ -31,6 +31,7 @@ from typing import Any
 
 from .errors import ConfigError
 from .faults import Faults
+from .structures import STRUCTURES, Cascade, Lqi, ReferenceModel
 from .validation import (
     Events,
     Interval,
@@ -44,10 +45,14 @@ from .validation import (
 __all__ = [
     "DISCRETIZATIONS",
     "FEEDBACKS",
+    "STRUCTURES",
+    "Cascade",
     "Config",
     "Controller",
     "Faults",
     "Kalman",
+    "Lqi",
+    "ReferenceModel",
     "Scenario",
     "Sensor",
     "Vehicle",
@@ -115,6 +120,12 @@ class Controller:
     feedback : str
         Depth signal fed to the PID: ``"estimate"`` (Kalman posterior, the
         paper's integrated scheme), ``"measurement"`` or ``"truth"``.
+    structure : str
+        The control structure the loop runs: ``"pid"`` (this section's gains),
+        ``"cascade"`` (``[cascade]``) or ``"lqi"`` (``[lqi]``); the last two
+        track the shaped state reference of ``[reference]``. The LQI feeds back
+        the actuator angle, which no sensor measures: it needs ``feedback``
+        ``"estimate"`` or ``"truth"``. See :mod:`depth_design.structures`.
     """
 
     kp: float = _f(1.2, REAL, "proportional gain", "rad/m")
@@ -124,9 +135,15 @@ class Controller:
         20.0, Interval(0.0, 90.0, "neither"), "symmetric limit on delta_cmd", "deg"
     )
     feedback: str = _f("estimate", OneOf(FEEDBACKS), "depth signal fed to the PID")
+    structure: str = _f("pid", OneOf(STRUCTURES), "control structure the loop runs")
 
     def __post_init__(self) -> None:
         validate_dataclass(self, "controller")
+        if self.structure == "lqi" and self.feedback == "measurement":
+            raise ConfigError(
+                "controller.feedback must be 'estimate' or 'truth' with structure 'lqi' "
+                "(it feeds back the actuator angle, which is not measured); got 'measurement'"
+            )
 
     @property
     def u_limit(self) -> float:
@@ -297,6 +314,9 @@ class Config:
     sensor: Sensor = field(default_factory=Sensor)
     scenario: Scenario = field(default_factory=Scenario)
     faults: Faults = field(default_factory=Faults)
+    reference: ReferenceModel = field(default_factory=ReferenceModel)
+    cascade: Cascade = field(default_factory=Cascade)
+    lqi: Lqi = field(default_factory=Lqi)
 
     def __post_init__(self) -> None:
         for name, cls in SECTIONS.items():
@@ -325,4 +345,7 @@ SECTIONS: dict[str, type] = {
     "sensor": Sensor,
     "scenario": Scenario,
     "faults": Faults,
+    "reference": ReferenceModel,
+    "cascade": Cascade,
+    "lqi": Lqi,
 }

@@ -39,6 +39,7 @@ from .validation import InstanceOf, Interval, checked
 
 __all__ = [
     "CONTROL_LAW_INPUTS",
+    "STATE_LAW_INPUTS",
     "build_controller",
     "control_law_ss",
     "initial_state",
@@ -53,6 +54,8 @@ _POSITIVE = Interval(0.0, None, "neither")
 
 #: Inputs of every control law's linear part: the reference and the fed-back signals.
 CONTROL_LAW_INPUTS = ["z_ref", "z", "theta", "q"]
+#: Inputs of a law that also feeds back the actuator angle (the LQI): the filter's estimate.
+STATE_LAW_INPUTS = [*CONTROL_LAW_INPUTS, "delta_act"]
 
 
 @checked(u_limit=_POSITIVE, ts=_POSITIVE, name=InstanceOf(str, "a str"))
@@ -169,13 +172,35 @@ def pid_law_ss(gains: Controller, ts: float) -> ct.StateSpace:
 
 @checked(config=_CONFIG)
 def build_controller(config: Config) -> ct.InputOutputSystem:
-    """The controller the loop runs for ``config``: inputs among ``z_ref, z, theta, q``,
-    outputs ``delta_cmd`` (saturated) and ``u`` (before saturation)."""
+    """The controller the loop runs for ``config``: inputs among ``z_ref, z, theta, q``
+    (and ``delta_act`` for the LQI), outputs ``delta_cmd`` (saturated) and ``u`` (before
+    saturation); ``controller.structure`` chooses the PID, the cascade
+    (:func:`~depth_design.cascade.cascade_controller`) or the LQI
+    (:func:`~depth_design.lqi.lqi_controller`)."""
+    structure = config.controller.structure
+    if structure == "cascade":
+        from .cascade import cascade_controller
+
+        return cascade_controller(config)
+    if structure == "lqi":
+        from .lqi import lqi_controller
+
+        return lqi_controller(config)
     return pid_controller(config.controller, config.scenario.ts)
 
 
 @checked(config=_CONFIG)
 def control_law_ss(config: Config) -> ct.StateSpace:
     """The linear part of :func:`build_controller` (no saturation) as a discrete state space
-    from ``z_ref, z, theta, q`` (the fed-back signals) to ``u``."""
+    from ``z_ref, z, theta, q`` (the fed-back signals; :data:`STATE_LAW_INPUTS`, with
+    ``delta_act``, for the LQI) to ``u``."""
+    structure = config.controller.structure
+    if structure == "cascade":
+        from .cascade import cascade_law_ss
+
+        return cascade_law_ss(config)
+    if structure == "lqi":
+        from .lqi import lqi_law_ss
+
+        return lqi_law_ss(config)
     return pid_law_ss(config.controller, config.scenario.ts)

@@ -118,7 +118,9 @@ def closed_loop_poles(config: Config) -> dict[str, np.ndarray]:
     ``"continuous"``: ``1 + C(s)G(s) = 0`` with the ideal PID
     ``C(s) = kp + ki/s + kd·s``; ``"discrete"``: the loop as the simulation runs
     it with the plant's depth fed back (the PID of eq. 11 and the scenario's
-    discretisation). Built with python-control; when the
+    discretisation). For ``controller.structure`` ``"cascade"`` or ``"lqi"``
+    (discrete designs) ``"continuous"`` is empty and ``"discrete"`` is the
+    structure's :func:`~depth_design.analysis.discrete_loop`. Built with python-control; when the
     :mod:`depth_design.analysis` loops are available they are used.
 
     Examples
@@ -140,6 +142,11 @@ def closed_loop_poles(config: Config) -> dict[str, np.ndarray]:
         law = control_law_ss(config)[0, 1]  # z -> u (the law's sign: u = ... − kp·z)
         Ld = ct.series(plant, -law)
     else:
+        if config.controller.structure != "pid":  # cascade, LQI: discrete designs only
+            return {
+                "continuous": np.zeros(0, dtype=complex),
+                "discrete": np.asarray(ct.feedback(discrete_loop(config), 1).poles()),
+            }
         L = continuous_loop(config)
         Ld = discrete_loop(config)
     return {
@@ -213,10 +220,15 @@ def design_warnings(config: Config) -> list[DesignWarning]:
             where.append(
                 f"discrete poles with |p| up to {float(np.max(np.abs(unstable_d))):.4g} ≥ 1"
             )
+        gains = (
+            f"kp = {c.kp:g}, ki = {c.ki:g}, kd = {c.kd:g}"
+            if c.structure == "pid"
+            else f"structure {c.structure!r} ([{c.structure}])"
+        )
         out.append(
             DesignWarning(
                 "unstable_loop",
-                f"the linear closed loop with kp = {c.kp:g}, ki = {c.ki:g}, kd = {c.kd:g} is "
+                f"the linear closed loop with {gains} is "
                 f"unstable ({'; '.join(where)}); the run will be held only by the ±"
                 f"{c.u_limit_deg:g}° command limit",
             )

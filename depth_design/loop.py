@@ -208,8 +208,9 @@ def simulate(
         A discrete controller (``dt = ts``) to use instead of
         :func:`~depth_design.controller.build_controller`'s: its inputs
         are any of ``z_ref, z, theta, q`` (fed back as ``controller.feedback``
-        says) and it has an output ``delta_cmd`` (and, optionally, ``u``, the
-        command before saturation).
+        says) and ``delta_act`` (the filter's estimate; the true angle under
+        ``"truth"``), and it has an output ``delta_cmd`` (and, optionally, ``u``,
+        the command before saturation).
     plant : DiscreteModel, optional
         The true plant; default the scenario's discretisation of ``config.vehicle``.
 
@@ -263,7 +264,8 @@ def simulate(
         x_hat = kf.x[:, 0]
         # 3. controller: fed-back signals chosen by `feedback`
         fb = {"estimate": x_hat[:3], "measurement": y_held, "truth": x[:3]}[feedback]
-        available = {"z_ref": signals.z_ref[k], "z": fb[0], "theta": fb[1], "q": fb[2]}
+        available = {"z_ref": signals.z_ref[k], "z": fb[0], "theta": fb[1], "q": fb[2],
+                     "delta_act": x[3] if feedback == "truth" else x_hat[3]}  # fmt: skip
         uc = np.array([available[name] for name in ctrl.input_labels])
         yc = ctrl.output(t, xc, uc)
         xc = ctrl.dynamics(t, xc, uc)

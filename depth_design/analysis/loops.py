@@ -70,8 +70,15 @@ MEASUREMENT_INPUTS = ["z_ref", "z_meas", "theta_meas", "q_meas"]
 STATE_LAW_INPUTS = [*CONTROL_LAW_INPUTS, "delta_act"]
 
 
-def continuous_loop(config: Config) -> ct.TransferFunction:
+def continuous_loop(config: Config) -> ct.TransferFunction | ct.StateSpace:
     """``L(s) = C(s)·G(s)`` with the ideal PID ``C(s) = kp + ki/s + kd·s``.
+
+    For ``controller.structure`` ``"cascade"`` or ``"lqi"`` (discrete designs) it is
+    the continuous law they sample,
+    :func:`~depth_design.cascade.cascade_continuous_feedback` or
+    :func:`~depth_design.lqi.lqi_continuous_feedback`, on the continuous plant,
+    broken at the plant input: ``L(s) = −K(s)·P(s)``, a state space with input
+    ``delta_cmd`` and output ``u_return``.
 
     Parameters
     ----------
@@ -91,16 +98,32 @@ def continuous_loop(config: Config) -> ct.TransferFunction:
     ([17.5, 60.0, 20.0], [1.0, 2.8, 2.8, 2.4, 0.0, 0.0])
     """
     c = config.controller
-    # the cascade and the LQI are discrete designs (issue 4)
     if getattr(c, "structure", "pid") != "pid":
-        raise ConfigError(
-            f"continuous_loop is the ideal PID's loop; controller.structure is "
-            f"{c.structure!r}: use discrete_loop or estimator_loop"
-        )
+        return _continuous_state_loop(config)
     pid = ct.tf([c.kd, c.kp, c.ki], [1.0, 0.0])
     G = depth_tf(config.vehicle)
     L = pid * G
     return ct.tf(L.num, L.den, name="L_continuous", inputs="e", outputs="z")
+
+
+def _continuous_state_loop(config: Config) -> ct.StateSpace:
+    """``L(s) = −K(s)·P(s)`` for the cascade and the LQI (their continuous feedback)."""
+    from ..plant import vehicle_ss
+
+    sys = vehicle_ss(config.vehicle)
+    if config.controller.structure == "lqi":
+        from ..lqi import lqi_continuous_feedback
+
+        K = lqi_continuous_feedback(config)
+        P = ct.ss(sys.A, sys.B[:, :1], np.eye(4), np.zeros((4, 1)))
+    else:
+        from ..cascade import cascade_continuous_feedback
+
+        K = cascade_continuous_feedback(config)
+        P = ct.ss(sys.A, sys.B[:, :1], sys.C, sys.D[:, :1])
+    L = -(K * P)
+    return ct.ss(L.A, L.B, L.C, L.D, inputs=["delta_cmd"], outputs=["u_return"],
+                 name="L_continuous")  # fmt: skip
 
 
 def _law(config: Config, law: ct.StateSpace | None) -> ct.StateSpace:

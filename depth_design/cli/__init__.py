@@ -15,11 +15,11 @@ from collections.abc import Sequence
 
 from ..diagnostics import DepthDesignWarning
 from ..errors import ConfigError, OutputExistsError, SimulationDivergedError
-from . import margins, montecarlo, report, simulate
+from . import compare, margins, montecarlo, report, simulate, tune
 
 __all__ = ["main"]
 
-SUBCOMMANDS = [simulate, margins, report, montecarlo]
+SUBCOMMANDS = [simulate, margins, report, montecarlo, tune, compare]
 
 
 class _Parser(argparse.ArgumentParser):

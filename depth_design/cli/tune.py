@@ -1,0 +1,180 @@
+"""``depth-design tune``: gains under margin constraints (PID, cascade, LQI), or the analytic PID.
+
+Exit status: 0 with a design that meets the constraints; 1 when the request is
+infeasible (no candidate met it: one line on stderr saying by how much the
+closest missed); 2 on bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from ..configio import config_to_toml
+from ..errors import ConfigError, OutputExistsError
+from ..outputs import write_text_atomic
+from ..tuning import (
+    LOOPS,
+    InfeasibleTuningError,
+    TuningResult,
+    pid_from_crossover,
+    tune_cascade,
+    tune_lqi,
+    tune_pid,
+)
+from ._common import add_config_argument, config_from_args
+
+TUNERS = {"pid": tune_pid, "cascade": tune_cascade, "lqi": tune_lqi}
+
+
+def add_parser(sub: Any) -> None:
+    p = sub.add_parser(
+        "tune",
+        help="tune a PID, cascade or LQI under margin constraints (or place a PID's crossover)",
+        description=(
+            "Search the design that minimises the nonlinear loop's cost (ITAE of a 10 m step "
+            "and of the scenario, plus saturated time) subject to stability, gain and phase "
+            "margins on the continuous, discrete and estimator loops, with scipy's "
+            "differential evolution (seeded). --crossover/--target-pm places a PID's gain "
+            "crossover analytically instead. Exit 1 when the request is infeasible."
+        ),
+    )
+    p.add_argument("--structure", choices=sorted(TUNERS), default="pid",
+                   help="control structure to tune (default pid)")  # fmt: skip
+    add_config_argument(p)
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--write-config", type=Path, metavar="OUT.toml",
+                   help="write the complete tuned configuration")  # fmt: skip
+    p.add_argument("--force", action="store_true", help="replace an existing --write-config file")
+    p.add_argument("--min-gm-db", type=float, default=6.0, metavar="X",
+                   help="smallest gain margin both ways [dB] (default 6)")  # fmt: skip
+    p.add_argument("--min-pm-deg", type=float, default=45.0, metavar="Y",
+                   help="smallest phase margin [deg] (default 45)")  # fmt: skip
+    p.add_argument("--max-ms", type=float, default=None, metavar="M",
+                   help="largest peak sensitivity Ms (default: not constrained)")  # fmt: skip
+    p.add_argument("--min-disk-margin", type=float, default=None, metavar="D",
+                   help="smallest disk margin α (default: not constrained)")  # fmt: skip
+    p.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the search")
+    p.add_argument("--maxiter", type=int, default=None, metavar="N",
+                   help="generations of the evolution (default 40)")  # fmt: skip
+    p.add_argument("--popsize", type=int, default=None, metavar="P",
+                   help="population multiplier (default 10 for pid, 8 otherwise)")  # fmt: skip
+    p.add_argument("--crossover", type=float, default=None, metavar="W",
+                   help="analytic PID: gain crossover [rad/s] (with --target-pm)")  # fmt: skip
+    p.add_argument("--target-pm", type=float, default=None, metavar="P",
+                   help="analytic PID: phase margin at the crossover [deg]")  # fmt: skip
+    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    p.set_defaults(run=run)
+
+
+def _f(x: float | None, digits: int = 2) -> str:
+    if x is None:
+        return "-"
+    return f"{x:.{digits}f}"
+
+
+def summary(result: TuningResult) -> str:
+    """The lines a person reads after a tuning."""
+    g = result.gains()
+    shown = {k: v for k, v in g.items() if k not in ("reference", "structure")}
+    lines = [f"{result.structure} ({result.method}): " + ", ".join(
+        f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}" for k, v in shown.items()
+    )]  # fmt: skip
+    if "reference" in g:
+        ref = g["reference"]
+        lines.append(
+            f"reference model: bandwidth {ref['bandwidth_rad_s']:.3g} rad/s, pitch limit "
+            f"{ref['theta_limit_deg']:.3g}°, rudder share {ref['u_fraction']:.3g}"
+        )
+    lines.append(f"{'loop':<15}{'stable':>7}{'GM up dB':>10}{'GM dn dB':>10}{'PM deg':>9}"
+                 f"{'disk α':>8}{'Ms':>7}")  # fmt: skip
+    for key in LOOPS:
+        m = result.margins[key]
+        lines.append(
+            f"{key:<15}{'yes' if m.stable else 'NO':>7}{m.gm_upper_db:>10.2f}"
+            f"{m.gm_lower_db:>10.2f}{m.pm_deg:>9.2f}{m.disk_margin:>8.3f}{m.ms:>7.3f}"
+        )
+    s = result.step
+    settle = "never" if s.settling_time_s is None else f"{s.settling_time_s:.2f} s"
+    lines.append(
+        f"10 m step: settles (±{s.band_m:g} m) {settle}, overshoot {s.overshoot_pct:.1f} %, "
+        f"saturated {100 * s.saturation_fraction:.1f} %"
+    )
+    sc = result.scenario
+    lines.append(
+        f"scenario: rmse_z_30_40 {_f(sc['rmse_z_30_40'], 4)} m, depth RMSE "
+        f"{sc['tracking']['z']['rmse']:.3f} m, saturated "
+        f"{100 * sc['control']['saturated_fraction']:.1f} %"
+    )
+    lines.append(
+        f"cost J {result.cost:.4g} (search {_f(result.cost_fast, 4)}); "
+        f"{result.n_candidates} candidates evaluated, {result.n_simulated} simulated, "
+        f"{result.wall_time_s:.1f} s"
+    )
+    return "\n".join(lines)
+
+
+def _header(args: argparse.Namespace, result: TuningResult) -> str:
+    how = (
+        f"--crossover {args.crossover:g} --target-pm {args.target_pm:g}"
+        if result.method == "analytic"
+        else f"--seed {args.seed} ({result.n_candidates} candidates)"
+    )
+    m = result.margins["estimator_loop"]
+    return (
+        f"# written by depth-design tune --structure {result.structure} {how}\n"
+        f"# requirements: {result.requirements.describe()}\n"
+        f"# estimator loop: GM up {m.gm_upper_db:.2f} dB, PM {m.pm_deg:.2f}°; "
+        f"10 m step settles in {_f(result.step.settling_time_s)} s; cost J {result.cost:.4g}\n"
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    analytic = args.crossover is not None or args.target_pm is not None
+    if analytic and (args.crossover is None or args.target_pm is None):
+        raise ConfigError("--crossover and --target-pm go together; got only one of them")
+    if analytic and args.structure != "pid":
+        raise ConfigError(
+            f"--crossover/--target-pm place a PID's crossover; got --structure {args.structure}"
+        )
+    if args.write_config is not None and args.write_config.exists() and not args.force:
+        raise OutputExistsError(
+            f"--write-config {str(args.write_config)!r} exists; pass --force to replace it"
+        )
+    config = config_from_args(args)
+
+    def progress(line: str) -> None:
+        if not args.quiet:
+            sys.stderr.write(f"tune {args.structure}: {line}\n")
+
+    try:
+        if analytic:
+            result = pid_from_crossover(
+                config, args.crossover, args.target_pm, min_gm_db=args.min_gm_db,
+                max_ms=args.max_ms, min_disk_margin=args.min_disk_margin,
+            )  # fmt: skip
+        else:
+            options: dict[str, Any] = {"seed": args.seed, "progress": progress}
+            if args.maxiter is not None:
+                options["maxiter"] = args.maxiter
+            if args.popsize is not None:
+                options["popsize"] = args.popsize
+            result = TUNERS[args.structure](
+                config, args.min_gm_db, args.min_pm_deg, args.max_ms, args.min_disk_margin,
+                **options,
+            )  # fmt: skip
+    except InfeasibleTuningError as exc:
+        sys.stderr.write(f"depth-design tune: infeasible: {exc}\n")
+        return 1
+    if args.write_config is not None:
+        write_text_atomic(args.write_config, _header(args, result) + config_to_toml(result.config))
+    if args.json:
+        print(json.dumps(result.to_dict(), indent=2, allow_nan=False))
+    else:
+        print(summary(result))
+        if args.write_config is not None:
+            print(f"wrote {args.write_config}")
+    return 0
