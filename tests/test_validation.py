@@ -84,12 +84,13 @@ def _public_functions() -> list[tuple[str, Callable[..., Any]]]:
 
 
 PUBLIC = _public_functions()
+#: Public functions that take any keyword by design, and why.
+ANY_KEYWORD = {"depth_design.validation.checked": "takes the constraints by argument name"}
+WALKED = [(q, f) for q, f in PUBLIC if q not in ANY_KEYWORD]
 
 
-@pytest.mark.parametrize(("qualname", "func"), PUBLIC, ids=[q for q, _ in PUBLIC])
+@pytest.mark.parametrize(("qualname", "func"), WALKED, ids=[q for q, _ in WALKED])
 def test_unknown_keyword_is_a_type_error(qualname: str, func: Callable[..., Any]) -> None:
-    if qualname == "depth_design.validation.checked":
-        pytest.skip("checked(**constraints) takes the constraints by argument name")
     sig = inspect.signature(func)
     assert not any(p.kind is p.VAR_KEYWORD for p in sig.parameters.values()), qualname
     with pytest.raises(TypeError, match="unexpected keyword argument 'no_such_argument'"):
