@@ -658,7 +658,6 @@ class _Accumulator:
         self.B, self.n = B, n
         self.count = 0
         self.sum = np.zeros((6, B))
-        self.sumsq = np.zeros((6, B))
         self.sumabs = np.zeros((6, B))
         self.mean = np.zeros((6, B))
         self.m2 = np.zeros((6, B))
@@ -706,7 +705,6 @@ class _Accumulator:
         np.abs(E, out=absE)
         sum_b = E.sum(axis=0)
         self.sum += sum_b
-        self.sumsq += np.einsum("tib,tib->ib", E, E)
         self.sumabs += absE.sum(axis=0)
         np.maximum(self.maxabs, absE.max(axis=0), out=self.maxabs)
         # Chan et al.'s merge of (count, mean, M2), two-pass within the block
@@ -758,7 +756,8 @@ class _Accumulator:
         out: dict[str, np.ndarray] = {}
         for i, group in enumerate((*_ERROR_NAMES, *_ESTIMATE_NAMES)):
             out[f"{group}.mae"] = self.sumabs[i] / n
-            out[f"{group}.rmse"] = np.sqrt(self.sumsq[i] / n)
+            # mean(e²) = var + mean², both terms ≥ 0: no cancellation
+            out[f"{group}.rmse"] = np.sqrt(self.m2[i] / n + self.mean[i] ** 2)
             out[f"{group}.bias"] = self.sum[i] / n
             out[f"{group}.std"] = np.sqrt(self.m2[i] / n)
             out[f"{group}.max_abs"] = self.maxabs[i].copy()
@@ -907,14 +906,22 @@ class BatchResult:
 
 
 class _Buffers:
-    """One block of the loop's arrays, runs along the last axis."""
+    """One block of the loop's arrays, runs along the last axis, and each step's views."""
 
-    def __init__(self, T: int, B: int) -> None:
+    def __init__(self, T: int, B: int, feedback: str) -> None:
         self.Xa = np.zeros((T + 1, 6, B))  # x_k, delta_cmd_k, w_z,k
         self.XY = np.zeros((T + 1, 7, B))  # prior x̂⁻_k, y_k
         self.XHd = np.zeros((T, 5, B))  # posterior x̂_k, delta_cmd_k
         self.U = np.zeros((T, B))  # command before saturation
         self.SAT = np.zeros((T, B), dtype=bool)
+        Xa, XY, XHd = self.Xa, self.XY, self.XHd
+        fb = {"estimate": XHd[:, 0], "measurement": XY[:, 4], "truth": Xa[:, 0]}[feedback]
+        # views made once: building them each step costs as much as some of the steps' arithmetic
+        self.views = [
+            (Xa[j], Xa[j, :3], Xa[j, 4], XY[j], XY[j, 4:], XHd[j], XHd[j, :4], fb[j],
+             Xa[j + 1, :4], XY[j + 1, :4], self.U[j], self.SAT[j])
+            for j in range(T)
+        ]  # fmt: skip
 
 
 class _Inline:
@@ -1096,7 +1103,7 @@ def _simulate_group(
 
     T = min(block_steps, n)
     # two sets of block buffers: the steps fill one while the other's metrics are taken
-    bufs = [_Buffers(T, B), _Buffers(T, B)]
+    bufs = [_Buffers(T, B, feedback), _Buffers(T, B, feedback)]
     bufs[0].Xa[0, :4] = np.asarray(sc.x0, dtype=float)[:, None]
     bufs[0].XY[0, :4] = spec.x0_est.T
     integ = np.zeros(B)
@@ -1177,30 +1184,28 @@ def _simulate_group(
             if b + 1 < len(blocks):
                 noise_next = pool.submit(noise_src.block, *blocks[b + 1])
             g = gains_seq.block(k0, k1)
-            Xa, XY, XHd, U, SAT = buf.Xa, buf.XY, buf.XHd, buf.U, buf.SAT
-            for j in range(k1 - k0):
+            buf.Xa[: k1 - k0, 5] = wz_all[k0:k1, None]  # the disturbance row of [x; δ; w_z]
+            UKb = np.ascontiguousarray(g.UK[..., 0]) if shared_filter else g.UK
+            zref_b = zref_all[k0:k1].tolist()
+            for j, (xa, x3, d, xy, y, xhd, xh4, fb, nxt, prior_next, u, sat) in enumerate(
+                buf.views[: k1 - k0]
+            ):
                 k = k0 + j
-                xa, xy, xhd = Xa[j], XY[j], XHd[j]
                 # 1. measure: y = C x + v
                 if select_y:
-                    np.add(xa[:3], V[j], out=xy[4:])
+                    np.add(x3, V[j], out=y)
                 else:
-                    np.matmul(H, xa[:4], out=xy[4:])
-                    xy[4:] += V[j]
+                    np.matmul(H, xa[:4], out=y)
+                    y += V[j]
                 # 2. filter update: x̂ = (I − K H) x̂⁻ + K y
                 if shared_filter:
-                    np.matmul(g.UK[j, :, :, 0], xy, out=xhd[:4])
+                    np.matmul(UKb[j], xy, out=xh4)
                 else:
-                    np.einsum("ijb,jb->ib", g.UK[j][:, :, model_idx], xy, out=xhd[:4])
+                    np.einsum("ijb,jb->ib", UKb[j][:, :, model_idx], xy, out=xh4)
                 # 3. PID on the fed-back depth, with conditional integration
-                if feedback == "estimate":
-                    fb = xhd[0]
-                else:
-                    fb = xy[4] if feedback == "measurement" else xa[0]
-                np.subtract(zref_all[k], fb, out=e)
+                np.subtract(zref_b[j], fb, out=e)
                 np.multiply(e, ts, out=tmp)
                 np.add(integ, tmp, out=cand)
-                u = U[j]
                 np.multiply(kp, e, out=u)
                 np.multiply(ki, cand, out=tmp)
                 u += tmp
@@ -1209,17 +1214,14 @@ def _simulate_group(
                     tmp /= ts
                     tmp *= kd
                     u += tmp
-                d = xa[4]
                 np.maximum(u, nlim, out=d)
                 np.minimum(d, lim, out=d)
-                np.not_equal(d, u, out=SAT[j])
-                np.copyto(cand, integ, where=SAT[j])
+                np.not_equal(d, u, out=sat)
+                np.copyto(cand, integ, where=sat)
                 integ, cand = cand, integ
                 e, e_prev = e_prev, e
                 xhd[4] = d
                 # 4. plant: x⁺ = A_d x + B_d δ + G_d w_z (+ w)
-                xa[5] = wz_all[k]
-                nxt = Xa[j + 1, :4]
                 if shared_plant:
                     np.matmul(ABG0, xa, out=nxt)
                 else:
@@ -1228,9 +1230,9 @@ def _simulate_group(
                     nxt += W[j]
                 # 5. filter predict: x̂⁻ = F x̂ + B_f δ
                 if shared_filter:
-                    np.matmul(FB0, xhd, out=XY[j + 1, :4])
+                    np.matmul(FB0, xhd, out=prior_next)
                 else:
-                    np.einsum("ijb,jb->ib", FB_run, xhd, out=XY[j + 1, :4])
+                    np.einsum("ijb,jb->ib", FB_run, xhd, out=prior_next)
             finishing[b % 2] = pool.submit(finish, buf, k0, k1, g)
         for pending in finishing:
             if pending is not None:
