@@ -367,7 +367,10 @@ def fault_metrics(result: SimulationResult) -> dict[str, Any]:
     """The ``"faults"`` block of ``metrics.json``: counts and windows of every fault.
 
     Sample counts are numbers of steps; ``longest_prediction_only_s`` is the
-    longest stretch in which the filter only predicted.
+    longest stretch in which the filter only predicted. The gate's rejections
+    are split into spikes (``outliers.rejected``), stuck readings
+    (``rejected_stuck``) and healthy measurements (``rejected_healthy``: the
+    gate's false alarms, about ``1 − confidence`` of them for a consistent filter).
     """
     cfg = result.config.faults
     log = result.fault_log
@@ -379,6 +382,7 @@ def fault_metrics(result: SimulationResult) -> dict[str, Any]:
     spiked = np.any(plan.spikes != 0, axis=1)
     delivered = ~plan.dropout & ~(plan.stuck & (status != MISSING))
     spiked_delivered = spiked & delivered
+    stuck_delivered = plan.stuck & ~plan.dropout
     rejected = status == REJECTED
     predict_only = status != UPDATED
     runs = _runs(predict_only)
@@ -405,7 +409,8 @@ def fault_metrics(result: SimulationResult) -> dict[str, Any]:
         "gate": {
             "threshold": cfg.nis_gate,
             "rejected": int(np.sum(rejected)),
-            "rejected_without_spike": int(np.sum(rejected & ~spiked_delivered)),
+            "rejected_stuck": int(np.sum(rejected & stuck_delivered)),
+            "rejected_healthy": int(np.sum(rejected & ~spiked_delivered & ~stuck_delivered)),
         },
         "filter": {
             "updates": int(np.sum(status == UPDATED)),

@@ -118,6 +118,8 @@ def test_gate_rejects_a_stuck_sensor_while_the_vehicle_moves() -> None:
     # the vehicle is in its limit cycle (pitch rate up to ~1 rad/s): the frozen
     # reading is soon many standard deviations from the prediction
     assert rejected.sum() > 0.8 * (k1 - k0)
+    gate = metrics_dict(r)["faults"]["gate"]
+    assert gate["rejected_stuck"] == rejected.sum() and gate["rejected_healthy"] < 5
     assert np.max(np.abs(r.x[k0:k1, 0] - r.x_hat[k0:k1, 0])) < 0.5
 
 
@@ -155,13 +157,13 @@ def test_nis_gate_removes_outliers_from_the_estimate() -> None:
         f"\ndepth estimation RMSE: clean {clean:.4f} m, outliers {ungated:.4f} m, "
         f"outliers + gate {gated:.4f} m; spikes {m['outliers']['samples']}, rejected "
         f"{m['outliers']['rejected']}, good measurements rejected "
-        f"{m['gate']['rejected_without_spike']}"
+        f"{m['gate']['rejected_healthy']}"
     )
     assert ungated > 3 * clean
     assert gated < 1.5 * clean
     assert m["outliers"]["rejected"] >= 0.9 * m["outliers"]["samples"]
     # a 99.9 % gate rejects about one good measurement in a thousand
-    assert m["gate"]["rejected_without_spike"] <= 0.01 * m["samples"]
+    assert m["gate"]["rejected_healthy"] <= 0.01 * m["samples"]
 
 
 @pytest.mark.parametrize("feedback", ["estimate", "measurement"])
