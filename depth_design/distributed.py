@@ -7,11 +7,13 @@ same function the local path runs, and hands the results back in chunk order;
 ones, so a campaign gives the same numbers, bit for bit, on a cluster as in
 one process (a test).
 
-``scheduler="local"`` starts a ``LocalCluster`` for the call (by default two
-single-threaded worker processes, this machine's two cores; pass
-``cluster_options`` to change that) and closes it afterwards; any other value
-is the address of a running scheduler (``"tcp://10.0.0.5:8786"``), whose
-workers must have depth_design installed.
+``scheduler="local"`` starts a ``LocalCluster`` for the call (worker processes
+as :func:`default_cluster_options` says; pass ``cluster_options`` to change
+that) and closes it afterwards; any other value is the address of a running
+scheduler (``"tcp://10.0.0.5:8786"``), whose workers must have depth_design
+installed. Worker processes are started with ``spawn``: a script that calls
+:func:`run_dask` (or ``run_montecarlo(..., scheduler="local")``) must do so under
+``if __name__ == "__main__":``.
 
 Dask is imported here only, when a scheduler is asked for: the rest of the
 toolkit runs without it. Install it with ``pip install 'depth-design[dask]'``.
@@ -33,10 +35,16 @@ __all__ = ["default_cluster_options", "run_dask"]
 
 
 def default_cluster_options() -> dict[str, Any]:
-    """``LocalCluster`` options of ``scheduler="local"``: one single-threaded process per core
-    (at most two), no dashboard."""
+    """``LocalCluster`` options of ``scheduler="local"``: one worker process per two cores,
+    one task at a time each, no dashboard.
+
+    A chunk keeps two threads busy (the steps, and the noise and metrics beside
+    them), so one worker per two cores fills the machine; on this project's
+    2-core machine a second worker made a 4,000-run campaign slower (13.8 s
+    against 9.0 s), not faster.
+    """
     return {
-        "n_workers": max(1, min(2, os.cpu_count() or 1)),
+        "n_workers": max(1, (os.cpu_count() or 1) // 2),
         "threads_per_worker": 1,
         "processes": True,
         "dashboard_address": None,
