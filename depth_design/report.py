@@ -47,6 +47,7 @@ from .analysis.limitcycle import limit_cycle
 from .analysis.loops import continuous_loop, discrete_loop, estimator_loop
 from .analysis.margins import LoopMargins, loop_margins
 from .analysis.plots import bode_figure, gang_of_four_figure, nyquist_figure, root_locus_figure
+from .batch import check_supported
 from .config import Config
 from .configio import config_to_toml
 from .diagnostics import DepthDesignWarning, FilterHealth, design_warnings, filter_health
@@ -77,6 +78,8 @@ STATUSES = ("pass", "fail", "info")
 FIGURE_DPI = 100
 #: Monte Carlo runs of the filter's NEES/NIS consistency test.
 CONSISTENCY_RUNS = 50
+#: At most this many when the design needs the (slower) reference engine.
+REFERENCE_CONSISTENCY_RUNS = 10
 
 
 @dataclass(frozen=True)
@@ -316,7 +319,8 @@ DESIGN_SECTIONS = {
     "their Nyquist curves with the −1 point and the 1/Ms circles",
     "Root locus": "the closed-loop poles against the overall loop gain, continuous and "
     "discrete, with the design point",
-    "Gang of four": "|S|, |PS|, |CS| and |T|, continuous and discrete",
+    "Gang of four": "|S|, |PS|, |CS| and |T|, continuous and discrete (for a state-feedback "
+    "design: the sensitivity and complementary sensitivity at the plant input)",
     "Closed-loop time response": "the nonlinear loop simulated over the configuration's "
     "scenario: depth, command and pitch, tracking-error indices and step figures",
     "Filter consistency": "NEES and NIS of the Kalman filter averaged over a Monte Carlo "
@@ -598,10 +602,38 @@ def _frequency_sections(
         "The same for the discrete loop, against the unit circle.",
     )
     s = report.add_section("Gang of four")
-    s.add_figure(
-        gang_of_four_figure(config),
-        "|S|, |PS|, |CS| and |T| of the depth PID loop, continuous and discrete.",
-    )
+    if getattr(config.controller, "structure", "pid") == "pid":
+        s.add_figure(
+            gang_of_four_figure(config),
+            "|S|, |PS|, |CS| and |T| of the depth PID loop, continuous and discrete.",
+        )
+    else:
+        s.add_text(
+            "The gang of four of a one-degree-of-freedom loop (P and C from the depth error) "
+            "does not describe a state-feedback design; shown instead are the sensitivity and "
+            "complementary sensitivity at the plant input, where every loop above is broken."
+        )
+        s.add_figure(
+            _input_sensitivity_figure(list(margins.values()), omega),
+            "|S| = |1/(1+L)| and |T| = |L/(1+L)| at the plant input, every loop.",
+        )
+
+
+def _input_sensitivity_figure(margins: list[LoopMargins], omega: np.ndarray) -> Figure:
+    """``|1/(1+L)|`` and ``|L/(1+L)|`` of each loop (python-control's feedback and response)."""
+    fig = Figure(figsize=(9, 3.8), layout="constrained")
+    ax_s, ax_t = fig.subplots(1, 2, sharex=True)
+    for m in margins:
+        L = m.system
+        w = omega if L.isctime() else omega[omega < math.pi / L.dt]
+        for ax, sys in ((ax_s, ct.feedback(1, L)), (ax_t, ct.feedback(L, 1))):
+            resp = np.asarray(sys.frequency_response(w).magnitude).reshape(-1)
+            ax.semilogx(w, 20 * np.log10(resp), label=m.name)
+    for ax, title in ((ax_s, "S = 1/(1+L)"), (ax_t, "T = L/(1+L)")):
+        ax.set(xlabel="ω [rad/s]", ylabel="dB", title=title)
+        ax.grid(True, which="both", alpha=0.3)
+    ax_s.legend(fontsize=8)
+    return fig
 
 
 def _time_response_section(
@@ -648,9 +680,14 @@ def _time_response_section(
 
 def _filter_section(report: Report, result: SimulationResult, runs: int) -> None:
     config = result.config
+    try:
+        check_supported(config)
+        engine = "batch"
+    except ConfigError:  # e.g. a cascade or LQI design, or sensor faults: run by run
+        engine, runs = "reference", min(runs, REFERENCE_CONSISTENCY_RUNS)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DepthDesignWarning)
-        mc = run_montecarlo(config, runs, progress=False)
+        mc = run_montecarlo(config, runs, engine=engine, progress=False)
     tests = mc.consistency
     verdicts = {t.verdict for t in tests.values()}
     if all(t.passed for t in tests.values()):
@@ -665,9 +702,10 @@ def _filter_section(report: Report, result: SimulationResult, runs: int) -> None
     s = report.add_section("Filter consistency", status=status)
     first = next(iter(tests.values()))
     s.add_text(
-        f"Monte Carlo over {mc.n} runs of the scenario (independent noise seeds derived from "
-        f"seed {config.sensor.seed}): for a consistent filter the run-averaged NEES "
-        "(x − x̂)ᵀP⁻¹(x − x̂) is χ²(4N)/N and the NIS rᵀS⁻¹r χ²(3N)/N at every step. Tested "
+        f"Monte Carlo over {mc.n} runs of the scenario ({engine} engine; independent noise "
+        f"seeds derived from seed {config.sensor.seed}): for a consistent filter the "
+        "run-averaged NEES (x − x̂)ᵀP⁻¹(x − x̂) is χ²(4N)/N and the NIS rᵀS⁻¹r χ²(3N)/N "
+        "at every step. Tested "
         f"from t = {mc.signals.t[first.first_step]:g} s (after the start-up transient) against "
         f"two-sided bounds at {100 * first.confidence:g} % confidence; the filter passes when "
         f"at least {100 * first.required_inside:g} % of the steps fall inside."

@@ -168,3 +168,19 @@ def test_report_command_bad_input_is_one_line_exit_2(
     assert not (tmp_path / "o").exists()
     assert main(["report", "--min-pm-deg", "200", "--out", str(tmp_path / "o")]) == 2
     assert "min_pm_deg" in capsys.readouterr().err
+
+
+def test_state_feedback_design_report() -> None:
+    # a cascade design (the [cascade] defaults): no PID gang of four, the sensitivity at the
+    # plant input instead; the batch engine does not run it, so the consistency campaign is
+    # run by the reference loop
+    from dataclasses import replace
+
+    cfg = short_config(duration=6.0)
+    cfg = replace(cfg, controller=replace(cfg.controller, structure="cascade"))
+    report = design_report(cfg, consistency_runs=2)
+    assert "cascade design" in report.subtitle
+    gang = report.section("Gang of four")
+    assert len(gang.figures) == 1
+    assert "at the plant input" in gang.figures[0].caption
+    assert "reference engine" in report.to_html()
