@@ -57,7 +57,7 @@ import sys
 import time
 import warnings
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -82,6 +82,7 @@ __all__ = [
     "VaryItem",
     "parse_vary",
     "run_chunk",
+    "run_local",
     "run_montecarlo",
     "run_seeds",
     "sample_parameters",
@@ -501,7 +502,6 @@ class MonteCarloResult:
     depth_samples: np.ndarray
     chunk_size: int
     scheduler: str | None = None
-    extra: dict[str, Any] = field(default_factory=dict)
 
     @property
     def stable_fraction(self) -> float:
@@ -797,11 +797,10 @@ def _merge(
     settled = max(p.filter_settled_step for p in parts)
     if engine == "reference":
         from .batch import FilterGains
-        from .stacked import vehicle_params as vp
 
         k = config.kalman
         fg = FilterGains(
-            vp(config.vehicle, a2=config.a2_est)[None, :],
+            vehicle_params(config.vehicle, a2=config.a2_est)[None, :],
             np.array([[*k.q_diag, *k.r_diag, *k.p0_diag]]),
             config.scenario.ts, config.scenario.discretization, config.n_steps,
         )  # fmt: skip

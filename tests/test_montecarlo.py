@@ -240,3 +240,14 @@ def test_ensemble_test_rejects_bad_input() -> None:
         ensemble_test("nis", np.ones(10), runs=2, dof=3, first_step=10)
     with pytest.raises(ConfigError, match=r"confidence must be a float in the range \(0, 1\)"):
         chi2_bounds(3, 10, 1.0)
+
+
+def test_reference_engine_with_sensor_faults_tests_nis_only() -> None:
+    cfg = small()
+    cfg = replace(cfg, faults=replace(cfg.faults, dropout_probability=0.2))
+    with pytest.raises(ConfigError, match=r"not supported by the batch engine"):
+        run_montecarlo(cfg, 2, progress=False)
+    mc = run_montecarlo(cfg, 2, progress=False, engine="reference")
+    # with dropouts each run's covariance depends on its own measurements: no shared NEES
+    assert sorted(mc.consistency) == ["nis"]
+    assert np.all(np.isnan(mc.per_run["filter.mean_nees"]))
