@@ -23,7 +23,10 @@ How it is fast:
   merge of variances, running maxima, first and last crossings for the step
   figures), so memory does not grow with the length of the run unless full
   trajectories are asked for (``keep="trajectories"``). Noise is drawn block
-  by block from each run's generator, in the order the reference draws it.
+  by block from each run's generator, in the order the reference draws it;
+- one helper thread draws the next block's noise and takes the last block's
+  metrics while the steps run (numpy releases the GIL in both), in
+  submission order, so the numbers are the same with ``threads=False``.
 
 A run's noise is that of :func:`~depth_design.loop.draw_noise` for its seed:
 ``default_rng(seed)`` gives the ``(n, 3)`` measurement normals, then the
@@ -75,6 +78,7 @@ __all__ = [
     "BatchTrajectories",
     "FilterGains",
     "check_supported",
+    "filter_gains",
     "flatten_metrics",
     "metric_names",
     "riccati_step",
