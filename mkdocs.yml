@@ -14,6 +14,9 @@ theme:
   palette:
     primary: indigo
 
+extra_css:
+  - assets/extra.css
+
 exclude_docs: |
   hooks.py
 
