@@ -53,6 +53,21 @@ def test_local_cluster_gives_the_local_numbers_bit_for_bit() -> None:
     assert a == b
 
 
+def test_a_running_scheduler_by_its_address() -> None:
+    dd = pytest.importorskip("dask.distributed")
+    cfg = short_config(2.0, steps=((0.5, 10.0),))
+    local = run_montecarlo(cfg, 6, chunk_size=3, progress=False)
+    with dd.LocalCluster(
+        processes=False, n_workers=1, threads_per_worker=1, dashboard_address=None
+    ) as cluster:
+        remote = run_montecarlo(
+            cfg, 6, chunk_size=3, progress=False, scheduler=cluster.scheduler_address
+        )
+    assert remote.scheduler == cluster.scheduler_address
+    for k in local.per_run:
+        np.testing.assert_array_equal(remote.per_run[k], local.per_run[k], err_msg=k)
+
+
 def _run_hidden(code: str) -> subprocess.CompletedProcess[str]:
     """Run ``code`` in a fresh interpreter in which ``import dask`` fails."""
     prelude = textwrap.dedent(
