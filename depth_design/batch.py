@@ -57,6 +57,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import threading
 from collections.abc import Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -479,6 +480,7 @@ class FilterGains:
 
 
 _gain_cache: dict[tuple[Any, ...], FilterGains] = {}
+_gain_lock = threading.Lock()  # Dask may run two chunks in threads of one process
 
 
 def filter_gains(
@@ -486,14 +488,16 @@ def filter_gains(
 ) -> FilterGains:
     """A :class:`FilterGains`, from a small cache when the same models were seen before."""
     key = (models.tobytes(), kalman.tobytes(), models.shape, float(ts), method, int(n))
-    hit = _gain_cache.get(key)
+    with _gain_lock:
+        hit = _gain_cache.get(key)
     if hit is not None:
         return hit
     gains = FilterGains(models, kalman, ts, method, n)
-    if gains._full is not None:
-        if len(_gain_cache) >= _CACHE_SIZE:
-            _gain_cache.pop(next(iter(_gain_cache)))
-        _gain_cache[key] = gains
+    if gains._full is not None:  # a kept sequence is read only from here on
+        with _gain_lock:
+            while len(_gain_cache) >= _CACHE_SIZE:
+                _gain_cache.pop(next(iter(_gain_cache)))
+            _gain_cache[key] = gains
     return gains
 
 
