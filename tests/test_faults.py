@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import replace
+from typing import Any
 
 import numpy as np
 import pytest
@@ -264,3 +265,28 @@ def test_faults_section_round_trips_and_windows_stay_inside_the_run() -> None:
         Faults(dropout_windows=((1.0, 3.0), (2.0, 4.0)))
     with pytest.raises(ConfigError, match=r"^faults.nis_gate must be unset or a float"):
         Faults(nis_gate=0.0)
+
+
+def test_cli_summary_and_metrics_report_the_faults(tmp_path: Any, capsys: Any) -> None:
+    from depth_design.cli import main
+
+    cfg = tmp_path / "faulty.toml"
+    cfg.write_text(
+        "[scenario]\nduration = 4.0\nsteps = [[0.5, 5.0]]\ndisturbance = []\n"
+        "[faults]\ndropout_windows = [[1.0, 1.5]]\noutlier_rate = 0.05\nnis_gate = 16.27\n"
+    )
+    assert main(["simulate", "--config", str(cfg), "--out", str(tmp_path / "o")]) == 0
+    out = capsys.readouterr().out
+    assert "faults    missing 25," in out and "diverging: no" in out
+    metrics = json.loads((tmp_path / "o" / "metrics.json").read_text())
+    assert metrics["faults"]["dropout"]["samples"] == 25
+    assert metrics["faults"]["outliers"]["rejected"] > 0
+    assert metrics["filter"]["diverging"] is False
+
+
+def test_batch_engine_refuses_faults_it_does_not_model() -> None:
+    from depth_design.batch import simulate_batch
+
+    cfg = with_faults(quiet(2.0), dropout_probability=0.1)
+    with pytest.raises(ConfigError, match=r"faults"):
+        simulate_batch([cfg])

@@ -42,6 +42,23 @@ def summary(metrics: dict[str, Any]) -> str:
             f"step      at {s['t_step']:g} s by {s['size']:+g} m: settles (±{s['band']:.2g} m) "
             f"{settle}, overshoot {s['overshoot_pct']:.0f} %"
         )
+    fi, fa = metrics.get("filter", {}), metrics.get("faults", {})
+    if "diverging" in fi:
+        mean = "none" if fi["mean_nis"] is None else f"{fi['mean_nis']:.2f}"
+        lines.append(
+            f"filter    mean NIS {mean} (3 dof); {100 * fi['above_fraction']:.0f} % of "
+            f"{fi['window_s']:g} s windows above the {100 * fi['confidence']:g} % bound; "
+            f"diverging: {'YES' if fi['diverging'] else 'no'}"
+        )
+    if fa.get("configured"):
+        g, f = fa["gate"], fa["filter"]
+        lines.append(
+            f"faults    missing {fa['dropout']['samples'] + fa['nonfinite']['samples']}, "
+            f"stuck {fa['stuck']['samples']}, spikes {fa['outliers']['samples']} "
+            f"({fa['outliers']['rejected']} rejected), healthy rejected {g['rejected_healthy']}; "
+            f"prediction only {f['prediction_only']} of {fa['samples']} steps "
+            f"(longest {f['longest_prediction_only_s']:.2f} s)"
+        )
     return "\n".join(lines)
 
 
