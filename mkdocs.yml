@@ -70,4 +70,5 @@ nav:
   - Configuration reference: reference/configuration.md
   - CLI reference: reference/cli.md
   - The loop-shaping report: report.md
+  - Tuning, cascade and LQI: tuning.md
   - Use it as a CI gate: ci-gate.md

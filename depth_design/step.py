@@ -8,6 +8,12 @@ vehicle, filter, sensors (noise and seed) and sampling, one 10 m step at
 (0.2 m), the overshoot and the rise time, plus the fraction of the samples
 after the step at which the rudder command was clipped.
 
+:func:`hold_config` is the **hold** run: the reference at rest and a persistent
+vertical velocity of :data:`HOLD_W_M_S` from :data:`STEP_TIME_S` on (a trim or
+buoyancy offset; the paper's scenario has only a 2 s pulse). Integral action
+exists for such offsets: :func:`hold_report` gives the depth error left at the
+end of the run, which is zero only for a loop that integrates.
+
 :func:`scenario_report` measures the paper scenario (the design's own
 ``[scenario]``) with :func:`~depth_design.metrics.metrics_dict`, and adds
 ``rmse_z_30_40``: the RMSE of the true depth error ``z_ref − z`` over
@@ -36,11 +42,14 @@ from .loop import SimulationResult
 from .metrics import SETTLING_BAND_FRACTION, metrics_dict, step_figures
 
 __all__ = [
+    "HOLD_W_M_S",
     "RMSE_WINDOW_S",
     "STEP_DURATION_S",
     "STEP_SIZE_M",
     "STEP_TIME_S",
     "StepReport",
+    "hold_config",
+    "hold_report",
     "rmse_window",
     "scenario_report",
     "step_config",
@@ -55,6 +64,10 @@ STEP_TIME_S = 2.0
 STEP_DURATION_S = 40.0
 #: The window of ``rmse_z_30_40`` [s]: ``t0 ≤ t < t1``.
 RMSE_WINDOW_S = (30.0, 40.0)
+#: The persistent vertical velocity of the hold run [m/s].
+HOLD_W_M_S = 0.1
+#: The final stretch of the hold run over which the remaining error is measured [s].
+HOLD_TAIL_S = 10.0
 
 
 def step_config(
@@ -66,6 +79,31 @@ def step_config(
         disturbance=(),
     )  # fmt: skip
     return replace(config, scenario=scenario, faults=Faults())
+
+
+def hold_config(config: Config, duration: float = STEP_DURATION_S) -> Config:
+    """``config`` at rest (no step, no sine) with :data:`HOLD_W_M_S` added to ``dz/dt``
+    from :data:`STEP_TIME_S` to the end of the run.
+
+    Examples
+    --------
+    >>> from depth_design import Config
+    >>> hold_config(Config()).scenario.disturbance
+    ((2.0, 40.0, 0.1),)
+    """
+    scenario = replace(
+        config.scenario, duration=duration, steps=(), sine_amplitude=0.0,
+        disturbance=((STEP_TIME_S, duration, HOLD_W_M_S),),
+    )  # fmt: skip
+    return replace(config, scenario=scenario, faults=Faults())
+
+
+def hold_report(result: SimulationResult) -> dict[str, float]:
+    """The hold run's depth error: its largest magnitude and its mean over the last
+    :data:`HOLD_TAIL_S` (the offset a loop without integral action keeps) [m]."""
+    e = result.z_ref - result.x[:, 0]
+    tail = result.t >= result.t[-1] - HOLD_TAIL_S
+    return {"max_abs_error_m": float(np.max(np.abs(e))), "final_error_m": float(np.mean(e[tail]))}
 
 
 @dataclass(frozen=True)

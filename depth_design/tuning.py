@@ -23,20 +23,25 @@ Inside the search the margins use a grid of 40 points a decade
 machine precision either way); the result's margins are recomputed on the
 analysis layer's default grid.
 
-Cost (:func:`design_cost`), on two runs of the nonlinear loop — saturation,
+Cost (:func:`design_cost`), on three runs of the nonlinear loop — saturation,
 anti-windup, filter and noise included, the seed of ``[sensor]``:
 
-``J = ITAE_step + ITAE_scenario + W_SAT·(T_sat,step + T_sat,scenario)``
+``J = Σ_runs ITAE_run + W_SAT·T_sat,run`` over the runs of :data:`COST_RUNS`:
 
-* ``ITAE_step = Σ (t_k − t_step)·|z_ref,k − z_k|·ts`` [m·s²] over the 10 m step
-  run of :func:`~depth_design.step.step_config`;
-* ``ITAE_scenario`` the same over the design's own scenario (the paper's: the
-  steps, the 0.2 m sine and the 15–17 s disturbance), with the time counted
-  from the most recent event (a reference step or the start of a disturbance),
-  so that a slow recovery, a poorly tracked sine or a limit cycle costs as much
-  late in the run as early;
-* ``T_sat`` the time [s] the rudder command spends clipped in each run,
-  weighted by :data:`W_SAT` = 1 m·s.
+* ``step``: the 10 m step of :func:`~depth_design.step.step_config`;
+* ``scenario``: the design's own scenario (the paper's: the steps, the 0.2 m
+  sine and the 15–17 s disturbance);
+* ``hold``: :func:`~depth_design.step.hold_config`, the reference at rest and a
+  persistent 0.1 m/s vertical velocity. Integral action is there to remove such
+  an offset; without this run the paper's scenario (whose only disturbance is a
+  2 s pulse) gives the integral nothing to do, and the search drove the integral
+  gains to the bottom of their ranges;
+
+with ``ITAE = Σ (t_k − t_event,k)·|z_ref,k − z_k|·ts`` [m·s²], the time counted
+from the most recent event (a reference step or the start of a disturbance), so
+that a slow recovery, a poorly tracked sine or a limit cycle costs as much late
+in a run as early, and ``T_sat`` the time [s] the rudder command spends
+clipped, weighted by :data:`W_SAT` = 1 m·s.
 
 The many runs go through :func:`~depth_design.fastloop.simulate_batch`, the
 numpy copy of the reference loop (one batch per generation); the final design
@@ -71,14 +76,22 @@ from .analysis.loops import continuous_loop, controller_ss, discrete_loop, estim
 from .analysis.margins import LoopMargins, frequency_grid, loop_margins
 from .config import Config
 from .errors import ConfigError
-from .fastloop import BatchResult, simulate_batch
+from .fastloop import simulate_batch
 from .faults import Faults
 from .loop import SimulationResult, simulate
 from .scenario import event_index
-from .step import StepReport, scenario_report, step_config, step_report
+from .step import (
+    StepReport,
+    hold_config,
+    hold_report,
+    scenario_report,
+    step_config,
+    step_report,
+)
 from .validation import InstanceOf, Interval, IntInterval, OptionalInterval, checked
 
 __all__ = [
+    "COST_RUNS",
     "LOOPS",
     "W_SAT",
     "InfeasibleTuningError",
@@ -211,7 +224,7 @@ def _criteria(m: LoopMargins, req: MarginRequirements) -> list[tuple[float, str]
     return out
 
 
-@checked(config=_CONFIG, points_per_decade=Interval(1.0, None))
+@checked(config=_CONFIG, points_per_decade=OptionalInterval(1.0, None))
 def design_margins(
     config: Config, points_per_decade: float | None = None
 ) -> dict[str, LoopMargins]:
@@ -381,38 +394,36 @@ def _event_times(config: Config) -> np.ndarray:
     return np.minimum(last, t)
 
 
-@dataclass(frozen=True)
-class _CostTerms:
-    itae_step: np.ndarray
-    itae_scenario: np.ndarray
-    sat_step_s: np.ndarray
-    sat_scenario_s: np.ndarray
-
-    @property
-    def total(self) -> np.ndarray:
-        J = self.itae_step + self.itae_scenario + W_SAT * (self.sat_step_s + self.sat_scenario_s)
-        return np.where(np.isfinite(J), J, np.inf)
+#: The runs of the cost, by name: each maps a design onto the configuration of its run.
+COST_RUNS: dict[str, Callable[[Config], Config]] = {
+    "step": step_config,
+    "scenario": lambda c: replace(c, faults=Faults()),
+    "hold": hold_config,
+}
 
 
-def _run_terms(config: Config, z: np.ndarray, z_ref: np.ndarray, sat: np.ndarray) -> tuple:
+def _run_terms(
+    config: Config, z: np.ndarray, z_ref: np.ndarray, sat: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """ITAE (time from the latest event) and saturated time of a run; ``z`` is (n,) or (n, S)."""
     ts = config.scenario.ts
     t = np.arange(config.n_steps) * ts
     age = t - _event_times(config)
-    err = np.abs(z_ref[:, None] - z) if z.ndim == 2 else np.abs(z_ref - z)
-    w = age[:, None] if z.ndim == 2 else age
+    if z.ndim == 2:
+        err, w = np.abs(z_ref[:, None] - z), age[:, None]
+    else:
+        err, w = np.abs(z_ref - z), age
     return np.sum(w * err, axis=0) * ts, np.sum(sat, axis=0) * ts
 
 
-def _terms_of_batch(
-    step_cfg: Config, scen_cfg: Config, a: BatchResult, b: BatchResult
-) -> _CostTerms:
-    i1, s1 = _run_terms(step_cfg, a.x[:, :, 0], a.signals.z_ref, a.saturated)
-    i2, s2 = _run_terms(scen_cfg, b.x[:, :, 0], b.signals.z_ref, b.saturated)
-    return _CostTerms(i1, i2, s1, s2)
+def _total(terms: dict[str, tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
+    J = sum(itae + W_SAT * sat for itae, sat in terms.values())
+    J = np.asarray(J, dtype=float)
+    return np.where(np.isfinite(J), J, np.inf)
 
 
 def design_cost(configs: Sequence[Config]) -> np.ndarray:
-    """The cost ``J`` of each design (one batch of :func:`~depth_design.fastloop.simulate_batch`).
+    """The cost ``J`` of each design (one :func:`~depth_design.fastloop.simulate_batch` per run).
 
     Examples
     --------
@@ -426,19 +437,24 @@ def design_cost(configs: Sequence[Config]) -> np.ndarray:
     >>> J.shape, bool(J[1] < J[0])
     ((2,), True)
     """
-    scen = [replace(c, faults=Faults()) for c in configs]
-    steps = [step_config(c) for c in configs]
-    a = simulate_batch(steps)
-    b = simulate_batch(scen)
-    return _terms_of_batch(steps[0], scen[0], a, b).total
+    terms = {}
+    for name, make in COST_RUNS.items():
+        runs = [make(c) for c in configs]
+        b = simulate_batch(runs)
+        terms[name] = _run_terms(runs[0], b.x[:, :, 0], b.signals.z_ref, b.saturated)
+    return _total(terms)
 
 
-def _reference_cost(
-    config: Config, step_run: SimulationResult, scen_run: SimulationResult
-) -> float:
-    i1, s1 = _run_terms(step_config(config), step_run.x[:, 0], step_run.z_ref, step_run.saturated)
-    i2, s2 = _run_terms(config, scen_run.x[:, 0], scen_run.z_ref, scen_run.saturated)
-    return float(i1 + i2 + W_SAT * (s1 + s2))
+def _reference_cost(config: Config, runs: dict[str, SimulationResult]) -> dict[str, float]:
+    """``J`` and its terms from reference-loop runs of :data:`COST_RUNS`."""
+    terms = {
+        name: _run_terms(COST_RUNS[name](config), r.x[:, 0], r.z_ref, r.saturated)
+        for name, r in runs.items()
+    }
+    out = {f"itae_{k}": float(v[0]) for k, v in terms.items()}
+    out.update({f"saturated_s_{k}": float(v[1]) for k, v in terms.items()})
+    out["J"] = float(_total(terms))
+    return out
 
 
 # ---------------------------------------------------------------------------------------
@@ -466,8 +482,12 @@ class TuningResult:
     scenario : dict
         :func:`~depth_design.step.scenario_report` of the design's scenario
         through the reference loop.
+    hold : dict
+        :func:`~depth_design.step.hold_report` of the hold run (the persistent offset).
     cost : float
         ``J`` of the final design from the reference loop.
+    cost_terms : dict
+        Its ITAE and saturated-time terms, by run.
     cost_fast : float or None
         ``J`` the search computed with the batch loop (None for the analytic mode).
     n_candidates : int
@@ -491,7 +511,9 @@ class TuningResult:
     margins: dict[str, LoopMargins]
     step: StepReport
     scenario: dict[str, Any]
+    hold: dict[str, float]
     cost: float
+    cost_terms: dict[str, float]
     cost_fast: float | None
     n_candidates: int
     n_simulated: int
@@ -521,7 +543,9 @@ class TuningResult:
             "margins": {k: m.to_dict() for k, m in self.margins.items()},
             "step": self.step.to_dict(),
             "scenario": self.scenario,
+            "hold": self.hold,
             "cost": self.cost,
+            "cost_terms": self.cost_terms,
             "cost_check": {"fast": self.cost_fast, "reference": self.cost},
             "candidates_evaluated": self.n_candidates,
             "candidates_simulated": self.n_simulated,
@@ -632,18 +656,19 @@ def _finish(
     settings: dict[str, Any],
 ) -> TuningResult:  # fmt: skip
     margins = design_margins(config)
-    step_run = simulate(step_config(config))
-    scen_cfg = replace(config, faults=Faults())
-    scen_run = simulate(scen_cfg)
+    runs = {name: simulate(make(config)) for name, make in COST_RUNS.items()}
+    cost = _reference_cost(config, runs)
     return TuningResult(
         structure=config.controller.structure,
         method=method,
         config=config,
         requirements=req,
         margins=margins,
-        step=step_report(step_run),
-        scenario=scenario_report(scen_run),
-        cost=_reference_cost(scen_cfg, step_run, scen_run),
+        step=step_report(runs["step"]),
+        scenario=scenario_report(runs["scenario"]),
+        hold=hold_report(runs["hold"]),
+        cost=cost["J"],
+        cost_terms=cost,
         cost_fast=cost_fast,
         n_candidates=n_candidates,
         n_simulated=n_simulated,
@@ -651,8 +676,8 @@ def _finish(
         seed=seed,
         wall_time_s=time.perf_counter() - t0,
         settings=settings,
-        step_run=step_run,
-        scenario_run=scen_run,
+        step_run=runs["step"],
+        scenario_run=runs["scenario"],
     )
 
 
@@ -742,7 +767,7 @@ def _tune(
         popsize=popsize, tol=0.01, polish=False, updating="deferred", vectorized=True,
         workers=1, init="latinhypercube", callback=callback,
     )  # fmt: skip
-    best = problem.config(res.x)
+    best = space.to_config(config, res.x)  # the search ran without faults; the design keeps them
     settings = {
         "optimizer": "scipy.optimize.differential_evolution",
         "maxiter": maxiter, "popsize": popsize, "tol": 0.01, "polish": False,

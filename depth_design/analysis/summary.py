@@ -71,6 +71,7 @@ class DesignAnalysis:
             None if self.discretization is None else self.discretization.to_dict()
         )
         out["design"] = {
+            "structure": c.structure,  # kp, ki, kd are the PID's: used by structure "pid" only
             "kp": c.kp,
             "ki": c.ki,
             "kd": c.kd,
@@ -84,8 +85,13 @@ class DesignAnalysis:
     def table(self) -> str:
         """A readable table of every loop's margins, then the limit cycle and discretisation."""
         c, sc = self.config.controller, self.config.scenario
+        gains = (
+            f"kp {c.kp:g}, ki {c.ki:g}, kd {c.kd:g}"
+            if c.structure == "pid"
+            else f"structure {c.structure} ([{c.structure}], [reference])"
+        )
         lines = [
-            f"design: kp {c.kp:g}, ki {c.ki:g}, kd {c.kd:g}, limit ±{c.u_limit_deg:g}°, "
+            f"design: {gains}, limit ±{c.u_limit_deg:g}°, "
             f"ts {sc.ts:g} s ({sc.discretization}), feedback {c.feedback}",
             "",
             f"{'loop':<15}{'stable':>7}{'GM dB':>9}{'ω_pc':>9}{'PM deg':>9}{'ω_gc':>9}"

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from ..configio import config_to_toml
+from ..diagnostics import design_warnings
 from ..errors import ConfigError, OutputExistsError
 from ..outputs import write_text_atomic
 from ..tuning import (
@@ -110,6 +111,10 @@ def summary(result: TuningResult) -> str:
         f"{100 * sc['control']['saturated_fraction']:.1f} %"
     )
     lines.append(
+        f"hold (0.1 m/s offset): largest error {result.hold['max_abs_error_m']:.3f} m, "
+        f"left after 40 s {result.hold['final_error_m']:+.4f} m"
+    )
+    lines.append(
         f"cost J {result.cost:.4g} (search {_f(result.cost_fast, 4)}); "
         f"{result.n_candidates} candidates evaluated, {result.n_simulated} simulated, "
         f"{result.wall_time_s:.1f} s"
@@ -121,7 +126,10 @@ def _header(args: argparse.Namespace, result: TuningResult) -> str:
     how = (
         f"--crossover {args.crossover:g} --target-pm {args.target_pm:g}"
         if result.method == "analytic"
-        else f"--seed {args.seed} ({result.n_candidates} candidates)"
+        else (
+            f"--seed {args.seed} --maxiter {result.settings['maxiter']} --popsize "
+            f"{result.settings['popsize']} ({result.n_candidates} candidates)"
+        )
     )
     m = result.margins["estimator_loop"]
     return (
@@ -145,6 +153,7 @@ def run(args: argparse.Namespace) -> int:
             f"--write-config {str(args.write_config)!r} exists; pass --force to replace it"
         )
     config = config_from_args(args)
+    args.design_warnings = []  # the input's gains are replaced: its warnings do not apply
 
     def progress(line: str) -> None:
         if not args.quiet:
@@ -169,6 +178,7 @@ def run(args: argparse.Namespace) -> int:
     except InfeasibleTuningError as exc:
         sys.stderr.write(f"depth-design tune: infeasible: {exc}\n")
         return 1
+    args.design_warnings = design_warnings(result.config)  # printed when the command ends
     if args.write_config is not None:
         write_text_atomic(args.write_config, _header(args, result) + config_to_toml(result.config))
     if args.json:
