@@ -26,6 +26,10 @@ from depth_design.config import SECTIONS
 
 ROOT = Path(__file__).resolve().parents[1]
 
+# the first test to use the site executes the six notebooks (when the notebook tests have not
+# yet) and builds the site: more than the suite's default per-test timeout on a busy machine
+pytestmark = pytest.mark.timeout(1800)
+
 
 def _hooks() -> ModuleType:
     spec = importlib.util.spec_from_file_location("docs_hooks", ROOT / "docs" / "hooks.py")
