@@ -91,7 +91,7 @@ class Comparison:
         lines += [
             "",
             "| design | meets margins | 10 m step: settling s (±0.2 m) | overshoot % | "
-            "saturated % | scenario: rmse_z_30_40 m | depth RMSE m | max abs e_z m | saturated % |",
+            "saturated % | scenario: rmse_z_30_40 m | depth RMSE m | max abs e_z m | sat. % |",
             "|---|---|---|---|---|---|---|---|---|",
         ]
         for name, r in self.results.items():
