@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from dataclasses import replace
 
 import pytest
@@ -24,3 +26,10 @@ def short_config(duration: float = 6.0, **scenario: object) -> Config:
 @pytest.fixture
 def short_cfg() -> Config:
     return short_config()
+
+
+def run_command(*args: str) -> subprocess.CompletedProcess[str]:
+    """Run ``python -m depth_design ARGS`` in a fresh interpreter, capturing its text output."""
+    return subprocess.run(
+        [sys.executable, "-m", "depth_design", *args], capture_output=True, text=True
+    )

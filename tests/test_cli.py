@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
 from depth_design.cli import main
+
+from .conftest import run_command
 
 SHORT = """
 [scenario]
@@ -85,20 +85,7 @@ def test_refuses_non_empty_out_without_force(
 def test_bad_config_exits_2_with_one_line(tmp_path: Path, toml: str, message: str) -> None:
     cfg = tmp_path / "bad.toml"
     cfg.write_text(toml)
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "depth_design",
-            "simulate",
-            "--config",
-            str(cfg),
-            "--out",
-            str(tmp_path / "o"),
-        ],
-        capture_output=True,
-        text=True,
-    )
+    proc = run_command("simulate", "--config", str(cfg), "--out", str(tmp_path / "o"))
     assert proc.returncode == 2
     assert proc.stderr.count("\n") == 1, proc.stderr
     assert message in proc.stderr

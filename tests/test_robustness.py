@@ -23,7 +23,7 @@ from depth_design.covariance import covariance_run
 from depth_design.errors import SimulationDivergedError
 from depth_design.estimator import kalman_filter
 
-from .conftest import short_config
+from .conftest import run_command, short_config
 
 PAPER = kalman_filter(Config())
 
@@ -129,8 +129,6 @@ def test_state_overflow_stops_with_a_one_line_error() -> None:
 
 def test_cli_reports_overflow_on_one_line(tmp_path: object) -> None:
     import pathlib
-    import subprocess
-    import sys
 
     root = pathlib.Path(str(tmp_path))
     cfg = root / "unstable.toml"
@@ -138,20 +136,7 @@ def test_cli_reports_overflow_on_one_line(tmp_path: object) -> None:
         "[vehicle]\na2 = -1e6\n[scenario]\nduration = 6.0\nsteps = [[0.5, 1.0]]\n"
         "disturbance = []\n"
     )
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "depth_design",
-            "simulate",
-            "--config",
-            str(cfg),
-            "--out",
-            str(root / "o"),
-        ],
-        capture_output=True,
-        text=True,
-    )
+    proc = run_command("simulate", "--config", str(cfg), "--out", str(root / "o"))
     assert proc.returncode == 2
     assert proc.stderr.count("\n") == 1 and "not finite" in proc.stderr, proc.stderr
     assert not (root / "o").exists()

@@ -17,8 +17,6 @@ import importlib
 import inspect
 import math
 import pkgutil
-import subprocess
-import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -46,7 +44,7 @@ from depth_design.validation import (
     checked,
 )
 
-from .conftest import short_config
+from .conftest import run_command, short_config
 
 #: Modules whose public functions must declare a constraint for every argument.
 CHECKED_MODULES = (
@@ -375,11 +373,10 @@ def test_count_of_bad_inputs_by_kind() -> None:
 def test_cli_debug_shows_the_traceback(tmp_path: Path) -> None:
     bad = tmp_path / "bad.toml"
     bad.write_text("[controller]\nkp = nan\n")
-    args = [sys.executable, "-m", "depth_design"]
     tail = ["simulate", "--config", str(bad), "--out", str(tmp_path / "o")]
-    plain = subprocess.run(args + tail, capture_output=True, text=True)
+    plain = run_command(*tail)
     assert plain.returncode == 2 and plain.stderr.count("\n") == 1
     assert "controller.kp must be a float in the range (-inf, inf); got nan" in plain.stderr
-    debug = subprocess.run([*args, "--debug", *tail], capture_output=True, text=True)
+    debug = run_command("--debug", *tail)
     assert debug.returncode == 1 and "Traceback (most recent call last)" in debug.stderr
     assert "depth_design.errors.ConfigError: controller.kp must be" in debug.stderr

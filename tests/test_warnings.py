@@ -12,8 +12,6 @@ this project, measured independently). Euler's amplification of a mode ``λ`` is
 
 from __future__ import annotations
 
-import subprocess
-import sys
 import warnings
 from dataclasses import replace
 from pathlib import Path
@@ -29,7 +27,7 @@ from depth_design.diagnostics import (
     warn_design,
 )
 
-from .conftest import short_config
+from .conftest import run_command, short_config
 
 STABLE = Controller(kp=0.02, ki=0.001, kd=0.05)
 
@@ -149,20 +147,7 @@ def test_cli_prints_each_warning_once_on_stderr(tmp_path: Path) -> None:
         "[kalman]\na2_est = 1.5\n[scenario]\nduration = 2.0\nsteps = [[0.5, 1.0]]\n"
         "disturbance = []\n"
     )
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "depth_design",
-            "simulate",
-            "--config",
-            str(cfg),
-            "--out",
-            str(tmp_path / "o"),
-        ],
-        capture_output=True,
-        text=True,
-    )
+    proc = run_command("simulate", "--config", str(cfg), "--out", str(tmp_path / "o"))
     assert proc.returncode == 0, proc.stderr
     lines = proc.stderr.splitlines()
     assert len(lines) == 2, proc.stderr
