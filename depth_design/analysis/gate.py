@@ -230,6 +230,32 @@ def _text(x: float | None) -> str:
     return "none" if x is None else f"{x:.6g}"
 
 
+def _threshold_check(
+    key: str,
+    criterion: str,
+    stable: bool,
+    value: float,
+    recorded: float,
+    threshold: float,
+    unit: str,
+    measured: str,
+    needs: str,
+) -> CriterionResult:
+    """One margin criterion: passes when the loop is stable and ``value ≥ threshold``.
+
+    The shortfall is ``threshold − value``, infinite for an unstable loop (whose
+    margins are meaningless).
+    """
+    ok = stable and value >= threshold
+    short = 0.0 if ok else (math.inf if not stable else threshold - value)
+    msg = (
+        f"{key}: {criterion} {'ok' if ok else 'FAILED'}: {measured}, needs {needs}"
+        + ("" if ok or not stable else f", short by {short:.3g}{unit}")
+        + ("" if stable else " (closed loop unstable: the margin is meaningless)")
+    )
+    return CriterionResult(key, criterion, ok, recorded, threshold, short, msg)
+
+
 def _loop_checks(key: str, m: LoopMargins, t: GateThresholds) -> list[CriterionResult]:
     out = []
     index = m.stability_index
@@ -261,41 +287,29 @@ def _loop_checks(key: str, m: LoopMargins, t: GateThresholds) -> list[CriterionR
                 f"= {index:.4g}, {need})",
             )
         )
-    unstable = "" if m.stable else " (closed loop unstable: the margin is meaningless)"
-
     gm = m.gm_min_abs_db
-    ok = m.stable and gm >= t.min_gm_db
-    short = 0.0 if ok else (math.inf if not m.stable else t.min_gm_db - gm)
-    msg = (
-        f"{key}: gain_margin {'ok' if ok else 'FAILED'}: min |GM| = {_fmt(gm, ' dB')} "
-        f"(GM {_fmt(m.gm_db, ' dB')} at {m.wpc_rad_s:.4g} rad/s), needs ≥ {t.min_gm_db:g} dB"
-        + ("" if ok or not m.stable else f", short by {short:.3g} dB")
-        + unstable
-    )
-    out.append(CriterionResult(key, "gain_margin", ok, gm, t.min_gm_db, short, msg))
-
-    pm = abs(m.pm_deg)
-    ok = m.stable and pm >= t.min_pm_deg
-    short = 0.0 if ok else (math.inf if not m.stable else t.min_pm_deg - pm)
-    msg = (
-        f"{key}: phase_margin {'ok' if ok else 'FAILED'}: PM = {_fmt(m.pm_deg, '°')} "
-        f"at {m.wgc_rad_s:.4g} rad/s, needs |PM| ≥ {t.min_pm_deg:g}°"
-        + ("" if ok or not m.stable else f", short by {short:.3g}°")
-        + unstable
-    )
-    out.append(CriterionResult(key, "phase_margin", ok, m.pm_deg, t.min_pm_deg, short, msg))
-
+    out.append(
+        _threshold_check(
+            key, "gain_margin", m.stable, gm, gm, t.min_gm_db, " dB",
+            f"min |GM| = {_fmt(gm, ' dB')} (GM {_fmt(m.gm_db, ' dB')} at {m.wpc_rad_s:.4g} rad/s)",
+            f"≥ {t.min_gm_db:g} dB",
+        )
+    )  # fmt: skip
+    out.append(
+        _threshold_check(
+            key, "phase_margin", m.stable, abs(m.pm_deg), m.pm_deg, t.min_pm_deg, "°",
+            f"PM = {_fmt(m.pm_deg, '°')} at {m.wgc_rad_s:.4g} rad/s",
+            f"|PM| ≥ {t.min_pm_deg:g}°",
+        )
+    )  # fmt: skip
     if t.min_disk_margin is not None:
         dm = m.disk_margin
-        ok = m.stable and dm >= t.min_disk_margin
-        short = 0.0 if ok else (math.inf if not m.stable else t.min_disk_margin - dm)
-        msg = (
-            f"{key}: disk_margin {'ok' if ok else 'FAILED'}: α = {dm:.4g}, needs ≥ "
-            f"{t.min_disk_margin:g}"
-            + ("" if ok or not m.stable else f", short by {short:.3g}")
-            + unstable
-        )
-        out.append(CriterionResult(key, "disk_margin", ok, dm, t.min_disk_margin, short, msg))
+        out.append(
+            _threshold_check(
+                key, "disk_margin", m.stable, dm, dm, t.min_disk_margin, "",
+                f"α = {dm:.4g}", f"≥ {t.min_disk_margin:g}",
+            )
+        )  # fmt: skip
     return out
 
 
