@@ -10,6 +10,9 @@ Prints each figure with its reference beside it, all measured in this run:
 3. :func:`depth_design.fastmargins.batch_margins` on 10,000 sampled loops
    against :func:`control.stability_margins` one loop at a time (timed on a
    sample and scaled to 10,000, as printed), with their largest disagreement;
+   the same with sensor faults (``FAULTS``: dropouts, outliers, the NIS gate, a
+   stuck window), where every run keeps its own covariance, against the
+   reference loop on the same faults;
 4. the peak resident memory of a process that runs a 10,000-run Monte Carlo
    campaign of the paper's scenario with streamed metrics (target < 1 GB).
 
@@ -33,10 +36,16 @@ from dataclasses import replace
 
 import numpy as np
 
-from depth_design import Config, simulate
+from depth_design import Config, Faults, simulate
 from depth_design.batch import BatchSpec, simulate_batch
 from depth_design.fastmargins import batch_margins, reference_margins
 from depth_design.stacked import vehicle_params
+
+#: Sensor faults of the fault-path figure: 10 % dropouts, 1 % spikes per channel, the
+#: 99.9 % NIS gate and a stuck second.
+FAULTS = Faults(
+    dropout_probability=0.1, outlier_rate=0.01, nis_gate=16.27, stuck_windows=((2.0, 3.0),)
+)
 
 
 def _scenario(quick: bool) -> Config:
@@ -159,6 +168,14 @@ def main(argv: list[str] | None = None) -> int:
         f"batch engine: {n_batch} runs in {wall:.3f} s wall ({cpu:.3f} s CPU), best of "
         f"{1 if quick else 3}; reference for {n_batch} runs: {ref * n_batch:.1f} s; "
         f"ratio {ratio:.0f}x (target: 1000 runs <= 1 s, >= 300x)"
+    )
+    faulty = replace(cfg, faults=FAULTS)
+    ref_f = reference_seconds_per_run(faulty, n_ref_runs)
+    wall_f, cpu_f = batch_seconds(faulty, n_batch, repeats=1 if quick else 3)
+    print(
+        f"batch engine with sensor faults (per-run covariance): {n_batch} runs in "
+        f"{wall_f:.3f} s wall ({cpu_f:.3f} s CPU); reference with the faults {ref_f:.3f} s per "
+        f"run; ratio {ref_f * n_batch / wall_f:.0f}x; {wall_f / wall:.1f}x the fault-free batch"
     )
     m = margins_figures(n_margins, n_margins_ref)
     print(

@@ -34,11 +34,22 @@ A run's noise is that of :func:`~depth_design.loop.draw_noise` for its seed:
 is not drawn at all (adding ``0·w`` leaves the state as it is, and nothing is
 drawn after it).
 
-Per-run covariance (for runs that skip updates, e.g. sensor dropouts) would
-replace the shared ``[I − K_k H, K_k]`` by a ``(4, 7, B)`` stack stepped by
-:func:`riccati_step` on a ``(B, 4, 4)`` covariance stack; until then, a
-configuration with settings the engine does not model is refused with a
-:class:`~depth_design.errors.ConfigError` (see :func:`check_supported`).
+With sensor faults (``[faults]``, :mod:`depth_design.faults`), or measurement
+noise that is not finite, a run's filter skips or rejects updates of its own,
+so its covariance no longer follows the shared sequence: the engine then keeps
+a ``(B, 4, 4)`` covariance stack and applies each run's
+:class:`~depth_design.faults.FaultPlan` as the reference does (a dropout or a
+non-finite reading: prediction only; a stuck sensor repeats its last reading;
+spikes added; the NIS gate rejects), with filterpy's update (Joseph form) and
+predict written over the stack. The plan (dropout per run, stuck windows,
+outlier signs as int8) and the filter's status are kept for the whole run,
+about 5 bytes per step and run; everything else still streams. The metrics
+then include the ``faults.*`` counts of :func:`~depth_design.faults.fault_metrics`.
+
+Every run's metrics include the windowed NIS test of
+:func:`~depth_design.diagnostics.filter_divergence` (``filter.diverging`` and
+the fractions of windows above and below their bounds), summed window by
+window as the run streams.
 
 Examples
 --------
@@ -67,7 +78,10 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from .config import SECTIONS, Config, Vehicle
+from .covariance import _joseph_update
+from .diagnostics import NIS_CONFIDENCE, _nis_window_edges, _window_verdicts
 from .errors import ConfigError
+from .faults import FAULT_COUNTS, MISSING, REJECTED, UPDATED, Faults, _fault_counts, fault_draws
 from .plant import measurement_matrix
 from .scenario import ScenarioSignals, scenario_signals
 from .stacked import VEHICLE_FIELDS, discretize_stack, vehicle_matrices, vehicle_params
@@ -99,11 +113,16 @@ SUPPORTED_FIELDS: dict[str, tuple[str, ...]] = {
         "ts", "duration", "discretization", "steps", "sine_amplitude", "sine_frequency_hz",
         "disturbance", "x0", "process_noise_std",
     ),
+    "faults": tuple(f.name for f in dataclasses.fields(Faults)),
 }  # fmt: skip
 
 _ERROR_NAMES = ("tracking.z", "tracking.theta", "tracking.q")
 _ESTIMATE_NAMES = ("estimation.z", "estimation.theta", "estimation.q")
 _STAT_NAMES = ("mae", "rmse", "bias", "std", "max_abs")
+_HEALTH_NAMES = (
+    "window_s", "confidence", "windows", "above_fraction", "below_fraction", "longest_above_s",
+    "diverging",
+)  # fmt: skip
 _STEP_NAMES = ("t_step", "size", "band", "rise_time", "settling_time", "overshoot_pct")
 _FILTER_BUDGET_BYTES = 64 * 2**20
 _CACHE_SIZE = 16
@@ -294,6 +313,11 @@ class BatchSpec:
                     f"configs[{i}].scenario differs from configs[0].scenario; a batch shares "
                     "one scenario (only process_noise_std may differ)"
                 )
+            if cfg.faults != base.faults:
+                raise ConfigError(
+                    f"configs[{i}].faults differs from configs[0].faults; a batch shares one "
+                    "[faults] section (each run draws its own faults from its seed)"
+                )
             if cfg.controller.feedback != base.controller.feedback:
                 raise ConfigError(
                     f"configs[{i}].controller.feedback is {cfg.controller.feedback!r}, "
@@ -371,8 +395,7 @@ def riccati_step(
     S = H @ PHT + R
     SI = np.linalg.inv(S)
     K = PHT @ SI
-    I_KH = np.eye(P.shape[-1]) - K @ H
-    P_post = I_KH @ P @ np.swapaxes(I_KH, -1, -2) + K @ R @ np.swapaxes(K, -1, -2)
+    P_post = _joseph_update(P, K, H, R)
     P_next = F @ P_post @ np.swapaxes(F, -1, -2) + Q
     return K, SI, P_post, P_next
 
@@ -580,7 +603,10 @@ def metric_names(signals: ScenarioSignals) -> list[str]:
 
     ``tracking.{z,theta,q}.{mae,rmse,bias,std,max_abs}``, the same for
     ``estimation``, ``control.*``, ``filter.mean_nis``, ``filter.nis_dof``,
-    ``filter.mean_nees``, ``filter.nees_dof`` and ``steps.{i}.*`` for each
+    ``filter.mean_nees``, ``filter.nees_dof``, the windowed NIS test
+    ``filter.{window_s,confidence,windows,above_fraction,below_fraction,
+    longest_above_s,diverging}``, the fault counts ``faults.*`` of
+    :data:`~depth_design.faults.FAULT_COUNTS`, and ``steps.{i}.*`` for each
     reference step with a response window.
     """
     names = [f"{g}.{s}" for g in (*_ERROR_NAMES, *_ESTIMATE_NAMES) for s in _STAT_NAMES]
@@ -588,6 +614,8 @@ def metric_names(signals: ScenarioSignals) -> list[str]:
         "control.saturated_fraction", "control.longest_saturation_s",
         "control.max_abs_delta_cmd", "control.u_limit",
         "filter.mean_nis", "filter.nis_dof", "filter.mean_nees", "filter.nees_dof",
+        *(f"filter.{key}" for key in _HEALTH_NAMES),
+        *(f"faults.{key}" for key in FAULT_COUNTS),
     ]  # fmt: skip
     for j in range(len(_step_windows(signals))):
         names += [f"steps.{j}.{s}" for s in _STEP_NAMES]
@@ -662,9 +690,19 @@ def _step_windows(signals: ScenarioSignals, band_fraction: float | None = None) 
 class _Accumulator:
     """Running per-run sums of the metrics, fed block by block."""
 
-    def __init__(self, B: int, n: int, signals: ScenarioSignals, tail_start: int) -> None:
+    def __init__(
+        self, B: int, n: int, signals: ScenarioSignals, tail_start: int, ts: float
+    ) -> None:
         self.B, self.n = B, n
         self.count = 0
+        self.nis_count = np.zeros(B)
+        # the windowed NIS test of diagnostics.filter_divergence, summed as the run streams
+        m, self.win_edges = _nis_window_edges(n, ts)
+        self.window_s = m * ts
+        n_win = self.win_edges.size - 1
+        self.win_total = np.zeros((n_win, B))
+        self.win_count = np.zeros((n_win, B), dtype=np.int64)
+        self.win_gated = np.zeros((n_win, B), dtype=np.int64)
         self.sum = np.zeros((6, B))
         self.sumabs = np.zeros((6, B))
         self.mean = np.zeros((6, B))
@@ -700,8 +738,13 @@ class _Accumulator:
         SAT: np.ndarray,
         nis: np.ndarray,
         nees: np.ndarray,
+        status: np.ndarray | None = None,
     ) -> None:
-        """Steps ``k0 … k0+T−1``: X, XH (T, 4, B), D, SAT, nis, nees (T, B), zref (T,)."""
+        """Steps ``k0 … k0+T−1``: X, XH (T, 4, B), D, SAT, nis, nees (T, B), zref (T,).
+
+        ``status`` (T, B): the filter's UPDATED / MISSING / REJECTED of each step
+        (None: every step updated). The NIS sums take the measurements used.
+        """
         T = X.shape[0]
         if self._E.shape[0] < T:
             self._E = np.empty((T, 6, self.B))
@@ -732,9 +775,29 @@ class _Accumulator:
         np.maximum(self.sat_best, run.max(axis=0), out=self.sat_best)
         self.sat_run = run[-1].copy()
         np.maximum(self.max_cmd, np.abs(D).max(axis=0), out=self.max_cmd)
-        self.nis_sum += nis.sum(axis=0)
+        if status is None:
+            nis_used = nis
+            self.nis_count += T
+            used_count = np.ones((T, self.B), dtype=np.int64)
+            gated = None
+        else:
+            used = status == UPDATED
+            nis_used = np.where(used, nis, 0.0)
+            self.nis_count += used.sum(axis=0)
+            used_count = used.astype(np.int64)
+            gated = (status == REJECTED).astype(np.int64)
+        self.nis_sum += nis_used.sum(axis=0)
         self.nees_sum += nees.sum(axis=0)
-        self.nis_step[k0 : k0 + T] = nis.sum(axis=1)
+        self.nis_step[k0 : k0 + T] = nis_used.sum(axis=1)
+        edges = self.win_edges
+        w0 = int(np.searchsorted(edges, k0, side="right")) - 1
+        while w0 < edges.size - 1 and edges[w0] < k0 + T:
+            a, b = max(int(edges[w0]), k0) - k0, min(int(edges[w0 + 1]), k0 + T) - k0
+            self.win_total[w0] += nis_used[a:b].sum(axis=0)
+            self.win_count[w0] += used_count[a:b].sum(axis=0)
+            if gated is not None:
+                self.win_gated[w0] += gated[a:b].sum(axis=0)
+            w0 += 1
         self.nees_step[k0 : k0 + T] = nees.sum(axis=1)
         j0 = max(self.tail_start - k0, 0)
         if j0 < T:
@@ -774,10 +837,20 @@ class _Accumulator:
         out["control.longest_saturation_s"] = self.sat_best * ts
         out["control.max_abs_delta_cmd"] = self.max_cmd.copy()
         out["control.u_limit"] = spec.gains[:, 3].copy()
-        out["filter.mean_nis"] = self.nis_sum / n
+        with np.errstate(invalid="ignore", divide="ignore"):  # no measurement used: NaN
+            out["filter.mean_nis"] = np.where(
+                self.nis_count > 0, self.nis_sum / self.nis_count, np.nan
+            )
         out["filter.nis_dof"] = np.full(B, 3.0)
         out["filter.mean_nees"] = self.nees_sum / n
         out["filter.nees_dof"] = np.full(B, 4.0)
+        health = _window_verdicts(
+            self.win_total, self.win_count, self.win_gated, self.window_s, NIS_CONFIDENCE
+        )
+        out["filter.window_s"] = np.full(B, self.window_s)
+        out["filter.confidence"] = np.full(B, NIS_CONFIDENCE)
+        for key in _HEALTH_NAMES[2:]:
+            out[f"filter.{key}"] = health[key].astype(float)
         for j, w in enumerate(self.windows):
             f10, f90 = self.first10[j], self.first90[j]
             defined = (f10 >= 0) & (f90 >= 0) & (self.progress0[j] < 0.1)
@@ -811,6 +884,9 @@ class BatchTrajectories:
     y, innovation : ndarray, shape (B, n, 3)
     nis, nees, delta_cmd, u_unsat : ndarray, shape (B, n)
     saturated : ndarray of bool, shape (B, n)
+    status : ndarray of int8, shape (B, n)
+        The filter's status at each step (:data:`~depth_design.faults.UPDATED`,
+        ``MISSING`` or ``REJECTED``), as in ``SimulationResult.fault_log.status``.
     """
 
     x: np.ndarray
@@ -823,6 +899,7 @@ class BatchTrajectories:
     delta_cmd: np.ndarray
     u_unsat: np.ndarray
     saturated: np.ndarray
+    status: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -916,20 +993,112 @@ class BatchResult:
 class _Buffers:
     """One block of the loop's arrays, runs along the last axis, and each step's views."""
 
-    def __init__(self, T: int, B: int, feedback: str) -> None:
+    def __init__(self, T: int, B: int, feedback: str, faulty: bool = False) -> None:
         self.Xa = np.zeros((T + 1, 6, B))  # x_k, delta_cmd_k, w_z,k
         self.XY = np.zeros((T + 1, 7, B))  # prior x̂⁻_k, y_k
         self.XHd = np.zeros((T, 5, B))  # posterior x̂_k, delta_cmd_k
         self.U = np.zeros((T, B))  # command before saturation
         self.SAT = np.zeros((T, B), dtype=bool)
+        # with faults: each run's NIS, posterior covariance, and the depth measurement
+        # fed back (the last finite one while y_k is missing)
+        self.NIS = np.zeros((T, B)) if faulty else None
+        self.PP = np.zeros((T, B, 4, 4)) if faulty else None
+        self.ZH = np.zeros((T, B))
         Xa, XY, XHd = self.Xa, self.XY, self.XHd
-        fb = {"estimate": XHd[:, 0], "measurement": XY[:, 4], "truth": Xa[:, 0]}[feedback]
+        z_meas = self.ZH if faulty else XY[:, 4]
+        fb = {"estimate": XHd[:, 0], "measurement": z_meas, "truth": Xa[:, 0]}[feedback]
         # views made once: building them each step costs as much as some of the steps' arithmetic
         self.views = [
             (Xa[j], Xa[j, :3], Xa[j, 4], XY[j], XY[j, 4:], XHd[j], XHd[j, :4], fb[j],
              Xa[j + 1, :4], XY[j + 1, :4], self.U[j], self.SAT[j])
             for j in range(T)
         ]  # fmt: skip
+
+
+class _FaultFilter:
+    """Steps 1, 2 and 5 of the loop under sensor faults: each run's plan and covariance.
+
+    The reference's :meth:`~depth_design.faults.FaultPlan.measure` and
+    :func:`~depth_design.faults.update_filter` for B runs: each run's plan
+    comes from :func:`~depth_design.faults.fault_draws` and its seed, and its
+    covariance ``(B, 4, 4)`` is stepped with filterpy's arithmetic (update in
+    Joseph form when the reading is finite and passes the gate, then predict).
+    """
+
+    def __init__(self, spec: BatchSpec, n: int, F: np.ndarray, H: np.ndarray) -> None:
+        cfg = spec.config
+        f, ts, B = cfg.faults, cfg.scenario.ts, len(spec)
+        draws = [fault_draws(f, n, ts, int(seed)) for seed in spec.seeds]
+        self.dropout = np.stack([d[0] for d in draws], axis=1)  # (n, B)
+        self.stuck = draws[0][1]  # (n,): the windows are the same for every run
+        size = np.asarray(f.outlier_size, dtype=float)
+        self.spiked = np.zeros((n, B), dtype=bool)
+        self.signs: np.ndarray | None = None
+        if f.outlier_rate > 0 and np.any(size):
+            self.signs = np.stack([d[2] for d in draws], axis=2)  # (n, 3, B) int8
+            self.spiked = np.any((self.signs != 0) & (size != 0)[None, :, None], axis=1)
+        self.size = size[:, None]
+        self.gate = f.nis_gate
+        self.status = np.zeros((n, B), dtype=np.int8)
+        self.nonfinite = np.zeros((n, B), dtype=bool)
+        self.last = np.zeros((3, B))  # last finite measurement delivered
+        self.has_last = np.zeros(B, dtype=bool)
+        self.held_z = (H @ spec.x0_est.T)[0].copy()  # fed back before the first measurement
+        k = spec.kalman
+        self.Q = np.stack([np.diag(r) for r in k[:, 0:4]])
+        self.R = np.stack([np.diag(r) for r in k[:, 4:7]])
+        self.P = np.stack([np.diag(r) for r in k[:, 7:11]])
+        self.F, self.Ft, self.H = F, np.swapaxes(F, -1, -2), H
+
+    def update(
+        self,
+        k: int,
+        y: np.ndarray,
+        prior: np.ndarray,
+        post: np.ndarray,
+        nis_out: np.ndarray,
+        P_out: np.ndarray,
+        z_fed: np.ndarray,
+    ) -> None:
+        """Turn the healthy reading ``y`` (3, B) into step k's measurement, in place, and
+        update the filters from ``prior`` (4, B) into ``post``; NIS and posterior covariance
+        into ``nis_out`` (B,) and ``P_out`` (B, 4, 4), the fed-back depth into ``z_fed``."""
+        if self.signs is not None:
+            y += self.signs[k] * self.size
+        if self.stuck[k]:
+            np.copyto(y, self.last, where=self.has_last)
+        drop = self.dropout[k]
+        y[:, drop] = np.nan
+        finite = np.isfinite(y).all(axis=0)
+        self.nonfinite[k] = ~finite & ~drop
+        np.copyto(self.last, y, where=finite)
+        self.has_last |= finite
+        np.copyto(self.held_z, y[0], where=finite)
+        z_fed[:] = self.held_z
+        P, H = self.P, self.H
+        PHT = P @ H.T
+        S_inv = np.linalg.inv(H @ PHT + self.R)
+        r = y - H @ prior
+        nis = np.einsum("ib,bij,jb->b", r, S_inv, r)
+        nis[~finite] = np.nan
+        rejected = finite & ~(nis <= self.gate) if self.gate is not None else np.zeros_like(finite)
+        used = finite & ~rejected
+        K = PHT @ S_inv
+        K[~used] = 0.0  # prediction only: the Joseph form leaves P as it is
+        np.add(prior, np.einsum("bij,jb->ib", K, np.where(used, r, 0.0)), out=post)
+        P_out[:] = _joseph_update(P, K, H, self.R)
+        nis_out[:] = nis
+        self.status[k] = np.where(~finite, MISSING, np.where(rejected, REJECTED, UPDATED))
+
+    def predict(self, P_post: np.ndarray) -> None:
+        """``P⁻ = F P⁺ Fᵀ + Q`` (filterpy's predict)."""
+        self.P = self.F @ P_post @ self.Ft + self.Q
+
+    def counts(self, ts: float) -> dict[str, np.ndarray]:
+        """The ``faults.*`` counts of every run."""
+        return _fault_counts(
+            self.dropout, self.stuck, self.spiked, self.status, self.nonfinite, ts
+        )
 
 
 class _Inline:
@@ -1107,11 +1276,18 @@ def _simulate_group(
     kp, ki, kd, lim = (np.ascontiguousarray(spec.gains[:, i]) for i in range(4))
     nlim = -lim
     noise_src = _Noise(spec, n, noise, process_noise)
-    acc = _Accumulator(B, n, signals, tail_start=math.floor(0.75 * (n - 1)))
+    acc = _Accumulator(B, n, signals, tail_start=math.floor(0.75 * (n - 1)), ts=ts)
+    # sensor faults, or non-finite noise given: per-run covariances (see the module's notes)
+    faulty = cfg.faults.any or (noise is not None and not np.all(np.isfinite(noise)))
+    ff = (
+        _FaultFilter(spec, n, gains_seq.F[0] if shared_filter else gains_seq.F[model_idx], H)
+        if faulty
+        else None
+    )
 
     T = min(block_steps, n)
     # two sets of block buffers: the steps fill one while the other's metrics are taken
-    bufs = [_Buffers(T, B, feedback), _Buffers(T, B, feedback)]
+    bufs = [_Buffers(T, B, feedback, faulty), _Buffers(T, B, feedback, faulty)]
     bufs[0].Xa[0, :4] = np.asarray(sc.x0, dtype=float)[:, None]
     bufs[0].XY[0, :4] = spec.x0_est.T
     integ = np.zeros(B)
@@ -1130,6 +1306,7 @@ def _simulate_group(
             "P_diag": np.empty((B, n, 4)), "innovation": np.empty((B, n, 3)),
             "nis": np.empty((B, n)), "nees": np.empty((B, n)), "delta_cmd": np.empty((B, n)),
             "u_unsat": np.empty((B, n)), "saturated": np.empty((B, n), dtype=bool),
+            "status": np.zeros((B, n), dtype=np.int8),
         }  # fmt: skip
     sample_index = (
         np.arange(0, n, sample_every) if sample_every is not None else np.zeros(0, dtype=int)
@@ -1146,14 +1323,24 @@ def _simulate_group(
         X, XH, Y, XP = buf.Xa[:Tb, :4], buf.XHd[:Tb, :4], buf.XY[:Tb, 4:], buf.XY[:Tb, :4]
         R = Y - np.einsum("ij,tjb->tib", H, XP)
         Ee = X - XH
-        if shared_filter:
+        status = None
+        if ff is not None:
+            assert buf.NIS is not None and buf.PP is not None
+            status = ff.status[k0:k1]
+            R[np.broadcast_to((status == MISSING)[:, None, :], R.shape)] = np.nan
+            nis = buf.NIS[:Tb]
+            nees = np.einsum("tib,tbij,tjb->tb", Ee, np.linalg.inv(buf.PP[:Tb]), Ee)
+            Pd = np.diagonal(buf.PP[:Tb], axis1=2, axis2=3).transpose(0, 2, 1)
+        elif shared_filter:
             nis = (R * np.matmul(g.SI[..., 0], R)).sum(axis=1)
             nees = (Ee * np.matmul(g.Pinv[..., 0], Ee)).sum(axis=1)
+            Pd = np.broadcast_to(g.Pdiag[..., 0:1], (Tb, 4, B))
         else:
             nis = np.einsum("tib,tijb,tjb->tb", R, g.SI[..., model_idx], R)
             nees = np.einsum("tib,tijb,tjb->tb", Ee, g.Pinv[..., model_idx], Ee)
+            Pd = g.Pdiag[..., model_idx]
         D = buf.XHd[:Tb, 4]
-        acc.add(k0, zref_all[k0:k1], X, XH, D, buf.SAT[:Tb], nis, nees)
+        acc.add(k0, zref_all[k0:k1], X, XH, D, buf.SAT[:Tb], nis, nees, status)
         if samples is not None:
             sel = sample_index[(sample_index >= k0) & (sample_index < k1)]
             samples[:, np.searchsorted(sample_index, sel)] = X[sel - k0, 0].T
@@ -1161,8 +1348,9 @@ def _simulate_group(
             tr["x"][:, k0:k1] = X.transpose(2, 0, 1)
             tr["y"][:, k0:k1] = Y.transpose(2, 0, 1)
             tr["x_hat"][:, k0:k1] = XH.transpose(2, 0, 1)
-            Pd = g.Pdiag[..., 0:1] if shared_filter else g.Pdiag[..., model_idx]
-            tr["P_diag"][:, k0:k1] = np.broadcast_to(Pd, (Tb, 4, B)).transpose(2, 0, 1)
+            tr["P_diag"][:, k0:k1] = Pd.transpose(2, 0, 1)
+            if status is not None:
+                tr["status"][:, k0:k1] = status.T
             tr["innovation"][:, k0:k1] = R.transpose(2, 0, 1)
             tr["nis"][:, k0:k1] = nis.T
             tr["nees"][:, k0:k1] = nees.T
@@ -1206,7 +1394,9 @@ def _simulate_group(
                     np.matmul(H, xa[:4], out=y)
                     y += V[j]
                 # 2. filter update: x̂ = (I − K H) x̂⁻ + K y
-                if shared_filter:
+                if ff is not None:  # through the faults, each run with its covariance
+                    ff.update(k, y, xy[:4], xh4, buf.NIS[j], buf.PP[j], buf.ZH[j])  # type: ignore[index]
+                elif shared_filter:
                     np.matmul(UKb[j], xy, out=xh4)
                 else:
                     np.einsum("ijb,jb->ib", UKb[j][:, :, model_idx], xy, out=xh4)
@@ -1237,6 +1427,8 @@ def _simulate_group(
                 if W is not None:
                     nxt += W[j]
                 # 5. filter predict: x̂⁻ = F x̂ + B_f δ
+                if ff is not None:
+                    ff.predict(buf.PP[j])  # type: ignore[index]
                 if shared_filter:
                     np.matmul(FB0, xhd, out=prior_next)
                 else:
@@ -1246,10 +1438,19 @@ def _simulate_group(
             if pending is not None:
                 pending.result()
 
+    metrics = acc.result(spec, ts)
+    if ff is not None:
+        counts = ff.counts(ts)
+    else:  # every step updated
+        zero = np.zeros(B)
+        counts = {key: zero for key in FAULT_COUNTS}
+        counts["filter.updates"] = np.full(B, float(n))
+    for key in FAULT_COUNTS:
+        metrics[f"faults.{key}"] = np.array(counts[key], dtype=float)
     return BatchResult(
         spec=spec,
         signals=signals,
-        metrics=acc.result(spec, ts),
+        metrics=metrics,
         nees_step_sum=acc.nees_step,
         nis_step_sum=acc.nis_step,
         tail_max_error=acc.tail_max,

@@ -44,6 +44,18 @@ from .validation import Array, Covariance, IntInterval, checked
 __all__ = ["CovarianceRun", "covariance_run"]
 
 
+def _joseph_update(P: np.ndarray, K: np.ndarray, H: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """filterpy's Joseph-form update ``(I − K H) P (I − K H)ᵀ + K R Kᵀ`` over a stack.
+
+    ``P`` ``(..., n, n)``, ``K`` ``(..., n, m)``, ``H`` ``(m, n)``, ``R`` ``(..., m, m)``.
+    A zero gain leaves ``P`` exactly as it is. Shared by the batch engine's
+    gain sequence and its per-run covariances; :func:`covariance_run` writes
+    the same product in place for ``C = [I 0]``, as its long runs need the speed.
+    """
+    I_KH = np.eye(P.shape[-1]) - K @ H
+    return I_KH @ P @ np.swapaxes(I_KH, -1, -2) + K @ R @ np.swapaxes(K, -1, -2)
+
+
 @dataclass(frozen=True)
 class CovarianceRun:
     """The covariance of ``B`` filters after ``steps`` steps, and what was seen on the way.

@@ -353,8 +353,6 @@ def filter_divergence(
     >>> filter_divergence(50 * rng.chisquare(3, 4000), ts=0.02).diverging
     True
     """
-    m = max(1, round(window_s / ts))
-    lo_q, hi_q = (1 - confidence) / 2, 1 - (1 - confidence) / 2
     finite = np.isfinite(nis)
     if rejected is None:
         gated = np.zeros(nis.size, dtype=bool)
@@ -366,38 +364,66 @@ def filter_divergence(
     else:
         gated = rejected.astype(bool) & finite
     used = finite & ~gated
-    above: list[bool] = []
-    below: list[bool] = []
-    # windows of m samples, the remainder spread over them (no short last window)
-    edges = np.linspace(0, nis.size, max(1, nis.size // m) + 1).round().astype(int)
-    for start, stop in itertools.pairwise(edges):
-        ok = used[start:stop]
-        count, n_gated = int(np.sum(ok)), int(np.sum(gated[start:stop]))
-        if n_gated > count:  # mostly rejected: the filter disagrees with its sensors
-            above.append(True)
-            below.append(False)
-            continue
-        if count == 0:
-            continue
-        total = float(np.sum(nis[start:stop][ok]))
-        dof = 3 * count
-        above.append(total > chi2.ppf(hi_q, dof))
-        below.append(total < chi2.ppf(lo_q, dof))
-    longest = run = 0
-    for flag in above:
-        run = run + 1 if flag else 0
-        longest = max(longest, run)
-    n_win = len(above)
+    m, edges = _nis_window_edges(nis.size, ts, window_s)
+    total = np.array([np.sum(nis[a:b][used[a:b]]) for a, b in itertools.pairwise(edges)])
+    count = np.array([np.sum(used[a:b]) for a, b in itertools.pairwise(edges)])
+    n_gated = np.array([np.sum(gated[a:b]) for a, b in itertools.pairwise(edges)])
+    v = _window_verdicts(total[:, None], count[:, None], n_gated[:, None], m * ts, confidence)
     return FilterHealth(
         mean_nis=float(np.mean(nis[used])) if np.any(used) else None,
         window_s=m * ts,
         confidence=confidence,
-        windows=n_win,
-        above_fraction=float(np.mean(above)) if n_win else 0.0,
-        below_fraction=float(np.mean(below)) if n_win else 0.0,
-        longest_above_s=longest * m * ts,
-        diverging=n_win >= DIVERGING_WINDOWS and all(above[-DIVERGING_WINDOWS:]),
+        windows=int(v["windows"][0]),
+        above_fraction=float(v["above_fraction"][0]),
+        below_fraction=float(v["below_fraction"][0]),
+        longest_above_s=float(v["longest_above_s"][0]),
+        diverging=bool(v["diverging"][0]),
     )
+
+
+def _nis_window_edges(n: int, ts: float, window_s: float = NIS_WINDOW_S) -> tuple[int, np.ndarray]:
+    """Samples per window ``m`` and the window edges of an ``n``-step run.
+
+    The run is cut into ``n // m`` windows (at least one), the remainder spread
+    over them: no window is short, none empty. Shared with the batch engine,
+    which sums the NIS window by window as it streams.
+    """
+    m = max(1, round(window_s / ts))
+    return m, np.linspace(0, n, max(1, n // m) + 1).round().astype(int)
+
+
+def _window_verdicts(
+    total: np.ndarray, count: np.ndarray, gated: np.ndarray, window_s: float, confidence: float
+) -> dict[str, np.ndarray]:
+    """The windowed NIS test of B runs from their per-window sums, each ``(W, B)``.
+
+    ``total``: sum of the NIS of the measurements used; ``count``: how many were
+    used; ``gated``: how many the gate rejected. A window with more rejected than
+    used counts as above (a gate lock-out); one with neither is skipped. Returns
+    ``windows``, ``above_fraction``, ``below_fraction``, ``longest_above_s`` and
+    ``diverging``, each ``(B,)``.
+    """
+    lo_q, hi_q = (1 - confidence) / 2, 1 - (1 - confidence) / 2
+    lock = gated > count
+    measured = count > 0
+    valid = lock | measured
+    dof = 3 * np.where(measured, count, 1)
+    above = lock | (measured & (total > chi2.ppf(hi_q, dof)))
+    below = ~lock & measured & (total < chi2.ppf(lo_q, dof))
+    n_win = valid.sum(axis=0)
+    shown = np.maximum(n_win, 1)
+    run = np.zeros(total.shape[1], dtype=np.int64)
+    longest = run.copy()
+    for w in range(total.shape[0]):  # runs of consecutive windows above, skipped ones left out
+        run = np.where(valid[w], np.where(above[w], run + 1, 0), run)
+        np.maximum(longest, run, out=longest)
+    return {
+        "windows": n_win,
+        "above_fraction": np.where(n_win > 0, (above & valid).sum(axis=0) / shown, 0.0),
+        "below_fraction": np.where(n_win > 0, (below & valid).sum(axis=0) / shown, 0.0),
+        "longest_above_s": longest * window_s,
+        "diverging": (n_win >= DIVERGING_WINDOWS) & (run >= DIVERGING_WINDOWS),
+    }
 
 
 @checked(result=InstanceOf("depth_design.loop:SimulationResult", "a SimulationResult"))

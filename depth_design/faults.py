@@ -74,12 +74,14 @@ if TYPE_CHECKING:  # pragma: no cover
     from .loop import SimulationResult
 
 __all__ = [
+    "FAULT_COUNTS",
     "MISSING",
     "REJECTED",
     "UPDATED",
     "FaultLog",
     "FaultPlan",
     "Faults",
+    "fault_draws",
     "fault_generator",
     "fault_metrics",
     "fault_plan",
@@ -250,6 +252,35 @@ def fault_generator(seed: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence(seed).spawn(1)[0])
 
 
+@checked(
+    faults=InstanceOf("depth_design.faults:Faults", "a Faults section"),
+    n=IntInterval(1, None),
+    ts=Interval(0.0, None, "neither"),
+    seed=IntInterval(0, None),
+)
+def fault_draws(
+    faults: Faults, n: int, ts: float, seed: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The per-sample masks of a run's faults: dropout, stuck, and the outliers' signs.
+
+    Returns ``dropout`` (bool, ``(n,)``), ``stuck`` (bool, ``(n,)``) and
+    ``signs`` (int8, ``(n, 3)``: +1, −1 or 0 for each channel's spike), drawn
+    from :func:`fault_generator` in the order of the module's description.
+    :func:`fault_plan` scales the signs by ``outlier_size``; the batch engine
+    keeps them as int8 (a twelfth of the memory of the spikes).
+    """
+    rng = fault_generator(seed)
+    dropout = _window_mask(faults.dropout_windows, n, ts)
+    if faults.dropout_probability > 0:
+        dropout |= rng.random(n) < faults.dropout_probability
+    signs = np.zeros((n, 3), dtype=np.int8)
+    if faults.outlier_rate > 0:
+        u = rng.random((n, 3))
+        rate = faults.outlier_rate
+        signs = np.where(u < rate, np.where(u < rate / 2, 1, -1), 0).astype(np.int8)
+    return dropout, _window_mask(faults.stuck_windows, n, ts), signs
+
+
 @checked(config=InstanceOf("depth_design.config:Config", "a Config"))
 def fault_plan(config: Config) -> FaultPlan:
     """The :class:`FaultPlan` of ``config``'s run (its faults, scenario and seed).
@@ -261,20 +292,12 @@ def fault_plan(config: Config) -> FaultPlan:
     >>> bool(plan.dropout.any() or plan.stuck.any() or plan.has_spikes), plan.nis_gate
     (False, None)
     """
-    f, n, ts = config.faults, config.n_steps, config.scenario.ts
-    rng = fault_generator(config.sensor.seed)
-    dropout = _window_mask(f.dropout_windows, n, ts)
-    if f.dropout_probability > 0:
-        dropout |= rng.random(n) < f.dropout_probability
-    spikes = np.zeros((n, 3))
-    if f.outlier_rate > 0:
-        u = rng.random((n, 3))
-        size = np.asarray(f.outlier_size)
-        spikes = np.where(u < f.outlier_rate, np.where(u < f.outlier_rate / 2, size, -size), 0.0)
+    f = config.faults
+    dropout, stuck, signs = fault_draws(f, config.n_steps, config.scenario.ts, config.sensor.seed)
     return FaultPlan(
         dropout=dropout,
-        stuck=_window_mask(f.stuck_windows, n, ts),
-        spikes=spikes,
+        stuck=stuck,
+        spikes=signs * np.asarray(f.outlier_size, dtype=float),
         nis_gate=f.nis_gate,
     )
 
@@ -378,14 +401,16 @@ def fault_metrics(result: SimulationResult) -> dict[str, Any]:
     n = result.t.size
     if log is None:
         return {"recorded": False, "configured": cfg.any}
-    plan, status = log.plan, log.status
-    spiked = np.any(plan.spikes != 0, axis=1)
-    delivered = ~plan.dropout & ~(plan.stuck & (status != MISSING))
-    spiked_delivered = spiked & delivered
-    stuck_delivered = plan.stuck & ~plan.dropout
-    rejected = status == REJECTED
-    predict_only = status != UPDATED
-    runs = _runs(predict_only)
+    plan = log.plan
+    counts = _fault_counts(
+        plan.dropout[:, None],
+        plan.stuck,
+        np.any(plan.spikes != 0, axis=1)[:, None],
+        log.status[:, None],
+        log.nonfinite[:, None],
+        ts,
+    )
+    c = {key: value[0].item() for key, value in counts.items()}
     return {
         "recorded": True,
         "configured": cfg.any,
@@ -393,28 +418,72 @@ def fault_metrics(result: SimulationResult) -> dict[str, Any]:
         "dropout": {
             "probability": cfg.dropout_probability,
             "windows": [list(w) for w in cfg.dropout_windows],
-            "samples": int(np.sum(plan.dropout)),
+            "samples": c["dropout.samples"],
         },
-        "stuck": {
-            "windows": [list(w) for w in cfg.stuck_windows],
-            "samples": int(np.sum(plan.stuck & ~plan.dropout)),
-        },
+        "stuck": {"windows": [list(w) for w in cfg.stuck_windows], "samples": c["stuck.samples"]},
         "outliers": {
             "rate": cfg.outlier_rate,
             "size": list(cfg.outlier_size),
-            "samples": int(np.sum(spiked_delivered)),
-            "rejected": int(np.sum(spiked_delivered & rejected)),
+            "samples": c["outliers.samples"],
+            "rejected": c["outliers.rejected"],
         },
-        "nonfinite": {"samples": int(np.sum(log.nonfinite))},
+        "nonfinite": {"samples": c["nonfinite.samples"]},
         "gate": {
             "threshold": cfg.nis_gate,
-            "rejected": int(np.sum(rejected)),
-            "rejected_stuck": int(np.sum(rejected & stuck_delivered)),
-            "rejected_healthy": int(np.sum(rejected & ~spiked_delivered & ~stuck_delivered)),
+            "rejected": c["gate.rejected"],
+            "rejected_stuck": c["gate.rejected_stuck"],
+            "rejected_healthy": c["gate.rejected_healthy"],
         },
         "filter": {
-            "updates": int(np.sum(status == UPDATED)),
-            "prediction_only": int(np.sum(predict_only)),
-            "longest_prediction_only_s": max((b - a for a, b in runs), default=0) * ts,
+            "updates": c["filter.updates"],
+            "prediction_only": c["filter.prediction_only"],
+            "longest_prediction_only_s": c["filter.longest_prediction_only_s"],
         },
+    }
+
+
+#: The per-run counts of :func:`fault_metrics` (names inside its ``"faults"`` block).
+FAULT_COUNTS = (
+    "dropout.samples", "stuck.samples", "outliers.samples", "outliers.rejected",
+    "nonfinite.samples", "gate.rejected", "gate.rejected_stuck", "gate.rejected_healthy",
+    "filter.updates", "filter.prediction_only", "filter.longest_prediction_only_s",
+)  # fmt: skip
+
+
+def _fault_counts(
+    dropout: np.ndarray,
+    stuck: np.ndarray,
+    spiked: np.ndarray,
+    status: np.ndarray,
+    nonfinite: np.ndarray,
+    ts: float,
+) -> dict[str, np.ndarray]:
+    """The counts of :data:`FAULT_COUNTS` for B runs, from ``(n, B)`` masks (``stuck``: ``(n,)``).
+
+    ``spiked``: samples with an outlier drawn; ``status``: the filter's
+    :data:`UPDATED` / :data:`MISSING` / :data:`REJECTED`. Shared by
+    :func:`fault_metrics` (one run) and the batch engine.
+    """
+    stuck = np.asarray(stuck, dtype=bool).reshape(-1, 1)
+    delivered = ~dropout & ~(stuck & (status != MISSING))
+    spiked_delivered = spiked & delivered
+    stuck_delivered = stuck & ~dropout
+    rejected = status == REJECTED
+    predict_only = status != UPDATED
+    # longest run of prediction-only steps: the distance to the last updated step before
+    idx = np.arange(status.shape[0])[:, None]
+    last_updated = np.maximum.accumulate(np.where(predict_only, -1, idx), axis=0)
+    longest = (idx - last_updated).max(axis=0, initial=0)
+    return {
+        "dropout.samples": dropout.sum(axis=0),
+        "stuck.samples": (stuck & ~dropout).sum(axis=0),
+        "outliers.samples": spiked_delivered.sum(axis=0),
+        "outliers.rejected": (spiked_delivered & rejected).sum(axis=0),
+        "nonfinite.samples": nonfinite.sum(axis=0),
+        "gate.rejected": rejected.sum(axis=0),
+        "gate.rejected_stuck": (rejected & stuck_delivered).sum(axis=0),
+        "gate.rejected_healthy": (rejected & ~spiked_delivered & ~stuck_delivered).sum(axis=0),
+        "filter.updates": (status == UPDATED).sum(axis=0),
+        "filter.prediction_only": predict_only.sum(axis=0),
+        "filter.longest_prediction_only_s": longest * ts,
     }

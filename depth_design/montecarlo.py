@@ -69,6 +69,7 @@ from .config import Config, Controller, Vehicle
 from .consistency import ConsistencyTest, ensemble_test
 from .errors import ConfigError, SimulationDivergedError
 from .fastmargins import MarginsBatch, batch_margins
+from .faults import UPDATED
 from .scenario import ScenarioSignals, scenario_signals
 from .stacked import VEHICLE_FIELDS, vehicle_params
 
@@ -363,7 +364,8 @@ def _reference_chunk(task: ChunkTask) -> ChunkResult:
             nees_sum += nees
             metrics["filter.mean_nees"][i] = float(np.mean(nees))
         metrics["filter.nees_dof"][i] = 4.0
-        nis_sum += result.nis
+        used = result.fault_log is None or result.fault_log.status == UPDATED
+        nis_sum += np.where(used, result.nis, 0.0)  # the measurements the filter used, as batch
         tail[i] = float(np.max(np.abs(result.z_ref[k_tail:] - result.x[k_tail:, 0])))
         depth[i] = result.x[idx, 0]
     return ChunkResult(
@@ -472,7 +474,9 @@ class MonteCarloResult:
     margins : MarginsBatch
         Continuous-loop margins of each run's plant and gains.
     consistency : dict of str to ConsistencyTest
-        ``"nees"`` (when available) and ``"nis"``.
+        ``"nees"`` (when available: always from the batch engine, from the
+        reference engine without faults) and ``"nis"`` (without faults: with
+        them the NIS average over the runs is not ``χ²(3N)/N``).
     signals : ScenarioSignals
     sample_index : ndarray of int
         Steps of ``depth_samples``.
@@ -811,9 +815,12 @@ def _merge(
         consistency["nees"] = ensemble_test(
             "nees", nees_sum, runs=n, dof=4, confidence=confidence, first_step=settled
         )
-    consistency["nis"] = ensemble_test(
-        "nis", nis_sum, runs=n, dof=3, confidence=confidence, first_step=settled
-    )
+    if not config.faults.any:
+        # with faults, the runs' measurements at a step are not all used (dropouts, the
+        # gate) and the spikes are not Gaussian: the NIS average is not χ²(3N)/N
+        consistency["nis"] = ensemble_test(
+            "nis", nis_sum, runs=n, dof=3, confidence=confidence, first_step=settled
+        )
     ts = config.scenario.ts
     uniq, inv = np.unique(np.hstack([plant, gains[:, :3]]), axis=0, return_inverse=True)
     inv = inv.reshape(-1)

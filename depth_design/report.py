@@ -683,14 +683,16 @@ def _filter_section(report: Report, result: SimulationResult, runs: int) -> None
     try:
         check_supported(config)
         engine = "batch"
-    except ConfigError:  # e.g. a cascade or LQI design, or sensor faults: run by run
+    except ConfigError:  # a cascade or LQI design: run by run
         engine, runs = "reference", min(runs, REFERENCE_CONSISTENCY_RUNS)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DepthDesignWarning)
         mc = run_montecarlo(config, runs, engine=engine, progress=False)
     tests = mc.consistency
     verdicts = {t.verdict for t in tests.values()}
-    if all(t.passed for t in tests.values()):
+    if not tests:
+        status = "info"
+    elif all(t.passed for t in tests.values()):
         status = "pass"
     elif "optimistic" in verdicts:
         status = "fail"
@@ -700,32 +702,46 @@ def _filter_section(report: Report, result: SimulationResult, runs: int) -> None
     if health.diverging:
         status = "fail"
     s = report.add_section("Filter consistency", status=status)
-    first = next(iter(tests.values()))
-    s.add_text(
-        f"Monte Carlo over {mc.n} runs of the scenario ({engine} engine; independent noise "
-        f"seeds derived from seed {config.sensor.seed}): for a consistent filter the "
-        "run-averaged NEES (x − x̂)ᵀP⁻¹(x − x̂) is χ²(4N)/N and the NIS rᵀS⁻¹r χ²(3N)/N "
-        "at every step. Tested "
-        f"from t = {mc.signals.t[first.first_step]:g} s (after the start-up transient) against "
-        f"two-sided bounds at {100 * first.confidence:g} % confidence; the filter passes when "
-        f"at least {100 * first.required_inside:g} % of the steps fall inside."
-    )
+    if not tests:
+        s.add_text(
+            f"No ensemble test over {mc.n} runs ({engine} engine): with sensor faults the "
+            "run-averaged NIS is not χ²(3N)/N, and this engine does not keep the covariance "
+            "the NEES needs."
+        )
+    else:
+        first = next(iter(tests.values()))
+        s.add_text(
+            f"Monte Carlo over {mc.n} runs of the scenario ({engine} engine; independent noise "
+            f"seeds derived from seed {config.sensor.seed}): for a consistent filter the "
+            "run-averaged NEES (x − x̂)ᵀP⁻¹(x − x̂) is χ²(4N)/N and the NIS rᵀS⁻¹r χ²(3N)/N "
+            "at every step. Tested "
+            f"from t = {mc.signals.t[first.first_step]:g} s (after the start-up transient) "
+            f"against two-sided bounds at {100 * first.confidence:g} % confidence; the filter "
+            f"passes when at least {100 * first.required_inside:g} % of the steps fall inside."
+        )
+        if "nis" not in tests:
+            s.add_text(
+                "The NIS is not tested over the runs: with sensor faults the measurements the "
+                "filter uses differ from run to run and the spikes are not Gaussian, so its "
+                "run average is not χ²(3N)/N (the run's own windowed NIS test is below)."
+            )
     rows = []
     for name, t in tests.items():
         verdict = Cell(t.verdict, "pass" if t.passed else "fail")
         rows.append([name.upper(), t.dof, t.mean, f"[{t.lower:.4g}, {t.upper:.4g}]",
                      f"{100 * t.inside_fraction:.1f} %", f"{100 * t.below_fraction:.1f} %",
                      f"{100 * t.above_fraction:.1f} %", verdict])  # fmt: skip
-    s.add_table(
-        ["statistic", "dof", "mean", "interval of the run average", "steps inside", "below",
-         "above", "verdict"],
-        rows,
-    )  # fmt: skip
-    s.add_text(
-        "Below the interval the covariance is larger than the errors (a conservative filter: "
-        "its Q covers process noise the simulated plant does not have); above it, smaller "
-        "(an optimistic filter, whose estimates are trusted more than they deserve)."
-    )
+    if rows:
+        s.add_table(
+            ["statistic", "dof", "mean", "interval of the run average", "steps inside", "below",
+             "above", "verdict"],
+            rows,
+        )  # fmt: skip
+        s.add_text(
+            "Below the interval the covariance is larger than the errors (a conservative "
+            "filter: its Q covers process noise the simulated plant does not have); above it, "
+            "smaller (an optimistic filter, whose estimates are trusted more than they deserve)."
+        )
     for name, t in tests.items():
         s.add_figure(t.plot(mc.signals.t), f"Run-averaged {name.upper()} and its interval.")
     if health.diverging:

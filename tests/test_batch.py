@@ -17,7 +17,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from depth_design import Config, ConfigError, simulate
+from depth_design import Config, ConfigError, Faults, simulate
 from depth_design import batch as batch_mod
 from depth_design.batch import (
     BatchSpec,
@@ -165,7 +165,7 @@ def test_step_figures_streamed_across_blocks_equal_step_figures() -> None:
         before, level = sig.z_base[k0 - 1], sig.z_base[k0]
         s = t[k0:k1, None] - t[k0]
         z[k0:k1] = level + (before - level) * np.exp(-s / tau) * np.cos(2 * s)
-    acc = batch_mod._Accumulator(3, n, sig, tail_start=n - 1)
+    acc = batch_mod._Accumulator(3, n, sig, tail_start=n - 1, ts=cfg.scenario.ts)
     for k0 in range(0, n, 23):
         k1 = min(k0 + 23, n)
         X = np.zeros((k1 - k0, 4, 3))
@@ -252,18 +252,10 @@ def test_metrics_only_keeps_no_trajectories() -> None:
     assert out.plot().axes
 
 
-@pytest.mark.parametrize(
-    ("change", "pattern"),
-    [
-        (lambda c: replace(c, faults=replace(c.faults, dropout_probability=0.1)), r"faults"),
-        (
-            lambda c: replace(c, controller=replace(c.controller, structure="cascade")),
-            r"controller\.structure is not supported by the batch engine; got 'cascade'",
-        ),
-    ],
-)
-def test_unmodelled_settings_are_refused(change: object, pattern: str) -> None:
-    cfg = change(short_config(2.0, steps=((0.5, 10.0),)))  # type: ignore[operator]
+def test_unmodelled_settings_are_refused() -> None:
+    cfg = short_config(2.0, steps=((0.5, 10.0),))
+    cfg = replace(cfg, controller=replace(cfg.controller, structure="cascade"))
+    pattern = r"controller\.structure is not supported by the batch engine; got 'cascade'"
     with pytest.raises(ConfigError, match=pattern):
         check_supported(cfg)
     with pytest.raises(ConfigError, match=pattern):
@@ -288,3 +280,128 @@ def test_bad_batches_are_refused_naming_what() -> None:
         BatchSpec.from_config(cfg, seeds=[-1])
     with pytest.raises(ConfigError, match=r"u0 and tau_act must be > 0"):
         BatchSpec.from_config(cfg, seeds=[0], plant=np.array([[10.0, 0.8, 1.2, 2.5, 0.0]]))
+
+
+# --- sensor faults: per-run covariances ------------------------------------------------
+
+FAULTS = Faults(
+    dropout_probability=0.15,
+    dropout_windows=((1.0, 1.4),),
+    outlier_rate=0.04,
+    outlier_size=(2.0, 0.2, 0.0),  # no spike on q: a channel without outliers
+    nis_gate=16.27,
+    stuck_windows=((2.2, 2.8),),
+)
+
+
+def assert_metrics_equal(out: batch_mod.BatchResult, i: int, result: object) -> None:
+    flat = flatten_metrics(metrics_dict(result))  # type: ignore[arg-type]
+    names = metric_names(out.signals)
+    streamed = [k for k in names if k in flat]
+    # everything of metrics.json that is a number per run, but the constants of [faults]
+    assert {k for k in names if k not in flat} == {"filter.mean_nees", "filter.nees_dof"}
+    for k in streamed:
+        np.testing.assert_allclose(out.metrics[k][i], flat[k], rtol=1e-9, atol=1e-12, err_msg=k)
+
+
+@pytest.mark.parametrize("method", ["euler", "zoh"])
+@pytest.mark.parametrize("feedback", ["estimate", "measurement", "truth"])
+def test_faults_equal_to_reference(feedback: str, method: str) -> None:
+    cfg = short_config(3.5, steps=((0.5, 10.0), (2.0, 5.0)), discretization=method)
+    cfg = replace(cfg, controller=replace(cfg.controller, feedback=feedback), faults=FAULTS)
+    configs = with_seeds(cfg, [0, 3, 9])
+    out = simulate_batch(configs, keep="trajectories", block_steps=29)
+    assert out.trajectories is not None
+    statuses = set()
+    for i, c in enumerate(configs):
+        ref = simulate(c)
+        assert ref.fault_log is not None
+        assert_run_equal(ref, out.trajectories, i)
+        np.testing.assert_array_equal(out.trajectories.status[i], ref.fault_log.status)
+        statuses |= set(np.unique(ref.fault_log.status).tolist())
+        assert_metrics_equal(out, i, ref)
+    assert statuses == {0, 1, 2}  # updated, missing and rejected steps all exercised
+    # 2.2-2.8 s at 0.02 s is 30 samples, less those of them that dropped out
+    assert np.all(
+        (out.metrics["faults.stuck.samples"] > 0) & (out.metrics["faults.stuck.samples"] <= 30)
+    )
+    assert np.all(out.metrics["faults.outliers.rejected"] > 0)
+
+
+def test_faults_in_a_mixed_batch_of_plants_and_filters() -> None:
+    base = replace(short_config(2.5, steps=((0.5, 10.0),)), faults=FAULTS)
+    configs = [
+        base,
+        replace(base, kalman=replace(base.kalman, a2_est=0.9, q_diag=(1e-4, 1e-5, 1e-4, 1e-6))),
+        replace(base, vehicle=replace(base.vehicle, a2=1.5), sensor=replace(base.sensor, seed=4)),
+    ]
+    out = simulate_batch(configs, keep="trajectories")
+    assert out.trajectories is not None
+    for i, c in enumerate(configs):
+        assert_run_equal(simulate(c), out.trajectories, i)
+
+
+def test_non_finite_noise_is_missing_in_the_batch_as_in_the_reference() -> None:
+    cfg = short_config(2.0, steps=((0.5, 10.0),))
+    noise = np.stack([draw_noise(c)[0] for c in with_seeds(cfg, [0, 1])])
+    noise[0, 10:14, 1] = np.nan
+    noise[1, 30, 0] = np.inf
+    noise[1, 31, 2] = -np.inf
+    out = simulate_batch(with_seeds(cfg, [0, 1]), noise=noise, keep="trajectories")
+    assert out.trajectories is not None
+    for i, c in enumerate(with_seeds(cfg, [0, 1])):
+        ref = simulate(c, noise=noise[i])
+        assert_run_equal(ref, out.trajectories, i)
+        assert np.all(np.isfinite(out.trajectories.x_hat[i]))
+    np.testing.assert_array_equal(out.metrics["faults.nonfinite.samples"], [4, 2])
+    np.testing.assert_array_equal(out.metrics["faults.filter.prediction_only"], [4, 2])
+
+
+def test_a_filter_fed_bad_spikes_is_flagged_diverging_by_the_stream() -> None:
+    # spikes 30 σ on every channel at 30 %, no gate: the NIS windows sit far above their bounds
+    cfg = short_config(8.0, steps=((0.5, 10.0),))
+    bad = replace(cfg, faults=Faults(outlier_rate=0.3, outlier_size=(3.0, 0.3, 0.3)))
+    out = simulate_batch(with_seeds(bad, [0, 1]) + with_seeds(bad, [2]))
+    healthy = simulate_batch(with_seeds(cfg, [0]))
+    assert np.all(out.metrics["filter.diverging"] == 1.0)
+    assert healthy.metrics["filter.diverging"][0] == 0.0
+    ref = flatten_metrics(metrics_dict(simulate(with_seeds(bad, [1])[0])))
+    assert ref["filter.diverging"] == out.metrics["filter.diverging"][1] == 1.0
+
+
+def test_windowed_nis_streamed_across_blocks_equals_filter_divergence() -> None:
+    # synthetic NIS: consistent, inflated 50×, and deflated, with missing and gated steps
+    from depth_design.diagnostics import filter_divergence
+    from depth_design.faults import MISSING, REJECTED
+
+    cfg = short_config(12.0, steps=((0.5, 1.0),), disturbance=())
+    sig = scenario_signals(cfg.scenario)
+    n, ts = cfg.n_steps, cfg.scenario.ts
+    rng = np.random.default_rng(5)
+    nis = rng.chisquare(3, (n, 3)) * np.array([1.0, 50.0, 0.05])
+    status = np.zeros((n, 3), dtype=np.int8)
+    status[rng.random((n, 3)) < 0.1] = MISSING
+    status[rng.random((n, 3)) < 0.05] = REJECTED
+    status[200:260, 0] = REJECTED  # a gate lock-out of more than a window
+    status[400:520, 2] = MISSING  # windows with no measurement at all
+    nis[status == MISSING] = np.nan
+    acc = batch_mod._Accumulator(3, n, sig, tail_start=n - 1, ts=ts)
+    for k0 in range(0, n, 37):
+        k1 = min(k0 + 37, n)
+        X = np.zeros((k1 - k0, 4, 3))
+        zeros = np.zeros((k1 - k0, 3))
+        acc.add(k0, sig.z_ref[k0:k1], X, X.copy(), zeros, zeros.astype(bool), nis[k0:k1],
+                zeros, status[k0:k1])  # fmt: skip
+    got = acc.result(BatchSpec.from_config(cfg, seeds=[0, 1, 2]), ts)
+    for i in range(3):
+        ref = filter_divergence(nis[:, i], ts, status[:, i] == REJECTED).to_dict()
+        for key in ("window_s", "windows", "above_fraction", "below_fraction",
+                    "longest_above_s", "diverging", "mean_nis"):  # fmt: skip
+            np.testing.assert_allclose(got[f"filter.{key}"][i], float(ref[key]), rtol=1e-12)
+    assert got["filter.diverging"].tolist() == [0.0, 1.0, 0.0]
+
+
+def test_a_batch_shares_one_faults_section() -> None:
+    cfg = short_config(2.0, steps=((0.5, 10.0),))
+    with pytest.raises(ConfigError, match=r"configs\[1\]\.faults differs from configs\[0\]"):
+        simulate_batch([cfg, replace(cfg, faults=Faults(dropout_probability=0.1))])

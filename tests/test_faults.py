@@ -21,7 +21,7 @@ import pytest
 from depth_design import Config, ConfigError, Faults, simulate
 from depth_design.configio import config_from_toml, config_to_toml
 from depth_design.discretization import filter_model
-from depth_design.faults import MISSING, REJECTED, UPDATED, fault_plan
+from depth_design.faults import FAULT_COUNTS, MISSING, REJECTED, UPDATED, fault_plan
 from depth_design.figures import fig_depth
 from depth_design.loop import draw_noise
 from depth_design.metrics import metrics_dict
@@ -284,9 +284,16 @@ def test_cli_summary_and_metrics_report_the_faults(tmp_path: Any, capsys: Any) -
     assert metrics["filter"]["diverging"] is False
 
 
-def test_batch_engine_refuses_faults_it_does_not_model() -> None:
-    from depth_design.batch import simulate_batch
+def test_batch_engine_applies_the_same_faults() -> None:
+    # reference: fault_metrics of simulate() on each seed (tests/test_batch.py checks the rest)
+    from depth_design.batch import flatten_metrics, simulate_batch
+    from depth_design.metrics import metrics_dict
 
-    cfg = with_faults(quiet(2.0), dropout_probability=0.1)
-    with pytest.raises(ConfigError, match=r"faults"):
-        simulate_batch([cfg])
+    cfg = with_faults(quiet(2.0), dropout_probability=0.1, outlier_rate=0.05, nis_gate=16.27)
+    configs = [replace(cfg, sensor=replace(cfg.sensor, seed=s)) for s in (0, 1)]
+    out = simulate_batch(configs)
+    for i, c in enumerate(configs):
+        ref = flatten_metrics(metrics_dict(simulate(c)))
+        for key in FAULT_COUNTS:
+            assert out.metrics[f"faults.{key}"][i] == ref[f"faults.{key}"], key
+    assert out.metrics["faults.dropout.samples"].tolist() != [0.0, 0.0]

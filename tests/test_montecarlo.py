@@ -242,12 +242,18 @@ def test_ensemble_test_rejects_bad_input() -> None:
         chi2_bounds(3, 10, 1.0)
 
 
-def test_reference_engine_with_sensor_faults_tests_nis_only() -> None:
+def test_campaign_with_sensor_faults_batch_and_reference_agree() -> None:
     cfg = small()
-    cfg = replace(cfg, faults=replace(cfg.faults, dropout_probability=0.2))
-    with pytest.raises(ConfigError, match=r"not supported by the batch engine"):
-        run_montecarlo(cfg, 2, progress=False)
-    mc = run_montecarlo(cfg, 2, progress=False, engine="reference")
-    # with dropouts each run's covariance depends on its own measurements: no shared NEES
-    assert sorted(mc.consistency) == ["nis"]
-    assert np.all(np.isnan(mc.per_run["filter.mean_nees"]))
+    cfg = replace(cfg, faults=replace(cfg.faults, dropout_probability=0.2, nis_gate=16.27))
+    a = run_montecarlo(cfg, 3, progress=False)
+    b = run_montecarlo(cfg, 3, progress=False, engine="reference")
+    for k in b.per_run:
+        if k != "filter.mean_nees":
+            np.testing.assert_allclose(
+                a.per_run[k], b.per_run[k], rtol=1e-9, atol=1e-12, err_msg=k
+            )
+    assert np.all(a.per_run["faults.dropout.samples"] > 0)
+    # the batch engine keeps each run's covariance: its NEES; with faults no NIS ensemble test
+    assert sorted(a.consistency) == ["nees"] and sorted(b.consistency) == []
+    assert np.all(np.isfinite(a.per_run["filter.mean_nees"]))
+    assert np.all(np.isnan(b.per_run["filter.mean_nees"]))

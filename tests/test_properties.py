@@ -207,14 +207,16 @@ TRAJECTORIES = ("x", "y", "x_hat", "P_diag", "innovation", "nis", "delta_cmd", "
 
 
 @settings(
-    max_examples=25,
+    max_examples=40,
     deadline=None,
     derandomize=True,
     suppress_health_check=[HealthCheck.too_slow],
 )
-@given(sane_config())
+@given(st.booleans().flatmap(lambda faults: sane_config(faults=faults)))
 def test_batch_engine_equals_the_reference(cfg: Config) -> None:
-    from depth_design.batch import simulate_batch
+    # with and without [faults]: dropouts, outliers, the NIS gate and a stuck sensor
+    from depth_design.batch import flatten_metrics, metric_names, simulate_batch
+    from depth_design.scenario import scenario_signals
 
     noise = draw_noise(cfg)[0][None]
     out = simulate_batch([cfg], noise=noise, keep="trajectories")
@@ -224,6 +226,14 @@ def test_batch_engine_equals_the_reference(cfg: Config) -> None:
         np.testing.assert_allclose(
             getattr(out.trajectories, key)[0], getattr(ref, key), rtol=0, atol=1e-9, err_msg=key
         )
+    assert ref.fault_log is not None
+    np.testing.assert_array_equal(out.trajectories.status[0], ref.fault_log.status)
+    flat = flatten_metrics(metrics_dict(ref))
+    for key in metric_names(scenario_signals(cfg.scenario)):
+        if key in flat:  # all but the NEES, which metrics.json does not hold
+            np.testing.assert_allclose(
+                out.metrics[key][0], flat[key], rtol=1e-9, atol=1e-12, err_msg=key
+            )
 
 
 def _finite_numbers(tree: Any) -> bool:

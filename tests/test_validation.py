@@ -29,6 +29,7 @@ import depth_design
 from depth_design import Config, ConfigError, Controller, Scenario, Vehicle
 from depth_design.config import SECTIONS
 from depth_design.estimator import kalman_filter
+from depth_design.faults import Faults
 from depth_design.validation import (
     Array,
     Covariance,
@@ -155,6 +156,7 @@ def _valid_arguments(tmp: Path) -> dict[str, dict[str, Any]]:
         "runs.write_simulation": {"result": result, "out": tmp / "o", "force": False},
         "faults.fault_plan": {"config": cfg},
         "faults.fault_generator": {"seed": 0},
+        "faults.fault_draws": {"faults": Faults(), "n": 10, "ts": 0.02, "seed": 0},
         "faults.update_filter": {"kf": kf, "y": np.zeros(3), "nis_gate": None},
         "faults.fault_spans": {"result": result},
         "faults.fault_metrics": {"result": result},
