@@ -81,7 +81,7 @@ from .config import SECTIONS, Config, Vehicle
 from .covariance import _joseph_update
 from .diagnostics import NIS_CONFIDENCE, _nis_window_edges, _window_verdicts
 from .errors import ConfigError
-from .faults import FAULT_COUNTS, MISSING, REJECTED, UPDATED, Faults, _fault_counts, fault_draws
+from .faults import FAULT_COUNTS, MISSING, REJECTED, UPDATED, Faults, _fault_counts, _fault_draws
 from .plant import measurement_matrix
 from .scenario import ScenarioSignals, scenario_signals
 from .stacked import VEHICLE_FIELDS, discretize_stack, vehicle_matrices, vehicle_params
@@ -1002,10 +1002,10 @@ class _Buffers:
         # with faults: each run's NIS, posterior covariance, and the depth measurement
         # fed back (the last finite one while y_k is missing)
         self.NIS = np.zeros((T, B)) if faulty else None
-        self.PP = np.zeros((T, B, 4, 4)) if faulty else None
-        self.ZH = np.zeros((T, B))
+        self.PP = np.zeros((T, 4, 4, B)) if faulty else None
+        self.YF = np.zeros((T, 3, B))
         Xa, XY, XHd = self.Xa, self.XY, self.XHd
-        z_meas = self.ZH if faulty else XY[:, 4]
+        z_meas = self.YF[:, 0] if faulty else XY[:, 4]
         fb = {"estimate": XHd[:, 0], "measurement": z_meas, "truth": Xa[:, 0]}[feedback]
         # views made once: building them each step costs as much as some of the steps' arithmetic
         self.views = [
@@ -1015,20 +1015,63 @@ class _Buffers:
         ]  # fmt: skip
 
 
+def _inv3(S: np.ndarray) -> np.ndarray:
+    """Inverses of ``(3, 3, B)`` matrices (runs last), by the adjugate over the run axis.
+
+    Written out because :func:`numpy.linalg.inv` calls LAPACK once per 3×3
+    matrix (about 1.1 ms for 1,000 of them, most of a faulty step); these
+    products over B-long rows take a thirtieth of that. The innovation
+    covariances ``S = C P Cᵀ + R`` it inverts are positive definite.
+    """
+    (a, b, c), (d, e, f), (g, h, i) = S
+    co = np.array(
+        [
+            [e * i - f * h, c * h - b * i, b * f - c * e],
+            [f * g - d * i, a * i - c * g, c * d - a * f],
+            [d * h - e * g, b * g - a * h, a * e - b * d],
+        ]
+    )
+    return co / (a * co[0, 0] + b * co[1, 0] + c * co[2, 0])
+
+
+def _nees4(P: np.ndarray, e: np.ndarray) -> np.ndarray:
+    """``eᵀ P⁻¹ e`` for ``P`` ``(..., 4, 4, B)`` and ``e`` ``(..., 4, B)``, by Cholesky.
+
+    Written out over the leading and run axes for the reason of :func:`_inv3`:
+    ``P = L Lᵀ``, ``L w = e``, ``eᵀ P⁻¹ e = wᵀ w``.
+    """
+    L = np.zeros_like(P)
+    for j in range(4):
+        d = P[..., j, j, :] - np.sum(L[..., j, :j, :] ** 2, axis=-2)
+        L[..., j, j, :] = np.sqrt(d)
+        for r in range(j + 1, 4):
+            off = np.sum(L[..., r, :j, :] * L[..., j, :j, :], axis=-2)
+            L[..., r, j, :] = (P[..., r, j, :] - off) / L[..., j, j, :]
+    w = np.zeros_like(e)
+    for r in range(4):
+        off = np.sum(L[..., r, :r, :] * w[..., :r, :], axis=-2)
+        w[..., r, :] = (e[..., r, :] - off) / L[..., r, r, :]
+    return np.sum(w**2, axis=-2)
+
+
 class _FaultFilter:
     """Steps 1, 2 and 5 of the loop under sensor faults: each run's plan and covariance.
 
     The reference's :meth:`~depth_design.faults.FaultPlan.measure` and
     :func:`~depth_design.faults.update_filter` for B runs: each run's plan
     comes from :func:`~depth_design.faults.fault_draws` and its seed, and its
-    covariance ``(B, 4, 4)`` is stepped with filterpy's arithmetic (update in
-    Joseph form when the reading is finite and passes the gate, then predict).
+    covariance, ``(4, 4, B)`` with the runs last, is stepped with filterpy's
+    arithmetic: update in Joseph form when the reading is finite and passes the
+    gate, then predict. ``C = [I 0]`` (eq. 6), and ``Q``, ``R`` are diagonal
+    (the ``[kalman]`` diagonals).
     """
 
     def __init__(self, spec: BatchSpec, n: int, F: np.ndarray, H: np.ndarray) -> None:
+        if not np.array_equal(H, np.eye(3, 4)):
+            raise ConfigError("the batch engine's fault path needs C = [I 0] (eq. 6)")
         cfg = spec.config
         f, ts, B = cfg.faults, cfg.scenario.ts, len(spec)
-        draws = [fault_draws(f, n, ts, int(seed)) for seed in spec.seeds]
+        draws = [_fault_draws(f, n, ts, int(seed)) for seed in spec.seeds]
         self.dropout = np.stack([d[0] for d in draws], axis=1)  # (n, B)
         self.stuck = draws[0][1]  # (n,): the windows are the same for every run
         size = np.asarray(f.outlier_size, dtype=float)
@@ -1043,12 +1086,15 @@ class _FaultFilter:
         self.nonfinite = np.zeros((n, B), dtype=bool)
         self.last = np.zeros((3, B))  # last finite measurement delivered
         self.has_last = np.zeros(B, dtype=bool)
-        self.held_z = (H @ spec.x0_est.T)[0].copy()  # fed back before the first measurement
+        self.held = spec.x0_est.T[:3].copy()  # fed back before the first measurement
         k = spec.kalman
-        self.Q = np.stack([np.diag(r) for r in k[:, 0:4]])
-        self.R = np.stack([np.diag(r) for r in k[:, 4:7]])
-        self.P = np.stack([np.diag(r) for r in k[:, 7:11]])
-        self.F, self.Ft, self.H = F, np.swapaxes(F, -1, -2), H
+        self.q = np.ascontiguousarray(k[:, 0:4].T)  # (4, B)
+        self.r = np.ascontiguousarray(k[:, 4:7].T)  # (3, B)
+        self.P = np.zeros((4, 4, B))
+        self.P[range(4), range(4)] = k[:, 7:11].T
+        self.F = F  # (4, 4) shared, or (4, 4, B)
+        self._I_KH = np.zeros((4, 4, B))
+        self._I_KH[3, 3] = 1.0
 
     def update(
         self,
@@ -1058,11 +1104,12 @@ class _FaultFilter:
         post: np.ndarray,
         nis_out: np.ndarray,
         P_out: np.ndarray,
-        z_fed: np.ndarray,
+        y_fed: np.ndarray,
     ) -> None:
         """Turn the healthy reading ``y`` (3, B) into step k's measurement, in place, and
         update the filters from ``prior`` (4, B) into ``post``; NIS and posterior covariance
-        into ``nis_out`` (B,) and ``P_out`` (B, 4, 4), the fed-back depth into ``z_fed``."""
+        into ``nis_out`` (B,) and ``P_out`` (4, 4, B), the fed-back measurement into
+        ``y_fed`` (3, B: the last finite one while y_k is missing)."""
         if self.signs is not None:
             y += self.signs[k] * self.size
         if self.stuck[k]:
@@ -1073,26 +1120,40 @@ class _FaultFilter:
         self.nonfinite[k] = ~finite & ~drop
         np.copyto(self.last, y, where=finite)
         self.has_last |= finite
-        np.copyto(self.held_z, y[0], where=finite)
-        z_fed[:] = self.held_z
-        P, H = self.P, self.H
-        PHT = P @ H.T
-        S_inv = np.linalg.inv(H @ PHT + self.R)
-        r = y - H @ prior
-        nis = np.einsum("ib,bij,jb->b", r, S_inv, r)
+        np.copyto(self.held, y, where=finite)
+        y_fed[:] = self.held
+        P = self.P
+        S = P[:3, :3].copy()
+        S[range(3), range(3)] += self.r
+        S_inv = _inv3(S)
+        r = y - prior[:3]
+        nis = np.einsum("ib,ijb,jb->b", r, S_inv, r)
         nis[~finite] = np.nan
         rejected = finite & ~(nis <= self.gate) if self.gate is not None else np.zeros_like(finite)
         used = finite & ~rejected
-        K = PHT @ S_inv
-        K[~used] = 0.0  # prediction only: the Joseph form leaves P as it is
-        np.add(prior, np.einsum("bij,jb->ib", K, np.where(used, r, 0.0)), out=post)
-        P_out[:] = _joseph_update(P, K, H, self.R)
+        K = np.einsum("imb,mjb->ijb", P[:, :3], S_inv)
+        K[:, :, ~used] = 0.0  # prediction only: the Joseph form leaves P as it is
+        np.add(prior, np.einsum("ijb,jb->ib", K, np.where(used, r, 0.0)), out=post)
+        # Joseph form (I − K C) P (I − K C)ᵀ + K R Kᵀ, C = [I 0], R diagonal
+        I_KH = self._I_KH
+        np.subtract(np.eye(4, 3)[:, :, None], K, out=I_KH[:, :3])
+        A = np.einsum("ikb,klb->ilb", I_KH, P)
+        np.einsum("ilb,jlb->ijb", A, I_KH, out=P_out)
+        P_out += np.einsum("imb,mb,jmb->ijb", K, self.r, K)
         nis_out[:] = nis
         self.status[k] = np.where(~finite, MISSING, np.where(rejected, REJECTED, UPDATED))
 
     def predict(self, P_post: np.ndarray) -> None:
-        """``P⁻ = F P⁺ Fᵀ + Q`` (filterpy's predict)."""
-        self.P = self.F @ P_post @ self.Ft + self.Q
+        """``P⁻ = F P⁺ Fᵀ + Q`` (filterpy's predict), Q diagonal."""
+        F = self.F
+        if F.ndim == 2:  # one model: two BLAS products over all runs at once
+            FP = (F @ P_post.reshape(4, -1)).reshape(P_post.shape)
+            P = np.tensordot(F, FP, axes=([1], [1])).transpose(1, 0, 2)
+        else:
+            P = np.einsum("ilb,jlb->ijb", np.einsum("ikb,klb->ilb", F, P_post), F)
+        P = np.ascontiguousarray(P)
+        P[range(4), range(4)] += self.q
+        self.P = P
 
     def counts(self, ts: float) -> dict[str, np.ndarray]:
         """The ``faults.*`` counts of every run."""
@@ -1279,11 +1340,8 @@ def _simulate_group(
     acc = _Accumulator(B, n, signals, tail_start=math.floor(0.75 * (n - 1)), ts=ts)
     # sensor faults, or non-finite noise given: per-run covariances (see the module's notes)
     faulty = cfg.faults.any or (noise is not None and not np.all(np.isfinite(noise)))
-    ff = (
-        _FaultFilter(spec, n, gains_seq.F[0] if shared_filter else gains_seq.F[model_idx], H)
-        if faulty
-        else None
-    )
+    F_run = gains_seq.F[0] if shared_filter else np.moveaxis(gains_seq.F[model_idx], 0, -1)
+    ff = _FaultFilter(spec, n, F_run, H) if faulty else None
 
     T = min(block_steps, n)
     # two sets of block buffers: the steps fill one while the other's metrics are taken
@@ -1329,8 +1387,8 @@ def _simulate_group(
             status = ff.status[k0:k1]
             R[np.broadcast_to((status == MISSING)[:, None, :], R.shape)] = np.nan
             nis = buf.NIS[:Tb]
-            nees = np.einsum("tib,tbij,tjb->tb", Ee, np.linalg.inv(buf.PP[:Tb]), Ee)
-            Pd = np.diagonal(buf.PP[:Tb], axis1=2, axis2=3).transpose(0, 2, 1)
+            nees = _nees4(buf.PP[:Tb], Ee)
+            Pd = buf.PP[:Tb, range(4), range(4)]
         elif shared_filter:
             nis = (R * np.matmul(g.SI[..., 0], R)).sum(axis=1)
             nees = (Ee * np.matmul(g.Pinv[..., 0], Ee)).sum(axis=1)
@@ -1395,7 +1453,7 @@ def _simulate_group(
                     y += V[j]
                 # 2. filter update: x̂ = (I − K H) x̂⁻ + K y
                 if ff is not None:  # through the faults, each run with its covariance
-                    ff.update(k, y, xy[:4], xh4, buf.NIS[j], buf.PP[j], buf.ZH[j])  # type: ignore[index]
+                    ff.update(k, y, xy[:4], xh4, buf.NIS[j], buf.PP[j], buf.YF[j])  # type: ignore[index]
                 elif shared_filter:
                     np.matmul(UKb[j], xy, out=xh4)
                 else:

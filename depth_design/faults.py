@@ -249,6 +249,10 @@ def _window_mask(windows: tuple[tuple[float, float], ...], n: int, ts: float) ->
 @checked(seed=IntInterval(0, None))
 def fault_generator(seed: int) -> np.random.Generator:
     """The generator of a run's fault draws: ``default_rng(SeedSequence(seed).spawn(1)[0])``."""
+    return _generator(seed)
+
+
+def _generator(seed: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence(seed).spawn(1)[0])
 
 
@@ -269,7 +273,14 @@ def fault_draws(
     :func:`fault_plan` scales the signs by ``outlier_size``; the batch engine
     keeps them as int8 (a twelfth of the memory of the spikes).
     """
-    rng = fault_generator(seed)
+    return _fault_draws(faults, n, ts, seed)
+
+
+def _fault_draws(
+    faults: Faults, n: int, ts: float, seed: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`fault_draws` without the argument checks (the batch engine calls it per run)."""
+    rng = _generator(seed)
     dropout = _window_mask(faults.dropout_windows, n, ts)
     if faults.dropout_probability > 0:
         dropout |= rng.random(n) < faults.dropout_probability
@@ -293,7 +304,7 @@ def fault_plan(config: Config) -> FaultPlan:
     (False, None)
     """
     f = config.faults
-    dropout, stuck, signs = fault_draws(f, config.n_steps, config.scenario.ts, config.sensor.seed)
+    dropout, stuck, signs = _fault_draws(f, config.n_steps, config.scenario.ts, config.sensor.seed)
     return FaultPlan(
         dropout=dropout,
         stuck=stuck,
