@@ -4,7 +4,7 @@ Prints, measured in this run:
 
 1. the reference loop (:func:`depth_design.simulate`) on the paper scenario, per run,
    for the PID, the cascade and the LQI;
-2. :func:`depth_design.fastloop.simulate_batch` on a batch of designs of each
+2. :func:`depth_design.batch.simulate_batch` on a batch of designs of each
    structure (the size of one generation of the tuner), per design, and the
    ratio of the two;
 3. the margins of one candidate on every loop (:func:`depth_design.tuning.design_margins`
@@ -24,7 +24,7 @@ import warnings
 from dataclasses import replace
 
 from depth_design import Config, simulate
-from depth_design.fastloop import simulate_batch
+from depth_design.batch import simulate_batch
 from depth_design.tuning import SEARCH_POINTS_PER_DECADE, design_margins
 
 
@@ -58,7 +58,7 @@ def main() -> None:
         simulate(designs[0])
         ref = time.perf_counter() - t0
         t0 = time.perf_counter()
-        simulate_batch(designs)
+        simulate_batch(designs, sample_every=1)  # what the tuner's cost asks for
         batch = (time.perf_counter() - t0) / n
         t0 = time.perf_counter()
         design_margins(designs[0], SEARCH_POINTS_PER_DECADE)

@@ -2,10 +2,15 @@
 
 :func:`simulate_batch` runs B closed loops of :mod:`depth_design.loop` side by
 side, each with its own noise seed, gains, command limit, true plant and
-filter model, in the same step order (measure, filter update, PID with
-anti-windup, plant, filter predict), with the same discretisations and
-feedback choices. For the same configuration and the same noise arrays its
-trajectories equal :func:`~depth_design.loop.simulate`'s to 1e-9 (a test).
+filter model, in the same step order (measure, filter update, controller with
+anti-windup, plant, filter predict), with the same discretisations, feedback
+choices, controller structures (the PID written inline in the step loop; the
+cascade and the LQI from :mod:`~depth_design.batchlaws`) and sensor faults.
+For the same configuration and the same noise arrays its trajectories equal
+:func:`~depth_design.loop.simulate`'s to 1e-9 (tests, and a property test
+over random valid configurations). It is the one vectorised engine of the
+package: the Monte Carlo campaigns, the report's consistency test and the
+tuner's candidates all run through it.
 
 How it is fast:
 
@@ -77,14 +82,15 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
-from .config import SECTIONS, Config, Vehicle
+from .batchlaws import make_law
+from .config import Config, Vehicle
 from .covariance import _joseph_update
 from .diagnostics import NIS_CONFIDENCE, _nis_window_edges, _window_verdicts
 from .errors import ConfigError
-from .faults import FAULT_COUNTS, MISSING, REJECTED, UPDATED, Faults, _fault_counts, _fault_draws
+from .faults import FAULT_COUNTS, MISSING, REJECTED, UPDATED, _fault_counts, _fault_draws
 from .plant import measurement_matrix
 from .scenario import ScenarioSignals, scenario_signals
-from .stacked import VEHICLE_FIELDS, discretize_stack, vehicle_matrices, vehicle_params
+from .stacked import discretize_stack, vehicle_matrices, vehicle_params
 
 __all__ = [
     "KEEP",
@@ -92,7 +98,6 @@ __all__ = [
     "BatchSpec",
     "BatchTrajectories",
     "FilterGains",
-    "check_supported",
     "filter_gains",
     "flatten_metrics",
     "metric_names",
@@ -102,19 +107,6 @@ __all__ = [
 
 #: What :func:`simulate_batch` keeps: streamed metrics only, or every trajectory too.
 KEEP = ("metrics", "trajectories")
-
-#: Fields the batch engine models, by section; anything else must keep its default.
-SUPPORTED_FIELDS: dict[str, tuple[str, ...]] = {
-    "vehicle": VEHICLE_FIELDS,
-    "controller": ("kp", "ki", "kd", "u_limit_deg", "feedback"),
-    "kalman": ("q_diag", "r_diag", "p0_diag", "x0", "a2_est"),
-    "sensor": ("noise_std", "seed"),
-    "scenario": (
-        "ts", "duration", "discretization", "steps", "sine_amplitude", "sine_frequency_hz",
-        "disturbance", "x0", "process_noise_std",
-    ),
-    "faults": tuple(f.name for f in dataclasses.fields(Faults)),
-}  # fmt: skip
 
 _ERROR_NAMES = ("tracking.z", "tracking.theta", "tracking.q")
 _ESTIMATE_NAMES = ("estimation.z", "estimation.theta", "estimation.q")
@@ -126,45 +118,6 @@ _HEALTH_NAMES = (
 _STEP_NAMES = ("t_step", "size", "band", "rise_time", "settling_time", "overshoot_pct")
 _FILTER_BUDGET_BYTES = 64 * 2**20
 _CACHE_SIZE = 16
-
-
-# ---------------------------------------------------------------------------
-# what the engine supports
-
-
-def check_supported(config: Config) -> None:
-    """Raise :class:`ConfigError` if ``config`` uses a setting the batch engine does not model.
-
-    Every field outside :data:`SUPPORTED_FIELDS` (and every section the
-    engine does not know) must keep its default value; otherwise the batch
-    engine would silently differ from the reference loop.
-
-    Examples
-    --------
-    >>> check_supported(Config())
-    """
-    for f in dataclasses.fields(config):
-        section = getattr(config, f.name)
-        known = SUPPORTED_FIELDS.get(f.name)
-        if known is None:
-            default = SECTIONS[f.name]() if f.name in SECTIONS else None
-            if section != default:
-                raise ConfigError(
-                    f"[{f.name}] is not supported by the batch engine; got {section!r}; "
-                    "use the reference engine"
-                )
-            continue
-        defaults = type(section)()
-        for sf in dataclasses.fields(section):
-            if sf.name in known:
-                continue
-            value = getattr(section, sf.name)
-            if value != getattr(defaults, sf.name):
-                raise ConfigError(
-                    f"{f.name}.{sf.name} is not supported by the batch engine; got {value!r} "
-                    f"(allowed: its default {getattr(defaults, sf.name)!r}); "
-                    "use the reference engine"
-                )
 
 
 # ---------------------------------------------------------------------------
@@ -189,7 +142,9 @@ class BatchSpec:
     Build it with :meth:`from_config` (one configuration, per-run seeds and
     optional sampled plants or gains) or :meth:`from_configs` (one
     configuration per run). All runs share ``config.scenario``'s time grid,
-    reference, disturbance and discretisation, and ``config.controller.feedback``.
+    reference, disturbance and discretisation, ``config.faults`` (each run
+    draws its own faults from its seed) and ``config.controller``'s structure
+    and feedback.
 
     Attributes
     ----------
@@ -209,6 +164,9 @@ class BatchSpec:
     process_noise_std : ndarray, shape (B, 4)
     seeds : ndarray of int64, shape (B,)
         Seed of each run's ``numpy.random.default_rng``.
+    designs : tuple of Config, optional
+        Each run's design, for the parameters of a cascade or an LQI
+        (``[cascade]``, ``[lqi]``, ``[reference]``); default: ``config`` for every run.
     """
 
     config: Config
@@ -220,9 +178,9 @@ class BatchSpec:
     noise_std: np.ndarray
     process_noise_std: np.ndarray
     seeds: np.ndarray
+    designs: tuple[Config, ...] | None = None
 
     def __post_init__(self) -> None:
-        check_supported(self.config)
         n = int(np.asarray(self.seeds).shape[0]) if np.ndim(self.seeds) == 1 else -1
         if n < 1:
             raise ConfigError(
@@ -243,6 +201,20 @@ class BatchSpec:
             raise ConfigError("u_limit and the kalman diagonals must be > 0 in every run")
         if np.any(self.noise_std < 0) or np.any(self.process_noise_std < 0):
             raise ConfigError("noise standard deviations must be ≥ 0 in every run")
+        if self.designs is not None:
+            designs = tuple(self.designs)
+            if len(designs) != n or not all(isinstance(d, Config) for d in designs):
+                raise ConfigError(
+                    f"designs must hold one Config per run ({n}); got {designs!r:.80}"
+                )
+            structure = self.config.controller.structure
+            for i, d in enumerate(designs):
+                if d.controller.structure != structure:
+                    raise ConfigError(
+                        f"designs[{i}].controller.structure is {d.controller.structure!r}; the "
+                        f"batch's is {structure!r}"
+                    )
+            object.__setattr__(self, "designs", designs)
 
     def __len__(self) -> int:
         return int(self.seeds.shape[0])
@@ -304,7 +276,6 @@ class BatchSpec:
             raise ConfigError("configs must hold at least one Config; got none")
         base = configs[0]
         for i, cfg in enumerate(configs):
-            check_supported(cfg)
             sc = dataclasses.replace(
                 cfg.scenario, process_noise_std=base.scenario.process_noise_std
             )
@@ -317,6 +288,11 @@ class BatchSpec:
                 raise ConfigError(
                     f"configs[{i}].faults differs from configs[0].faults; a batch shares one "
                     "[faults] section (each run draws its own faults from its seed)"
+                )
+            if cfg.controller.structure != base.controller.structure:
+                raise ConfigError(
+                    f"configs[{i}].controller.structure is {cfg.controller.structure!r}, "
+                    f"configs[0]'s is {base.controller.structure!r}; a batch shares one structure"
                 )
             if cfg.controller.feedback != base.controller.feedback:
                 raise ConfigError(
@@ -345,6 +321,7 @@ class BatchSpec:
             noise_std=np.array([c.sensor.noise_std for c in configs]),
             process_noise_std=np.array([c.scenario.process_noise_std for c in configs]),
             seeds=np.array([c.sensor.seed for c in configs], dtype=np.int64),
+            designs=None if base.controller.structure == "pid" else tuple(configs),
         )
 
     def subset(self, index: slice | np.ndarray) -> BatchSpec:
@@ -359,6 +336,9 @@ class BatchSpec:
             noise_std=self.noise_std[index],
             process_noise_std=self.process_noise_std[index],
             seeds=self.seeds[index],
+            designs=None
+            if self.designs is None
+            else tuple(np.asarray(self.designs, dtype=object)[index]),
         )
 
 
@@ -393,7 +373,7 @@ def riccati_step(
     """
     PHT = P @ H.T
     S = H @ PHT + R
-    SI = np.linalg.inv(S)
+    SI = _inv3(S.transpose(1, 2, 0)).transpose(2, 0, 1) if S.shape[-1] == 3 else np.linalg.inv(S)
     K = PHT @ SI
     P_post = _joseph_update(P, K, H, R)
     P_next = F @ P_post @ np.swapaxes(F, -1, -2) + Q
@@ -406,7 +386,7 @@ class _GainBlock:
 
     UK: np.ndarray  # (T, 4, 7, M): [I − K H, K]
     SI: np.ndarray  # (T, 3, 3, M): S⁻¹
-    Pinv: np.ndarray  # (T, 4, 4, M): P⁺⁻¹
+    Ppost: np.ndarray  # (T, 4, 4, M): P⁺
     Pdiag: np.ndarray  # (T, 4, M)
 
 
@@ -416,8 +396,10 @@ class FilterGains:
     Computed with :func:`riccati_step` vectorised over the models. When the
     whole sequence fits in 64 MB it is computed once and kept (and
     :func:`filter_gains` caches it between calls); otherwise it is computed
-    block by block as the simulation advances. Once the recursion repeats
-    itself exactly (a floating-point fixed point) the remaining steps reuse it.
+    block by block as the simulation advances. Once a model's recursion
+    repeats itself exactly (a floating-point fixed point) it is no longer
+    stepped and its remaining steps reuse that step; once every model's has,
+    the recursion stops (``fixed_step``).
 
     Parameters
     ----------
@@ -447,6 +429,13 @@ class FilterGains:
         self._k = 0
         self._fixed: _GainBlock | None = None  # the repeating step, once reached
         self.fixed_step: int | None = None
+        self._active = np.arange(self.M)  # the models not yet at their fixed point
+        self._frozen = _GainBlock(
+            np.empty((4, 7, self.M)),
+            np.empty((3, 3, self.M)),
+            np.empty((4, 4, self.M)),
+            np.empty((4, self.M)),
+        )  # each model's repeating step, once it reached it
         self._full: _GainBlock | None = None
         if self.M * n * 57 * 8 <= _FILTER_BUDGET_BYTES:
             self._full = self._advance(n)
@@ -456,36 +445,50 @@ class FilterGains:
         M = self.M
         UK = np.empty((T, 4, 7, M))
         SI = np.empty((T, 3, 3, M))
-        Pinv = np.empty((T, 4, 4, M))
+        Ppost = np.empty((T, 4, 4, M))
         Pdiag = np.empty((T, 4, M))
+        fz = self._frozen
+        out, frozen = (UK, SI, Ppost, Pdiag), (fz.UK, fz.SI, fz.Ppost, fz.Pdiag)
         j = 0
         while j < T and self._fixed is None:
-            K, S_inv, P_post, P_next = riccati_step(self._P, self.F, self.H, self.Q, self.R)
-            UK[j, :, :4] = np.moveaxis(np.eye(4) - K @ self.H, 0, -1)
-            UK[j, :, 4:] = np.moveaxis(K, 0, -1)
-            SI[j] = np.moveaxis(S_inv, 0, -1)
-            Pinv[j] = np.moveaxis(np.linalg.inv(P_post), 0, -1)
-            Pdiag[j] = np.diagonal(P_post, axis1=1, axis2=2).T
-            if np.array_equal(P_next, self._P):
-                self._fixed = _GainBlock(
-                    UK[j].copy(), SI[j].copy(), Pinv[j].copy(), Pdiag[j].copy()
-                )
-                self.fixed_step = self._k
-            self._P = P_next
+            act = self._active
+            done = np.ones(M, dtype=bool)
+            done[act] = False
+            P = self._P[act]
+            K, S_inv, P_post, P_next = riccati_step(
+                P, self.F[act], self.H, self.Q[act], self.R[act]
+            )
+            UK[j][:, :4, act] = (np.eye(4) - K @ self.H).transpose(1, 2, 0)
+            UK[j][:, 4:, act] = K.transpose(1, 2, 0)
+            SI[j][..., act] = S_inv.transpose(1, 2, 0)
+            Ppost[j][..., act] = P_post.transpose(1, 2, 0)
+            Pdiag[j][:, act] = np.diagonal(P_post, axis1=1, axis2=2).T
+            for mine, kept in zip(out, frozen, strict=True):
+                mine[j][..., done] = kept[..., done]
+            repeats = np.all(P_next == P, axis=(1, 2))
+            if repeats.any():
+                now = act[repeats]
+                for mine, kept in zip(out, frozen, strict=True):
+                    kept[..., now] = mine[j][..., now]
+                self._active = act[~repeats]
+                if self._active.size == 0:
+                    self._fixed = _GainBlock(fz.UK, fz.SI, fz.Ppost, fz.Pdiag)
+                    self.fixed_step = self._k
+            self._P[act] = P_next
             self._k += 1
             j += 1
         if j < T:
             fx = self._fixed
             assert fx is not None
-            UK[j:], SI[j:], Pinv[j:], Pdiag[j:] = fx.UK, fx.SI, fx.Pinv, fx.Pdiag
+            UK[j:], SI[j:], Ppost[j:], Pdiag[j:] = fx.UK, fx.SI, fx.Ppost, fx.Pdiag
             self._k += T - j
-        return _GainBlock(UK, SI, Pinv, Pdiag)
+        return _GainBlock(UK, SI, Ppost, Pdiag)
 
     def block(self, k0: int, k1: int) -> _GainBlock:
         """The quantities for steps ``k0 … k1−1`` (blocks must be asked for in order)."""
         if self._full is not None:
             f = self._full
-            return _GainBlock(f.UK[k0:k1], f.SI[k0:k1], f.Pinv[k0:k1], f.Pdiag[k0:k1])
+            return _GainBlock(f.UK[k0:k1], f.SI[k0:k1], f.Ppost[k0:k1], f.Pdiag[k0:k1])
         if k0 != self._k:
             raise ConfigError(f"filter blocks must be asked for in order; got k0 = {k0}")
         return self._advance(k1 - k0)
@@ -591,6 +594,9 @@ def _check_batch_noise(arr: Any, B: int, n: int, width: int, name: str) -> np.nd
     a = np.asarray(arr, dtype=float)
     if a.shape != (B, n, width):
         raise ConfigError(f"{name} must be an array of shape ({B}, {n}, {width}); got {a.shape}")
+    if name == "process_noise" and not np.all(np.isfinite(a)):
+        # measurement noise may be non-finite (a missing reading); the plant's may not
+        raise ConfigError("process_noise must be finite; got a non-finite value")
     return a
 
 
@@ -1005,12 +1011,13 @@ class _Buffers:
         self.PP = np.zeros((T, 4, 4, B)) if faulty else None
         self.YF = np.zeros((T, 3, B))
         Xa, XY, XHd = self.Xa, self.XY, self.XHd
-        z_meas = self.YF[:, 0] if faulty else XY[:, 4]
-        fb = {"estimate": XHd[:, 0], "measurement": z_meas, "truth": Xa[:, 0]}[feedback]
+        # the fed-back signals: z, theta, q (and delta_act for the LQI), runs last
+        y_fed = self.YF if faulty else XY[:, 4:]
+        fbs = {"estimate": XHd[:, :4], "measurement": y_fed, "truth": Xa[:, :4]}[feedback]
         # views made once: building them each step costs as much as some of the steps' arithmetic
         self.views = [
-            (Xa[j], Xa[j, :3], Xa[j, 4], XY[j], XY[j, 4:], XHd[j], XHd[j, :4], fb[j],
-             Xa[j + 1, :4], XY[j + 1, :4], self.U[j], self.SAT[j])
+            (Xa[j], Xa[j, :3], Xa[j, 4], XY[j], XY[j, 4:], XHd[j], XHd[j, :4], fbs[j, 0],
+             fbs[j], Xa[j + 1, :4], XY[j + 1, :4], self.U[j], self.SAT[j])
             for j in range(T)
         ]  # fmt: skip
 
@@ -1230,8 +1237,8 @@ def simulate_batch(
     Raises
     ------
     ConfigError
-        On a configuration the engine does not model, mismatched noise shapes
-        or a bad argument.
+        On configurations that do not share what a batch shares, mismatched
+        noise shapes or a bad argument.
     """
     spec = batch if isinstance(batch, BatchSpec) else BatchSpec.from_configs(batch)
     if keep not in KEEP:
@@ -1342,6 +1349,11 @@ def _simulate_group(
     faulty = cfg.faults.any or (noise is not None and not np.all(np.isfinite(noise)))
     F_run = gains_seq.F[0] if shared_filter else np.moveaxis(gains_seq.F[model_idx], 0, -1)
     ff = _FaultFilter(spec, n, F_run, H) if faulty else None
+    law = None
+    if cfg.controller.structure != "pid":  # the PID is written inline in the step loop
+        Bf_run = gains_seq.Bf[0] if shared_filter else gains_seq.Bf[model_idx].T
+        designs = spec.designs if spec.designs is not None else (cfg,) * B
+        law = make_law(designs, spec.gains[:, 3], F_run, Bf_run)
 
     T = min(block_steps, n)
     # two sets of block buffers: the steps fill one while the other's metrics are taken
@@ -1391,11 +1403,11 @@ def _simulate_group(
             Pd = buf.PP[:Tb, range(4), range(4)]
         elif shared_filter:
             nis = (R * np.matmul(g.SI[..., 0], R)).sum(axis=1)
-            nees = (Ee * np.matmul(g.Pinv[..., 0], Ee)).sum(axis=1)
+            nees = _nees4(g.Ppost[..., 0:1], Ee)
             Pd = np.broadcast_to(g.Pdiag[..., 0:1], (Tb, 4, B))
         else:
             nis = np.einsum("tib,tijb,tjb->tb", R, g.SI[..., model_idx], R)
-            nees = np.einsum("tib,tijb,tjb->tb", Ee, g.Pinv[..., model_idx], Ee)
+            nees = _nees4(g.Ppost[..., model_idx], Ee)
             Pd = g.Pdiag[..., model_idx]
         D = buf.XHd[:Tb, 4]
         acc.add(k0, zref_all[k0:k1], X, XH, D, buf.SAT[:Tb], nis, nees, status)
@@ -1441,7 +1453,7 @@ def _simulate_group(
             buf.Xa[: k1 - k0, 5] = wz_all[k0:k1, None]  # the disturbance row of [x; δ; w_z]
             UKb = np.ascontiguousarray(g.UK[..., 0]) if shared_filter else g.UK
             zref_b = zref_all[k0:k1].tolist()
-            for j, (xa, x3, d, xy, y, xhd, xh4, fb, nxt, prior_next, u, sat) in enumerate(
+            for j, (xa, x3, d, xy, y, xhd, xh4, fb, fbv, nxt, prior_next, u, sat) in enumerate(
                 buf.views[: k1 - k0]
             ):
                 k = k0 + j
@@ -1458,24 +1470,27 @@ def _simulate_group(
                     np.matmul(UKb[j], xy, out=xh4)
                 else:
                     np.einsum("ijb,jb->ib", UKb[j][:, :, model_idx], xy, out=xh4)
-                # 3. PID on the fed-back depth, with conditional integration
-                np.subtract(zref_b[j], fb, out=e)
-                np.multiply(e, ts, out=tmp)
-                np.add(integ, tmp, out=cand)
-                np.multiply(kp, e, out=u)
-                np.multiply(ki, cand, out=tmp)
-                u += tmp
-                if k > 0:
-                    np.subtract(e, e_prev, out=tmp)
-                    tmp /= ts
-                    tmp *= kd
+                # 3. the controller on the fed-back signals, with its anti-windup
+                if law is not None:  # cascade or LQI (depth_design.batchlaws)
+                    law.step(zref_b[j], fbv, u, d, sat)
+                else:  # PID on the fed-back depth, with conditional integration
+                    np.subtract(zref_b[j], fb, out=e)
+                    np.multiply(e, ts, out=tmp)
+                    np.add(integ, tmp, out=cand)
+                    np.multiply(kp, e, out=u)
+                    np.multiply(ki, cand, out=tmp)
                     u += tmp
-                np.maximum(u, nlim, out=d)
-                np.minimum(d, lim, out=d)
-                np.not_equal(d, u, out=sat)
-                np.copyto(cand, integ, where=sat)
-                integ, cand = cand, integ
-                e, e_prev = e_prev, e
+                    if k > 0:
+                        np.subtract(e, e_prev, out=tmp)
+                        tmp /= ts
+                        tmp *= kd
+                        u += tmp
+                    np.maximum(u, nlim, out=d)
+                    np.minimum(d, lim, out=d)
+                    np.not_equal(d, u, out=sat)
+                    np.copyto(cand, integ, where=sat)
+                    integ, cand = cand, integ
+                    e, e_prev = e_prev, e
                 xhd[4] = d
                 # 4. plant: x⁺ = A_d x + B_d δ + G_d w_z (+ w)
                 if shared_plant:

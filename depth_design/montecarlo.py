@@ -183,6 +183,13 @@ def parse_vary(spec: str | None, config: Config | None = None) -> tuple[VaryItem
         if not (math.isfinite(width) and width > 0):
             raise ConfigError(f"--vary item {raw.strip()!r} must have a width > 0; got {num!r}")
         item = VaryItem(name, width, pct)
+        structure = None if config is None else config.controller.structure
+        if name in ("kp", "ki", "kd") and structure not in (None, "pid"):
+            others = ", ".join(p for p in VARY_FIELDS if p not in ("kp", "ki", "kd"))
+            raise ConfigError(
+                f"--vary item {raw.strip()!r} varies a PID gain, but controller.structure is "
+                f"{structure!r}; allowed for it: {others}"
+            )
         if config is not None:
             lo, hi = _range(item, config)
             constraint = _field_constraint(name)
@@ -713,8 +720,8 @@ def run_montecarlo(
     Raises
     ------
     ConfigError
-        On a bad argument, a bad ``vary`` item, a configuration the batch
-        engine does not model, or Dask missing when a scheduler is asked for.
+        On a bad argument, a bad ``vary`` item (a PID gain of a cascade or an
+        LQI design included), or Dask missing when a scheduler is asked for.
     """
     if not isinstance(n, int) or isinstance(n, bool) or n < 2:
         raise ConfigError(f"n must be an integer ≥ 2; got {n!r}")
@@ -731,10 +738,6 @@ def run_montecarlo(
     items = (
         tuple(vary) if vary is not None and not isinstance(vary, str) else parse_vary(vary, config)
     )
-    if engine == "batch":
-        from .batch import check_supported
-
-        check_supported(config)
     seeds = run_seeds(config.sensor.seed, n)
     samples = sample_parameters(config, n, items)
     plant = np.tile(vehicle_params(config.vehicle), (n, 1))

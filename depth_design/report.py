@@ -47,7 +47,6 @@ from .analysis.limitcycle import limit_cycle
 from .analysis.loops import continuous_loop, discrete_loop, estimator_loop
 from .analysis.margins import LoopMargins, loop_margins
 from .analysis.plots import bode_figure, gang_of_four_figure, nyquist_figure, root_locus_figure
-from .batch import check_supported
 from .config import Config
 from .configio import config_to_toml
 from .diagnostics import DepthDesignWarning, FilterHealth, design_warnings, filter_health
@@ -78,8 +77,6 @@ STATUSES = ("pass", "fail", "info")
 FIGURE_DPI = 100
 #: Monte Carlo runs of the filter's NEES/NIS consistency test.
 CONSISTENCY_RUNS = 50
-#: At most this many when the design needs the (slower) reference engine.
-REFERENCE_CONSISTENCY_RUNS = 10
 
 
 @dataclass(frozen=True)
@@ -680,19 +677,13 @@ def _time_response_section(
 
 def _filter_section(report: Report, result: SimulationResult, runs: int) -> None:
     config = result.config
-    try:
-        check_supported(config)
-        engine = "batch"
-    except ConfigError:  # a cascade or LQI design: run by run
-        engine, runs = "reference", min(runs, REFERENCE_CONSISTENCY_RUNS)
+    engine = "batch"
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DepthDesignWarning)
         mc = run_montecarlo(config, runs, engine=engine, progress=False)
     tests = mc.consistency
     verdicts = {t.verdict for t in tests.values()}
-    if not tests:
-        status = "info"
-    elif all(t.passed for t in tests.values()):
+    if all(t.passed for t in tests.values()):
         status = "pass"
     elif "optimistic" in verdicts:
         status = "fail"
@@ -702,46 +693,38 @@ def _filter_section(report: Report, result: SimulationResult, runs: int) -> None
     if health.diverging:
         status = "fail"
     s = report.add_section("Filter consistency", status=status)
-    if not tests:
+    first = next(iter(tests.values()))  # the batch engine always gives the NEES
+    s.add_text(
+        f"Monte Carlo over {mc.n} runs of the scenario ({engine} engine; independent noise "
+        f"seeds derived from seed {config.sensor.seed}): for a consistent filter the "
+        "run-averaged NEES (x − x̂)ᵀP⁻¹(x − x̂) is χ²(4N)/N and the NIS rᵀS⁻¹r χ²(3N)/N "
+        "at every step. Tested "
+        f"from t = {mc.signals.t[first.first_step]:g} s (after the start-up transient) "
+        f"against two-sided bounds at {100 * first.confidence:g} % confidence; the filter "
+        f"passes when at least {100 * first.required_inside:g} % of the steps fall inside."
+    )
+    if "nis" not in tests:
         s.add_text(
-            f"No ensemble test over {mc.n} runs ({engine} engine): with sensor faults the "
-            "run-averaged NIS is not χ²(3N)/N, and this engine does not keep the covariance "
-            "the NEES needs."
+            "The NIS is not tested over the runs: with sensor faults the measurements the "
+            "filter uses differ from run to run and the spikes are not Gaussian, so its "
+            "run average is not χ²(3N)/N (the run's own windowed NIS test is below)."
         )
-    else:
-        first = next(iter(tests.values()))
-        s.add_text(
-            f"Monte Carlo over {mc.n} runs of the scenario ({engine} engine; independent noise "
-            f"seeds derived from seed {config.sensor.seed}): for a consistent filter the "
-            "run-averaged NEES (x − x̂)ᵀP⁻¹(x − x̂) is χ²(4N)/N and the NIS rᵀS⁻¹r χ²(3N)/N "
-            "at every step. Tested "
-            f"from t = {mc.signals.t[first.first_step]:g} s (after the start-up transient) "
-            f"against two-sided bounds at {100 * first.confidence:g} % confidence; the filter "
-            f"passes when at least {100 * first.required_inside:g} % of the steps fall inside."
-        )
-        if "nis" not in tests:
-            s.add_text(
-                "The NIS is not tested over the runs: with sensor faults the measurements the "
-                "filter uses differ from run to run and the spikes are not Gaussian, so its "
-                "run average is not χ²(3N)/N (the run's own windowed NIS test is below)."
-            )
     rows = []
     for name, t in tests.items():
         verdict = Cell(t.verdict, "pass" if t.passed else "fail")
         rows.append([name.upper(), t.dof, t.mean, f"[{t.lower:.4g}, {t.upper:.4g}]",
                      f"{100 * t.inside_fraction:.1f} %", f"{100 * t.below_fraction:.1f} %",
                      f"{100 * t.above_fraction:.1f} %", verdict])  # fmt: skip
-    if rows:
-        s.add_table(
-            ["statistic", "dof", "mean", "interval of the run average", "steps inside", "below",
-             "above", "verdict"],
-            rows,
-        )  # fmt: skip
-        s.add_text(
-            "Below the interval the covariance is larger than the errors (a conservative "
-            "filter: its Q covers process noise the simulated plant does not have); above it, "
-            "smaller (an optimistic filter, whose estimates are trusted more than they deserve)."
-        )
+    s.add_table(
+        ["statistic", "dof", "mean", "interval of the run average", "steps inside", "below",
+         "above", "verdict"],
+        rows,
+    )  # fmt: skip
+    s.add_text(
+        "Below the interval the covariance is larger than the errors (a conservative filter: "
+        "its Q covers process noise the simulated plant does not have); above it, smaller "
+        "(an optimistic filter, whose estimates are trusted more than they deserve)."
+    )
     for name, t in tests.items():
         s.add_figure(t.plot(mc.signals.t), f"Run-averaged {name.upper()} and its interval.")
     if health.diverging:

@@ -43,8 +43,9 @@ that a slow recovery, a poorly tracked sine or a limit cycle costs as much late
 in a run as early, and ``T_sat`` the time [s] the rudder command spends
 clipped, weighted by :data:`W_SAT` = 1 m·s.
 
-The many runs go through :func:`~depth_design.fastloop.simulate_batch`, the
-numpy copy of the reference loop (one batch per generation); the final design
+The many runs go through the batch engine, :func:`~depth_design.batch.simulate_batch`
+(one batch per run of the cost and generation, the true depth kept at every
+step); the final design
 is run again through :func:`~depth_design.loop.simulate` and its cost
 recomputed (``cost_check`` in the result).
 
@@ -74,9 +75,9 @@ from scipy.optimize import NonlinearConstraint, differential_evolution
 
 from .analysis.loops import continuous_loop, controller_ss, discrete_loop, estimator_loop
 from .analysis.margins import LoopMargins, frequency_grid, loop_margins
+from .batch import simulate_batch
 from .config import Config
 from .errors import ConfigError
-from .fastloop import simulate_batch
 from .faults import Faults
 from .loop import SimulationResult, simulate
 from .scenario import event_index
@@ -403,7 +404,7 @@ COST_RUNS: dict[str, Callable[[Config], Config]] = {
 
 
 def _run_terms(
-    config: Config, z: np.ndarray, z_ref: np.ndarray, sat: np.ndarray
+    config: Config, z: np.ndarray, z_ref: np.ndarray, saturated_steps: np.ndarray | float
 ) -> tuple[np.ndarray, np.ndarray]:
     """ITAE (time from the latest event) and saturated time of a run; ``z`` is (n,) or (n, S)."""
     ts = config.scenario.ts
@@ -413,7 +414,7 @@ def _run_terms(
         err, w = np.abs(z_ref[:, None] - z), age[:, None]
     else:
         err, w = np.abs(z_ref - z), age
-    return np.sum(w * err, axis=0) * ts, np.sum(sat, axis=0) * ts
+    return np.sum(w * err, axis=0) * ts, np.asarray(saturated_steps, dtype=float) * ts
 
 
 def _total(terms: dict[str, tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
@@ -423,7 +424,7 @@ def _total(terms: dict[str, tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
 
 
 def design_cost(configs: Sequence[Config]) -> np.ndarray:
-    """The cost ``J`` of each design (one :func:`~depth_design.fastloop.simulate_batch` per run).
+    """The cost ``J`` of each design (one :func:`~depth_design.batch.simulate_batch` per run).
 
     Examples
     --------
@@ -440,15 +441,17 @@ def design_cost(configs: Sequence[Config]) -> np.ndarray:
     terms = {}
     for name, make in COST_RUNS.items():
         runs = [make(c) for c in configs]
-        b = simulate_batch(runs)
-        terms[name] = _run_terms(runs[0], b.x[:, :, 0], b.signals.z_ref, b.saturated)
+        b = simulate_batch(runs, sample_every=1)
+        assert b.depth_samples is not None
+        sat_steps = b.metrics["control.saturated_fraction"] * runs[0].n_steps
+        terms[name] = _run_terms(runs[0], b.depth_samples.T, b.signals.z_ref, sat_steps)
     return _total(terms)
 
 
 def _reference_cost(config: Config, runs: dict[str, SimulationResult]) -> dict[str, float]:
     """``J`` and its terms from reference-loop runs of :data:`COST_RUNS`."""
     terms = {
-        name: _run_terms(COST_RUNS[name](config), r.x[:, 0], r.z_ref, r.saturated)
+        name: _run_terms(COST_RUNS[name](config), r.x[:, 0], r.z_ref, np.sum(r.saturated))
         for name, r in runs.items()
     }
     out = {f"itae_{k}": float(v[0]) for k, v in terms.items()}

@@ -22,7 +22,6 @@ from depth_design import batch as batch_mod
 from depth_design.batch import (
     BatchSpec,
     FilterGains,
-    check_supported,
     flatten_metrics,
     metric_names,
     simulate_batch,
@@ -252,14 +251,13 @@ def test_metrics_only_keeps_no_trajectories() -> None:
     assert out.plot().axes
 
 
-def test_unmodelled_settings_are_refused() -> None:
+def test_batches_share_one_structure() -> None:
     cfg = short_config(2.0, steps=((0.5, 10.0),))
-    cfg = replace(cfg, controller=replace(cfg.controller, structure="cascade"))
-    pattern = r"controller\.structure is not supported by the batch engine; got 'cascade'"
-    with pytest.raises(ConfigError, match=pattern):
-        check_supported(cfg)
-    with pytest.raises(ConfigError, match=pattern):
-        simulate_batch([cfg])
+    cascade = replace(cfg, controller=replace(cfg.controller, structure="cascade"))
+    with pytest.raises(ConfigError, match=r"configs\[1\]\.controller\.structure is 'cascade'"):
+        simulate_batch([cfg, cascade])
+    with pytest.raises(ConfigError, match=r"designs\[0\]\.controller\.structure is 'cascade'"):
+        replace(BatchSpec.from_config(cfg, seeds=[0]), designs=(cascade,))
 
 
 def test_bad_batches_are_refused_naming_what() -> None:
@@ -272,6 +270,8 @@ def test_bad_batches_are_refused_naming_what() -> None:
         simulate_batch([cfg, fb])
     with pytest.raises(ConfigError, match=r"noise must be an array of shape \(1, 101, 3\)"):
         simulate_batch([cfg], noise=np.zeros((1, 100, 3)))
+    with pytest.raises(ConfigError, match=r"process_noise must be finite; got a non-finite"):
+        simulate_batch([cfg], process_noise=np.full((1, 101, 4), np.nan))
     with pytest.raises(ConfigError, match=r"keep must be one of 'metrics', 'trajectories'"):
         simulate_batch([cfg], keep="all")
     with pytest.raises(ConfigError, match=r"plant must have shape \(2, 5\)"):

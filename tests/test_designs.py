@@ -27,15 +27,15 @@ import pytest
 from scipy.linalg import solve_discrete_are
 from scipy.optimize import linear_sum_assignment
 
-from depth_design import Config, ConfigError, simulate
+from depth_design import Config, ConfigError, Faults, simulate
 from depth_design.analysis import controller_ss, estimator_loop
 from depth_design.analysis.margins import loop_margins
+from depth_design.batch import simulate_batch
 from depth_design.cascade import cascade_block
 from depth_design.configio import config_from_toml, config_to_toml, load_config
 from depth_design.controller import build_controller, control_law_ss, initial_state
 from depth_design.diagnostics import DepthDesignWarning
 from depth_design.discretization import filter_model, plant_model
-from depth_design.fastloop import simulate_batch
 from depth_design.lqi import augmented_model, lqi_block, lqi_gain
 from depth_design.reference import reference_block, reference_gain, reference_ss
 from depth_design.structures import Cascade, Lqi, ReferenceModel
@@ -209,23 +209,29 @@ def test_new_sections_round_trip_through_toml() -> None:
         ("lqi", "truth"),
     ],
 )
+@pytest.mark.parametrize("faults", [False, True])
 @pytest.mark.filterwarnings("ignore:unstable_loop")
-def test_batch_loop_is_the_reference_loop(structure: str, feedback: str) -> None:
+def test_batch_loop_is_the_reference_loop(structure: str, feedback: str, faults: bool) -> None:
     cfg = design(structure, short_config(5.0), feedback=feedback)  # the PID: paper gains
     cfg = replace(cfg, scenario=replace(cfg.scenario, process_noise_std=(1e-3, 0, 0, 0)))
+    if faults:  # dropouts, spikes caught by the gate and a stuck sensor
+        cfg = replace(cfg, faults=Faults(dropout_probability=0.1, outlier_rate=0.03,
+                                         nis_gate=16.27, stuck_windows=((2.0, 2.5),)))  # fmt: skip
     other = replace(  # another design in the same batch: other gains and another Q
         cfg, kalman=replace(cfg.kalman, q_diag=(1e-4, 1e-5, 1e-5, 1e-6)),
         controller=replace(cfg.controller, kp=0.5), cascade=replace(cfg.cascade, kz=0.1),
         lqi=replace(cfg.lqi, r=10.0),
     )  # fmt: skip
     ref = simulate(cfg)
-    batch = simulate_batch([other, cfg])
+    out = simulate_batch([other, cfg], keep="trajectories")
+    tr = out.trajectories
+    assert tr is not None and ref.fault_log is not None
     assert ref.saturated.mean() > 0.05  # the limit and the anti-windup are exercised
-    np.testing.assert_allclose(batch.x[:, 1], ref.x, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(batch.x_hat[:, 1], ref.x_hat, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(batch.delta_cmd[:, 1], ref.delta_cmd, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(batch.u_unsat[:, 1], ref.u_unsat, rtol=0, atol=1e-9)
-    assert np.abs(batch.x[:, 0] - ref.x).max() > 1e-6  # the other Q is another run
+    for key in ("x", "y", "x_hat", "P_diag", "innovation", "nis", "delta_cmd", "u_unsat"):
+        np.testing.assert_allclose(getattr(tr, key)[1], getattr(ref, key), rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(tr.status[1], ref.fault_log.status)
+    assert (ref.fault_log.status != 0).any() == faults
+    assert np.abs(tr.x[0] - ref.x).max() > 1e-6  # the other design is another run
 
 
 def test_batch_refuses_designs_that_do_not_share_the_loop() -> None:

@@ -257,3 +257,19 @@ def test_campaign_with_sensor_faults_batch_and_reference_agree() -> None:
     assert sorted(a.consistency) == ["nees"] and sorted(b.consistency) == []
     assert np.all(np.isfinite(a.per_run["filter.mean_nees"]))
     assert np.all(np.isnan(b.per_run["filter.mean_nees"]))
+
+
+@pytest.mark.parametrize("structure", ["cascade", "lqi"])
+def test_cascade_and_lqi_campaigns_batch_and_reference_agree(structure: str) -> None:
+    cfg = small()
+    cfg = replace(cfg, controller=replace(cfg.controller, structure=structure))
+    vary = "u0=±10%,a2=±20%,tau_act=±30%,u_limit_deg=±10%"
+    a = run_montecarlo(cfg, 3, vary=vary, progress=False)
+    b = run_montecarlo(cfg, 3, vary=vary, progress=False, engine="reference")
+    for k in b.per_run:
+        np.testing.assert_allclose(a.per_run[k], b.per_run[k], rtol=1e-9, atol=1e-12, err_msg=k)
+    np.testing.assert_allclose(
+        a.consistency["nees"].ensemble_mean, b.consistency["nees"].ensemble_mean, rtol=1e-8
+    )
+    with pytest.raises(ConfigError, match=r"varies a PID gain, but controller.structure is"):
+        run_montecarlo(cfg, 3, vary="kp=±10%", progress=False)

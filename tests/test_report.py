@@ -172,8 +172,7 @@ def test_report_command_bad_input_is_one_line_exit_2(
 
 def test_state_feedback_design_report() -> None:
     # a cascade design (the [cascade] defaults): no PID gang of four, the sensitivity at the
-    # plant input instead; the batch engine does not run it, so the consistency campaign is
-    # run by the reference loop
+    # plant input instead; its consistency campaign runs on the batch engine, NEES and NIS
     from dataclasses import replace
 
     cfg = short_config(duration=6.0)
@@ -183,4 +182,6 @@ def test_state_feedback_design_report() -> None:
     gang = report.section("Gang of four")
     assert len(gang.figures) == 1
     assert "at the plant input" in gang.figures[0].caption
-    assert "reference engine" in report.to_html()
+    html = report.to_html()
+    assert "Monte Carlo over 2 runs of the scenario (batch engine" in html
+    assert "NEES" in html and "NIS" in html
