@@ -122,13 +122,24 @@ _MEMORY_CHILD = textwrap.dedent(
     if quick:
         cfg = replace(cfg, scenario=replace(cfg.scenario, duration=4.0,
                       steps=((0.5, 10.0), (2.0, 5.0)), disturbance=()))
-    base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    def peak_kb():
+        # VmHWM, this process's own high-water mark: ru_maxrss survives exec on Linux, so
+        # a child started from a large parent would report the parent's size
+        try:
+            with open("/proc/self/status") as f:
+                for line in f:
+                    if line.startswith("VmHWM:"):
+                        return int(line.split()[1])
+        except OSError:
+            pass
+        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    base = peak_kb()
     t0 = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         mc = run_montecarlo(cfg, n, progress=False)
     wall = time.perf_counter() - t0
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    peak = peak_kb()
     print(json.dumps({"peak_kb": peak, "before_kb": base, "elapsed_s": mc.elapsed_s,
                       "wall_s": wall}))
     """
@@ -136,7 +147,7 @@ _MEMORY_CHILD = textwrap.dedent(
 
 
 def memory_figures(n: int, quick: bool) -> dict[str, float]:
-    """Peak RSS of a fresh process running an ``n``-run campaign (``ru_maxrss``)."""
+    """Peak RSS of a fresh process running an ``n``-run campaign (its ``VmHWM``)."""
     out = subprocess.run(
         [sys.executable, "-c", _MEMORY_CHILD, str(n), "1" if quick else "0"],
         check=True,

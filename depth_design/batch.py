@@ -1403,7 +1403,7 @@ def _simulate_group(
             Pd = buf.PP[:Tb, range(4), range(4)]
         elif shared_filter:
             nis = (R * np.matmul(g.SI[..., 0], R)).sum(axis=1)
-            nees = _nees4(g.Ppost[..., 0:1], Ee)
+            nees = (Ee * np.matmul(np.linalg.inv(g.Ppost[..., 0]), Ee)).sum(axis=1)
             Pd = np.broadcast_to(g.Pdiag[..., 0:1], (Tb, 4, B))
         else:
             nis = np.einsum("tib,tijb,tjb->tb", R, g.SI[..., model_idx], R)

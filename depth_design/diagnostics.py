@@ -407,9 +407,12 @@ def _window_verdicts(
     lock = gated > count
     measured = count > 0
     valid = lock | measured
-    dof = 3 * np.where(measured, count, 1)
-    above = lock | (measured & (total > chi2.ppf(hi_q, dof)))
-    below = ~lock & measured & (total < chi2.ppf(lo_q, dof))
+    # the bounds depend on the count only, and the counts repeat: one ppf per distinct count
+    counts, where = np.unique(np.where(measured, count, 1), return_inverse=True)
+    where = where.reshape(count.shape)
+    upper, lower = chi2.ppf(hi_q, 3 * counts)[where], chi2.ppf(lo_q, 3 * counts)[where]
+    above = lock | (measured & (total > upper))
+    below = ~lock & measured & (total < lower)
     n_win = valid.sum(axis=0)
     shown = np.maximum(n_win, 1)
     run = np.zeros(total.shape[1], dtype=np.int64)
