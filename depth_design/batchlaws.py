@@ -117,7 +117,41 @@ class ReferenceModels:
         self.z_prev, self.primed = z_ref, 1.0
 
 
-class CascadeLaw:
+class _ModelFollowingLaw:
+    """What the cascade and the LQI share: the reference model, the limit, the step order.
+
+    Step k: the model's command ``u_m``; the law's command ``u`` from the model's
+    state and the fed-back signals (:meth:`_command`); ``δ_cmd = clip(u, ±u_limit)``;
+    the law's integral with its anti-windup (:meth:`_integrate`); the model's update.
+    """
+
+    def __init__(
+        self, designs: Sequence[Config], u_limit: np.ndarray, A: np.ndarray, B: np.ndarray
+    ) -> None:
+        self.ref = ReferenceModels(designs, u_limit, A, B)
+        self.ts = designs[0].scenario.ts
+        self.lim = np.asarray(u_limit, dtype=float)
+
+    def _command(self, u_m: np.ndarray, xm: np.ndarray, fb: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def _integrate(self, xm: np.ndarray, fb: np.ndarray, sat: np.ndarray) -> None:
+        raise NotImplementedError
+
+    def step(
+        self, z_ref: float, fb: np.ndarray, u: np.ndarray, d: np.ndarray, sat: np.ndarray
+    ) -> None:
+        """Step k: ``fb`` the fed-back signals, runs last; writes ``u``, ``δ_cmd`` and ``sat``."""
+        u_m = self.ref.command(z_ref)
+        xm = self.ref.x
+        u[:] = self._command(u_m, xm, fb)
+        np.clip(u, -self.lim, self.lim, out=d)
+        np.not_equal(d, u, out=sat)
+        self._integrate(xm, fb, sat)
+        self.ref.update(z_ref)
+
+
+class CascadeLaw(_ModelFollowingLaw):
     """The cascades of B designs (:func:`~depth_design.cascade.cascade_block`).
 
     Fed back: ``z, θ, q``.
@@ -126,35 +160,30 @@ class CascadeLaw:
     def __init__(
         self, designs: Sequence[Config], u_limit: np.ndarray, A: np.ndarray, B: np.ndarray
     ) -> None:
-        self.ref = ReferenceModels(designs, u_limit, A, B)
+        super().__init__(designs, u_limit, A, B)
         g = [d.cascade for d in designs]
         self.kz = np.array([c.kz for c in g])
         self.kiz = np.array([c.kiz for c in g])
         self.ktheta = np.array([c.ktheta for c in g])
         self.kq = np.array([c.kq for c in g])
         self.theta_lim = np.array([math.radians(c.theta_limit_deg) for c in g])
-        self.ts = designs[0].scenario.ts
-        self.lim = np.asarray(u_limit, dtype=float)
         self.integral = np.zeros(len(designs))
+        self._e = self._theta_clipped = self.integral
 
-    def step(
-        self, z_ref: float, fb: np.ndarray, u: np.ndarray, d: np.ndarray, sat: np.ndarray
-    ) -> None:
-        """Step k: ``fb`` (≥ 3, B) the fed-back ``z, θ, q``; writes ``u``, ``δ_cmd``, ``sat``."""
-        u_m = self.ref.command(z_ref)
-        xm, ts = self.ref.x, self.ts
-        e = xm[0] - fb[0]
-        raw = xm[1] + self.kz * e + self.kiz * (self.integral + e * ts)
+    def _command(self, u_m: np.ndarray, xm: np.ndarray, fb: np.ndarray) -> np.ndarray:
+        self._e = e = xm[0] - fb[0]
+        raw = xm[1] + self.kz * e + self.kiz * (self.integral + e * self.ts)
         theta_c = np.clip(raw, -self.theta_lim, self.theta_lim)
-        u[:] = u_m + self.ktheta * (theta_c - fb[1]) + self.kq * (xm[2] - fb[2])
-        np.clip(u, -self.lim, self.lim, out=d)
-        np.not_equal(d, u, out=sat)
-        clipped = (raw - theta_c != 0.0) | sat
-        self.integral = np.where(clipped, self.integral, self.integral + e * ts)
-        self.ref.update(z_ref)
+        self._theta_clipped = raw - theta_c != 0.0
+        return u_m + self.ktheta * (theta_c - fb[1]) + self.kq * (xm[2] - fb[2])
+
+    def _integrate(self, xm: np.ndarray, fb: np.ndarray, sat: np.ndarray) -> None:
+        # conditional integration: neither the pitch command nor the rudder clipped
+        grown = self.integral + self._e * self.ts
+        self.integral = np.where(self._theta_clipped | sat, self.integral, grown)
 
 
-class LqiLaw:
+class LqiLaw(_ModelFollowingLaw):
     """The LQI of B designs (:func:`~depth_design.lqi.lqi_block`); feedback ``z, θ, q, δ_act``."""
 
     def __init__(
@@ -162,24 +191,16 @@ class LqiLaw:
     ) -> None:
         from .lqi import lqi_gain
 
-        self.ref = ReferenceModels(designs, u_limit, A, B)
+        super().__init__(designs, u_limit, A, B)
         K = np.array(_per_design(designs, lambda d: (_model_key(d), d.lqi), lqi_gain)).T
         self.Kx, self.Kxi = K[:4], K[4]  # (4, B), (B,)
-        self.ts = designs[0].scenario.ts
-        self.lim = np.asarray(u_limit, dtype=float)
         self.xi = np.zeros(len(designs))
 
-    def step(
-        self, z_ref: float, fb: np.ndarray, u: np.ndarray, d: np.ndarray, sat: np.ndarray
-    ) -> None:
-        """Step k: ``fb`` (4, B) the fed-back state; writes ``u``, ``δ_cmd`` and ``sat``."""
-        u_m = self.ref.command(z_ref)
-        xm = self.ref.x
-        u[:] = u_m - np.einsum("ib,ib->b", self.Kx, fb[:4] - xm) - self.Kxi * self.xi
-        np.clip(u, -self.lim, self.lim, out=d)
-        np.not_equal(d, u, out=sat)
+    def _command(self, u_m: np.ndarray, xm: np.ndarray, fb: np.ndarray) -> np.ndarray:
+        return u_m - np.einsum("ib,ib->b", self.Kx, fb[:4] - xm) - self.Kxi * self.xi
+
+    def _integrate(self, xm: np.ndarray, fb: np.ndarray, sat: np.ndarray) -> None:
         self.xi = np.where(sat, self.xi, self.xi + self.ts * (xm[0] - fb[0]))
-        self.ref.update(z_ref)
 
 
 def make_law(

@@ -24,7 +24,9 @@ machine precision either way); the result's margins are recomputed on the
 analysis layer's default grid.
 
 Cost (:func:`design_cost`), on three runs of the nonlinear loop — saturation,
-anti-windup, filter and noise included, the seed of ``[sensor]``:
+anti-windup, filter and noise included, the seed of ``[sensor]``, healthy
+sensors (the search leaves a design's ``[faults]`` out; the tuned design keeps
+them):
 
 ``J = Σ_runs ITAE_run + W_SAT·T_sat,run`` over the runs of :data:`COST_RUNS`:
 
