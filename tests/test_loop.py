@@ -22,6 +22,10 @@ from depth_design.scenario import scenario_signals
 
 from .conftest import short_config
 
+# the paper's gains give an unstable linear loop: simulate() says so on every run
+# (tests/test_warnings.py checks the warnings themselves)
+pytestmark = pytest.mark.filterwarnings("ignore::depth_design.diagnostics.DepthDesignWarning")
+
 
 def plain_matrices(cfg: Config, a2: float) -> tuple[np.ndarray, np.ndarray]:
     v, ts = cfg.vehicle, cfg.scenario.ts

@@ -220,7 +220,9 @@ def test_batch_engine_equals_the_reference(cfg: Config) -> None:
 
     noise = draw_noise(cfg)[0][None]
     out = simulate_batch([cfg], noise=noise, keep="trajectories")
-    ref = simulate(cfg, noise=noise[0])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the design warnings of a random design
+        ref = simulate(cfg, noise=noise[0])
     assert out.trajectories is not None
     for key in TRAJECTORIES:
         np.testing.assert_allclose(
