@@ -73,6 +73,19 @@ def test_reference_engine(config_file: Path, capsys: pytest.CaptureFixture[str])
     assert json.loads(capsys.readouterr().out)["engine"] == "reference"
 
 
+def test_summary_of_a_campaign_with_sensor_faults(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = tmp_path / "faulty.toml"
+    path.write_text(SHORT + "[faults]\ndropout_windows = [[1.0, 1.5]]\nnis_gate = 16.27\n")
+    assert main(["montecarlo", "--config", str(path), "-n", "3"]) == 0
+    out = capsys.readouterr().out
+    assert "filter    diverging (windowed NIS test) in 0.0 % of the runs" in out
+    # the 1.0-1.5 s dropout window: 25 steps of prediction only, 0.50 s, in every run
+    assert "faults    prediction only for up to 0.50 s (median over the runs" in out
+    assert "no NIS ensemble test" in out and "NIS  mean" not in out and "NEES mean" in out
+
+
 @pytest.mark.parametrize(
     ("extra", "message"),
     [

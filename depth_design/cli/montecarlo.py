@@ -8,6 +8,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from ..configio import config_to_toml
 from ..montecarlo import ENGINES, MonteCarloResult, run_montecarlo
 from ..outputs import check_output_dir, staged_output_dir, write_bytes_atomic, write_text_atomic
@@ -129,6 +131,19 @@ def summary(result: MonteCarloResult) -> str:
             f"{name.upper():4s} mean {t.mean:.3f}, {100 * t.confidence:g} % interval "
             f"[{t.lower:.3f}, {t.upper:.3f}] for {t.runs} runs; {100 * t.inside_fraction:.1f} % "
             f"of steps inside → {'passed' if t.passed else 'failed'} ({t.verdict})"
+        )
+    runs = result.per_run
+    if "filter.diverging" in runs:
+        diverging = 100 * np.mean(runs["filter.diverging"])
+        lines.append(f"filter    diverging (windowed NIS test) in {diverging:.1f} % of the runs")
+    if result.config.faults.any and "faults.filter.longest_prediction_only_s" in runs:
+        longest = runs["faults.filter.longest_prediction_only_s"]
+        healthy = runs["faults.gate.rejected_healthy"]
+        lines.append(
+            f"faults    prediction only for up to {np.median(longest):.2f} s (median over the "
+            f"runs; longest {np.max(longest):.2f} s); healthy measurements rejected by the gate: "
+            f"mean {np.mean(healthy):.1f} a run; no NIS ensemble test (with faults the run "
+            "average is not χ²(3N)/N)"
         )
     return "\n".join(lines)
 
