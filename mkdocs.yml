@@ -71,4 +71,5 @@ nav:
   - CLI reference: reference/cli.md
   - The loop-shaping report: report.md
   - Tuning, cascade and LQI: tuning.md
+  - Sensor faults, and many runs at once: faults.md
   - Use it as a CI gate: ci-gate.md

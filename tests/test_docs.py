@@ -70,7 +70,8 @@ def _page(site: Path, path: str) -> str:
 
 
 def test_site_has_every_page(site: Path) -> None:
-    for page in ("model", "algorithm", "reference/configuration", "reference/cli", "report"):
+    for page in ("model", "algorithm", "reference/configuration", "reference/cli", "report",
+                 "tuning", "faults"):  # fmt: skip
         assert (site / page / "index.html").is_file(), page
     assert (site / "ci-gate" / "index.html").is_file()
     assert (site / "index.html").is_file()
