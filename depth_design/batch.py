@@ -117,6 +117,8 @@ _HEALTH_NAMES = (
 )  # fmt: skip
 _STEP_NAMES = ("t_step", "size", "band", "rise_time", "settling_time", "overshoot_pct")
 _FILTER_BUDGET_BYTES = 64 * 2**20
+#: Longest period of a filter's floating-point cycle that is detected and frozen.
+_MAX_PERIOD = 8
 _CACHE_SIZE = 16
 
 
@@ -390,6 +392,10 @@ class _GainBlock:
     Pdiag: np.ndarray  # (T, 4, M)
 
 
+def _parts(g: _GainBlock) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    return g.UK, g.SI, g.Ppost, g.Pdiag
+
+
 class FilterGains:
     """The gain and covariance sequence of M filter models over n steps.
 
@@ -397,9 +403,10 @@ class FilterGains:
     whole sequence fits in 64 MB it is computed once and kept (and
     :func:`filter_gains` caches it between calls); otherwise it is computed
     block by block as the simulation advances. Once a model's recursion
-    repeats itself exactly (a floating-point fixed point) it is no longer
-    stepped and its remaining steps reuse that step; once every model's has,
-    the recursion stops (``fixed_step``).
+    repeats itself exactly — a floating-point fixed point, or a cycle of up to
+    eight steps between neighbouring floating-point values — it is no longer
+    stepped and its remaining steps copy the repeating ones (``fixed_step``:
+    the step from which every model repeats).
 
     Parameters
     ----------
@@ -427,62 +434,61 @@ class FilterGains:
         self.R = np.stack([np.diag(r) for r in kalman[:, 4:7]])
         self._P = np.stack([np.diag(r) for r in kalman[:, 7:11]])
         self._k = 0
-        self._fixed: _GainBlock | None = None  # the repeating step, once reached
+        L, M = _MAX_PERIOD, self.M
+        # the last L steps of every model (by step mod L): priors, and what the engine reads
+        self._P_ring = np.full((L, M, 4, 4), np.nan)
+        self._ring = _GainBlock(
+            np.empty((L, 4, 7, M)), np.empty((L, 3, 3, M)), np.empty((L, 4, 4, M)),
+            np.empty((L, 4, M)),
+        )  # fmt: skip
+        self._period = np.zeros(M, dtype=np.int64)  # 0 while a model does not repeat
         self.fixed_step: int | None = None
-        self._active = np.arange(self.M)  # the models not yet at their fixed point
-        self._frozen = _GainBlock(
-            np.empty((4, 7, self.M)),
-            np.empty((3, 3, self.M)),
-            np.empty((4, 4, self.M)),
-            np.empty((4, self.M)),
-        )  # each model's repeating step, once it reached it
         self._full: _GainBlock | None = None
         if self.M * n * 57 * 8 <= _FILTER_BUDGET_BYTES:
             self._full = self._advance(n)
 
     def _advance(self, T: int) -> _GainBlock:
         """Steps ``_k … _k+T−1`` of the recursion."""
-        M = self.M
-        UK = np.empty((T, 4, 7, M))
-        SI = np.empty((T, 3, 3, M))
-        Ppost = np.empty((T, 4, 4, M))
-        Pdiag = np.empty((T, 4, M))
-        fz = self._frozen
-        out, frozen = (UK, SI, Ppost, Pdiag), (fz.UK, fz.SI, fz.Ppost, fz.Pdiag)
-        j = 0
-        while j < T and self._fixed is None:
-            act = self._active
-            done = np.ones(M, dtype=bool)
-            done[act] = False
-            P = self._P[act]
-            K, S_inv, P_post, P_next = riccati_step(
-                P, self.F[act], self.H, self.Q[act], self.R[act]
-            )
-            UK[j][:, :4, act] = (np.eye(4) - K @ self.H).transpose(1, 2, 0)
-            UK[j][:, 4:, act] = K.transpose(1, 2, 0)
-            SI[j][..., act] = S_inv.transpose(1, 2, 0)
-            Ppost[j][..., act] = P_post.transpose(1, 2, 0)
-            Pdiag[j][:, act] = np.diagonal(P_post, axis1=1, axis2=2).T
-            for mine, kept in zip(out, frozen, strict=True):
-                mine[j][..., done] = kept[..., done]
-            repeats = np.all(P_next == P, axis=(1, 2))
-            if repeats.any():
-                now = act[repeats]
-                for mine, kept in zip(out, frozen, strict=True):
-                    kept[..., now] = mine[j][..., now]
-                self._active = act[~repeats]
-                if self._active.size == 0:
-                    self._fixed = _GainBlock(fz.UK, fz.SI, fz.Ppost, fz.Pdiag)
-                    self.fixed_step = self._k
-            self._P[act] = P_next
+        M, L = self.M, _MAX_PERIOD
+        blk = _GainBlock(
+            np.empty((T, 4, 7, M)), np.empty((T, 3, 3, M)), np.empty((T, 4, 4, M)),
+            np.empty((T, 4, M)),
+        )  # fmt: skip
+        out, ring = _parts(blk), _parts(self._ring)
+        for j in range(T):
+            k = self._k
+            act = np.flatnonzero(self._period == 0)
+            done = np.flatnonzero(self._period > 0)
+            if done.size:  # repeating models: step k is step k − period
+                back = (k - self._period[done]) % L
+                for mine, kept in zip(out, ring, strict=True):
+                    got = kept[back, ..., done]  # the runs first: (D, ...)
+                    mine[j][..., done] = got.transpose(*range(1, got.ndim), 0)
+            if act.size:
+                P = self._P[act]
+                K, S_inv, P_post, P_next = riccati_step(
+                    P, self.F[act], self.H, self.Q[act], self.R[act]
+                )
+                UK, SI, Ppost, Pdiag = out
+                UK[j][:, :4, act] = (np.eye(4) - K @ self.H).transpose(1, 2, 0)
+                UK[j][:, 4:, act] = K.transpose(1, 2, 0)
+                SI[j][..., act] = S_inv.transpose(1, 2, 0)
+                Ppost[j][..., act] = P_post.transpose(1, 2, 0)
+                Pdiag[j][:, act] = np.diagonal(P_post, axis1=1, axis2=2).T
+                self._P_ring[k % L, act] = P
+                # P_{k+1} equal to P_{k+1−p}: the model repeats with period p from here on
+                for p in range(1, min(L, k + 1) + 1):
+                    new = (self._period[act] == 0) & np.all(
+                        P_next == self._P_ring[(k + 1 - p) % L, act], axis=(1, 2)
+                    )
+                    self._period[act[new]] = p
+                self._P[act] = P_next
+                if np.all(self._period > 0):
+                    self.fixed_step = k + 1
+            for mine, kept in zip(out, ring, strict=True):
+                kept[k % L] = mine[j]
             self._k += 1
-            j += 1
-        if j < T:
-            fx = self._fixed
-            assert fx is not None
-            UK[j:], SI[j:], Ppost[j:], Pdiag[j:] = fx.UK, fx.SI, fx.Ppost, fx.Pdiag
-            self._k += T - j
-        return _GainBlock(UK, SI, Ppost, Pdiag)
+        return blk
 
     def block(self, k0: int, k1: int) -> _GainBlock:
         """The quantities for steps ``k0 … k1−1`` (blocks must be asked for in order)."""

@@ -405,3 +405,34 @@ def test_a_batch_shares_one_faults_section() -> None:
     cfg = short_config(2.0, steps=((0.5, 10.0),))
     with pytest.raises(ConfigError, match=r"configs\[1\]\.faults differs from configs\[0\]"):
         simulate_batch([cfg, replace(cfg, faults=Faults(dropout_probability=0.1))])
+
+
+def test_filter_gains_freeze_fixed_points_and_two_cycles_bit_for_bit() -> None:
+    # reference: the plain recursion of riccati_step over every step, no freezing. Filters
+    # whose Q differ reach their floating-point fixed points at different steps, and some
+    # end in a 2-cycle between neighbouring values; the frozen sequence must equal it exactly
+    cfg = Config()
+    M, n = 64, 2400  # more than the 64 MB kept whole: computed block by block
+    models = np.tile(vehicle_params(cfg.vehicle, a2=cfg.a2_est), (M, 1))
+    kal = np.array(
+        [[*cfg.kalman.q_diag[:3], 1e-6 * (1 + i), *cfg.kalman.r_diag, *cfg.kalman.p0_diag]
+         for i in range(M)]
+    )  # fmt: skip
+    gains = FilterGains(models, kal, cfg.scenario.ts, "euler", n)
+    got = [gains.block(a, min(a + 37, n)) for a in range(0, n, 37)]  # the block-by-block path
+    assert gains._full is None and gains.fixed_step is not None and gains.fixed_step < n - 2
+    P = np.stack([np.diag(r) for r in kal[:, 7:11]])
+    cycling = np.zeros(M, dtype=bool)
+    k = 0
+    for blk in got:
+        for t in range(blk.UK.shape[0]):
+            K, S_inv, P_post, P_next = batch_mod.riccati_step(
+                P, gains.F, gains.H, gains.Q, gains.R
+            )
+            np.testing.assert_array_equal(blk.UK[t, :, 4:], K.transpose(1, 2, 0))
+            np.testing.assert_array_equal(blk.SI[t], S_inv.transpose(1, 2, 0))
+            np.testing.assert_array_equal(blk.Ppost[t], P_post.transpose(1, 2, 0))
+            if k == n - 1:
+                cycling = ~np.all(P_next == P, axis=(1, 2))
+            P, k = P_next, k + 1
+    assert cycling.any() and not cycling.all()  # both kinds of repetition were frozen
