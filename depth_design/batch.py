@@ -457,6 +457,9 @@ class FilterGains:
         out, ring = _parts(blk), _parts(self._ring)
         for j in range(T):
             k = self._k
+            if self.fixed_step is not None:  # every model repeats: the rest of the block at once
+                self._repeat(out, j, T)
+                break
             act = np.flatnonzero(self._period == 0)
             done = np.flatnonzero(self._period > 0)
             if done.size:  # repeating models: step k is step k − period
@@ -489,6 +492,20 @@ class FilterGains:
                 kept[k % L] = mine[j]
             self._k += 1
         return blk
+
+    def _repeat(self, out: tuple[np.ndarray, ...], j: int, T: int) -> None:
+        """Steps ``j … T−1`` of the block when every model repeats: copies of their cycles."""
+        L, k, R = _MAX_PERIOD, self._k, T - j
+        for p in np.unique(self._period):
+            models = np.flatnonzero(self._period == p)
+            slots = (k - p + np.arange(R) % p) % L  # step s is step k − p + (s − k) mod p
+            for mine, kept in zip(out, _parts(self._ring), strict=True):
+                got = kept[slots][..., models]
+                mine[j:T][..., models] = got
+        for i in range(max(j, T - L), T):  # the ring holds the last L steps again
+            for mine, kept in zip(out, _parts(self._ring), strict=True):
+                kept[(k + i - j) % L] = mine[i]
+        self._k += R
 
     def block(self, k0: int, k1: int) -> _GainBlock:
         """The quantities for steps ``k0 … k1−1`` (blocks must be asked for in order)."""
