@@ -42,14 +42,15 @@ drawn after it).
 With sensor faults (``[faults]``, :mod:`depth_design.faults`), or measurement
 noise that is not finite, a run's filter skips or rejects updates of its own,
 so its covariance no longer follows the shared sequence: the engine then keeps
-a ``(B, 4, 4)`` covariance stack and applies each run's
+a covariance stack (``(4, 4, B)``, the runs last) and applies each run's
 :class:`~depth_design.faults.FaultPlan` as the reference does (a dropout or a
 non-finite reading: prediction only; a stuck sensor repeats its last reading;
 spikes added; the NIS gate rejects), with filterpy's update (Joseph form) and
-predict written over the stack. The plan (dropout per run, stuck windows,
-outlier signs as int8) and the filter's status are kept for the whole run,
-about 5 bytes per step and run; everything else still streams. The metrics
-then include the ``faults.*`` counts of :func:`~depth_design.faults.fault_metrics`.
+predict written over the stack. The plan (dropouts, and the outliers' signs
+as int8) and the filter's status are kept for the whole run, 4 bytes per step
+and run (7 with outliers); everything else still streams. The ``faults.*``
+counts of :func:`~depth_design.faults.fault_metrics` are in every run's metrics
+(zeros, and every step updated, without faults).
 
 Every run's metrics include the windowed NIS test of
 :func:`~depth_design.diagnostics.filter_divergence` (``filter.diverging`` and
