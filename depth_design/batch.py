@@ -1113,6 +1113,9 @@ class _FaultFilter:
             self.spiked = np.any((self.signs != 0) & (size != 0)[None, :, None], axis=1)
         self.size = size[:, None]
         self.gate = f.nis_gate
+        self.max_rejections = f.gate_max_rejections
+        self.rejections = np.zeros(B, dtype=np.int64)  # consecutive, by the gate
+        self.reacquired = np.zeros((n, B), dtype=bool)
         self.status = np.zeros((n, B), dtype=np.int8)
         self.nonfinite = np.zeros((n, B), dtype=bool)
         self.last = np.zeros((3, B))  # last finite measurement delivered
@@ -1160,8 +1163,18 @@ class _FaultFilter:
         r = y - prior[:3]
         nis = np.einsum("ib,ijb,jb->b", r, S_inv, r)
         nis[~finite] = np.nan
-        rejected = finite & ~(nis <= self.gate) if self.gate is not None else np.zeros_like(finite)
+        rejected = np.zeros_like(finite)
+        if self.gate is not None:
+            over = finite & ~(nis <= self.gate)
+            if self.max_rejections is not None:  # the gate gives way after so many in a row
+                give_way = over & (self.rejections >= self.max_rejections)
+                self.reacquired[k] = give_way
+                over &= ~give_way
+            rejected = over
         used = finite & ~rejected
+        self.rejections = np.where(
+            rejected, self.rejections + 1, np.where(used, 0, self.rejections)
+        )
         K = np.einsum("imb,mjb->ijb", P[:, :3], S_inv)
         K[:, :, ~used] = 0.0  # prediction only: the Joseph form leaves P as it is
         np.add(prior, np.einsum("ijb,jb->ib", K, np.where(used, r, 0.0)), out=post)
@@ -1189,7 +1202,7 @@ class _FaultFilter:
     def counts(self, ts: float) -> dict[str, np.ndarray]:
         """The ``faults.*`` counts of every run."""
         return _fault_counts(
-            self.dropout, self.stuck, self.spiked, self.status, self.nonfinite, ts
+            self.dropout, self.stuck, self.spiked, self.status, self.nonfinite, ts, self.reacquired
         )
 
 

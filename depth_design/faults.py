@@ -22,7 +22,12 @@ spikes added to the others. Any engine applies the same plan the same way with
 5. with ``nis_gate`` set, a measurement whose normalised innovation squared
    ``rᵀ S⁻¹ r`` (eq. 15–16, 3 degrees of freedom) exceeds the gate is
    **rejected**: the filter only predicts. ``scipy.stats.chi2.ppf(0.999, 3)``
-   ≈ 16.27 rejects one in a thousand good measurements.
+   ≈ 16.27 rejects one in a thousand good measurements;
+6. with ``gate_max_rejections`` set as well, after that many consecutive
+   rejections the next finite measurement is taken whatever its NIS (the gate
+   re-acquires the sensors). Without it a filter whose prediction has drifted —
+   an unmodelled disturbance, a stuck sensor that lets go — can reject every
+   healthy measurement that follows (a gate lock-out).
 
 The plan's random draws come from their own generator,
 ``default_rng(SeedSequence(seed).spawn(1)[0])``, in this order: the dropout
@@ -57,9 +62,11 @@ import numpy as np
 from .errors import ConfigError
 from .validation import (
     Array,
+    Flag,
     InstanceOf,
     Interval,
     IntInterval,
+    Optional,
     OptionalInterval,
     Vector,
     Windows,
@@ -126,6 +133,9 @@ class Faults:
         above which a measurement is rejected; ``None``: no gating.
     stuck_windows : tuple of (t_start, t_end)
         Windows [s] in which the sensors repeat their last reading.
+    gate_max_rejections : int or None
+        With ``nis_gate``: after this many consecutive rejections the next finite
+        measurement is taken whatever its NIS; ``None``: the gate never gives way.
 
     Examples
     --------
@@ -160,9 +170,21 @@ class Faults:
     stuck_windows: tuple[tuple[float, float], ...] = _f(
         (), Windows(), "windows in which the sensors repeat their last reading", "s, s"
     )
+    gate_max_rejections: int | None = _f(
+        None,
+        Optional(IntInterval(1, None)),
+        "consecutive NIS-gate rejections after which the next finite measurement is taken",
+        "samples",
+    )
 
     def __post_init__(self) -> None:
         validate_dataclass(self, "faults")
+        if self.gate_max_rejections is not None and self.nis_gate is None:
+            raise ConfigError(
+                f"faults.gate_max_rejections needs faults.nis_gate; got "
+                f"{self.gate_max_rejections!r} with nis_gate unset (allowed: unset it, or set "
+                "nis_gate)"
+            )
 
     @property
     def any(self) -> bool:
@@ -200,12 +222,15 @@ class FaultPlan:
         Added to the reading of each channel (0 where there is no outlier).
     nis_gate : float or None
         The χ² gate, or None.
+    gate_max_rejections : int or None
+        Consecutive rejections after which the gate gives way once (None: never).
     """
 
     dropout: np.ndarray
     stuck: np.ndarray
     spikes: np.ndarray
     nis_gate: float | None
+    gate_max_rejections: int | None = None
 
     @property
     def has_spikes(self) -> bool:
@@ -310,6 +335,7 @@ def fault_plan(config: Config) -> FaultPlan:
         stuck=stuck,
         spikes=signs * np.asarray(f.outlier_size, dtype=float),
         nis_gate=f.nis_gate,
+        gate_max_rejections=f.gate_max_rejections,
     )
 
 
@@ -317,11 +343,14 @@ def fault_plan(config: Config) -> FaultPlan:
     kf=InstanceOf("filterpy.kalman:KalmanFilter", "a filterpy KalmanFilter"),
     y=Array((3,), finite=False),
     nis_gate=OptionalInterval(0.0, None, "neither"),
+    force=Flag(),
 )
 def update_filter(
-    kf: KalmanFilter, y: np.ndarray, nis_gate: float | None
+    kf: KalmanFilter, y: np.ndarray, nis_gate: float | None, force: bool = False
 ) -> tuple[int, np.ndarray, float]:
     """Update filterpy's ``kf`` with ``y`` when it is finite and passes the gate.
+
+    ``force``: take a finite ``y`` whatever its NIS (the gate's re-acquisition).
 
     Returns
     -------
@@ -334,7 +363,7 @@ def update_filter(
     """
     if not np.all(np.isfinite(y)):
         return MISSING, np.full(3, np.nan), math.nan
-    if nis_gate is not None:
+    if nis_gate is not None and not force:
         # The gate needs the innovation before the update; filterpy computes it
         # only inside update(), so form r and S here (eqs. 15-16).
         r = y - (kf.H @ kf.x)[:, 0]
@@ -359,11 +388,15 @@ class FaultLog:
         :data:`UPDATED`, :data:`MISSING` or :data:`REJECTED` for each step.
     nonfinite : ndarray of bool, shape (n,)
         Steps whose sensors delivered a non-finite value that was not a dropout.
+    reacquired : ndarray of bool, shape (n,) or None
+        Steps whose measurement the gate would have rejected but took, after
+        ``gate_max_rejections`` rejections in a row (None: all False).
     """
 
     plan: FaultPlan
     status: np.ndarray
     nonfinite: np.ndarray
+    reacquired: np.ndarray | None = None
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
@@ -420,6 +453,7 @@ def fault_metrics(result: SimulationResult) -> dict[str, Any]:
         log.status[:, None],
         log.nonfinite[:, None],
         ts,
+        None if log.reacquired is None else log.reacquired[:, None],
     )
     c = {key: value[0].item() for key, value in counts.items()}
     return {
@@ -444,6 +478,8 @@ def fault_metrics(result: SimulationResult) -> dict[str, Any]:
             "rejected": c["gate.rejected"],
             "rejected_stuck": c["gate.rejected_stuck"],
             "rejected_healthy": c["gate.rejected_healthy"],
+            "max_rejections": cfg.gate_max_rejections,
+            "reacquired": c["gate.reacquired"],
         },
         "filter": {
             "updates": c["filter.updates"],
@@ -457,7 +493,8 @@ def fault_metrics(result: SimulationResult) -> dict[str, Any]:
 FAULT_COUNTS = (
     "dropout.samples", "stuck.samples", "outliers.samples", "outliers.rejected",
     "nonfinite.samples", "gate.rejected", "gate.rejected_stuck", "gate.rejected_healthy",
-    "filter.updates", "filter.prediction_only", "filter.longest_prediction_only_s",
+    "gate.reacquired", "filter.updates", "filter.prediction_only",
+    "filter.longest_prediction_only_s",
 )  # fmt: skip
 
 
@@ -468,6 +505,7 @@ def _fault_counts(
     status: np.ndarray,
     nonfinite: np.ndarray,
     ts: float,
+    reacquired: np.ndarray | None = None,
 ) -> dict[str, np.ndarray]:
     """The counts of :data:`FAULT_COUNTS` for B runs, from ``(n, B)`` masks (``stuck``: ``(n,)``).
 
@@ -494,6 +532,11 @@ def _fault_counts(
         "gate.rejected": rejected.sum(axis=0),
         "gate.rejected_stuck": (rejected & stuck_delivered).sum(axis=0),
         "gate.rejected_healthy": (rejected & ~spiked_delivered & ~stuck_delivered).sum(axis=0),
+        "gate.reacquired": (
+            np.zeros(status.shape[1], dtype=np.int64)
+            if reacquired is None
+            else reacquired.sum(axis=0)
+        ),
         "filter.updates": (status == UPDATED).sum(axis=0),
         "filter.prediction_only": predict_only.sum(axis=0),
         "filter.longest_prediction_only_s": longest * ts,

@@ -11,7 +11,8 @@ interconnection of :mod:`~depth_design.controller`, the filter filterpy's
    dropout gives NaN, a stuck sensor repeats its last reading, an outlier adds
    a spike);
 2. filter update with ``y_k`` (the prior at k = 0 is ``x0``, ``diag(p0_diag)``)
-   when it is finite and passes the NIS gate, else prediction only
+   when it is finite and passes the NIS gate (or the gate has rejected
+   ``gate_max_rejections`` in a row), else prediction only
    (:func:`~depth_design.faults.update_filter`);
 3. the controller computes ``delta_cmd,k`` from ``z_ref,k`` and the fed-back
    depth (posterior estimate, measurement or truth) and updates its state
@@ -52,7 +53,7 @@ from .diagnostics import warn_design
 from .discretization import DiscreteModel, filter_model, plant_model
 from .errors import ConfigError, SimulationDivergedError
 from .estimator import kalman_filter
-from .faults import FaultLog, fault_plan, update_filter
+from .faults import REJECTED, UPDATED, FaultLog, fault_plan, update_filter
 from .scenario import ScenarioSignals, scenario_signals
 from .validation import Array, InstanceOf, Optional, checked
 
@@ -236,6 +237,9 @@ def simulate(
     plan = fault_plan(config)
     status = np.zeros(n, dtype=np.int8)
     nonfinite = np.zeros(n, dtype=bool)
+    reacquired = np.zeros(n, dtype=bool)
+    rejections = 0  # consecutive rejections by the NIS gate
+    max_rejections = plan.gate_max_rejections
     last: np.ndarray | None = None  # last finite measurement delivered
     # Fed back under feedback = "measurement" while y_k is missing: the last finite
     # measurement, or the filter's prior before the first one.
@@ -256,7 +260,13 @@ def simulate(
         # 1. measure, through the sensor faults of the plan
         y = plan.measure(k, C @ x + v[k], last)
         # 2. filter update (filterpy, Joseph form) if y is finite and passes the gate
-        status[k], innovation, nis = update_filter(kf, y, plan.nis_gate)
+        force = max_rejections is not None and rejections >= max_rejections
+        status[k], innovation, nis = update_filter(kf, y, plan.nis_gate, force=force)
+        if status[k] == REJECTED:
+            rejections += 1
+        elif status[k] == UPDATED:
+            reacquired[k] = force and plan.nis_gate is not None and not nis <= plan.nis_gate
+            rejections = 0
         if np.all(np.isfinite(y)):
             last = y_held = y
         else:
@@ -296,5 +306,5 @@ def simulate(
         delta_cmd=CMD,
         u_unsat=U,
         saturated=CMD != U,
-        fault_log=FaultLog(plan=plan, status=status, nonfinite=nonfinite),
+        fault_log=FaultLog(plan=plan, status=status, nonfinite=nonfinite, reacquired=reacquired),
     )

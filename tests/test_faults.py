@@ -297,3 +297,47 @@ def test_batch_engine_applies_the_same_faults() -> None:
         for key in FAULT_COUNTS:
             assert out.metrics[f"faults.{key}"][i] == ref[f"faults.{key}"], key
     assert out.metrics["faults.dropout.samples"].tolist() != [0.0, 0.0]
+
+
+def _longest(mask: np.ndarray) -> int:
+    best = run = 0
+    for flag in mask:
+        run = run + 1 if flag else 0
+        best = max(best, run)
+    return best
+
+
+def test_the_gate_gives_way_after_max_rejections_and_ends_a_lock_out() -> None:
+    # the paper's 15-17 s vertical disturbance, which the filter does not model: the gated
+    # prediction drifts away and the gate rejects the healthy measurements that follow
+    cfg = short_config(22.0, steps=((2.0, 10.0),), disturbance=((15.0, 17.0, 1.2),))
+    cfg = replace(cfg, sensor=replace(cfg.sensor, seed=3))
+    locked = simulate(with_faults(cfg, nis_gate=GATE_999))
+    guarded = simulate(with_faults(cfg, nis_gate=GATE_999, gate_max_rejections=5))
+    assert locked.fault_log is not None and guarded.fault_log is not None
+    assert _longest(locked.fault_log.status == REJECTED) > 50  # over a second, the lock-out
+    assert _longest(guarded.fault_log.status == REJECTED) <= 5
+    m = metrics_dict(guarded)["faults"]["gate"]
+    assert m["max_rejections"] == 5 and m["reacquired"] == int(guarded.fault_log.reacquired.sum())
+    assert m["reacquired"] > 0
+    # each step the gate gave way on comes right after 5 rejections in a row
+    for k in np.flatnonzero(guarded.fault_log.reacquired):
+        assert np.all(guarded.fault_log.status[k - 5 : k] == REJECTED)
+        assert guarded.fault_log.status[k] == UPDATED and guarded.nis[k] > GATE_999
+    err = [float(np.sqrt(np.mean((r.x[:, 0] - r.x_hat[:, 0]) ** 2))) for r in (locked, guarded)]
+    assert err[1] < err[0] / 3
+    # and the batch engine gives way at the same steps
+    from depth_design.batch import simulate_batch
+
+    faulty = with_faults(cfg, nis_gate=GATE_999, gate_max_rejections=5)
+    out = simulate_batch([faulty], keep="trajectories")
+    assert out.trajectories is not None
+    np.testing.assert_array_equal(out.trajectories.status[0], guarded.fault_log.status)
+    assert out.metrics["faults.gate.reacquired"][0] == m["reacquired"]
+
+
+def test_gate_max_rejections_needs_a_gate() -> None:
+    with pytest.raises(ConfigError, match=r"faults\.gate_max_rejections needs faults\.nis_gate"):
+        Faults(gate_max_rejections=5)
+    with pytest.raises(ConfigError, match=r"faults\.gate_max_rejections must be None or an int"):
+        Faults(nis_gate=GATE_999, gate_max_rejections=0)

@@ -45,6 +45,7 @@ from depth_design.validation import (
     Interval,
     IntInterval,
     OneOf,
+    Optional,
     OptionalInterval,
     Vector,
     Windows,
@@ -103,6 +104,8 @@ def value_for(constraint: Any, duration: float) -> st.SearchStrategy[Any]:
         return rows_in(duration, constraint.width)
     if isinstance(constraint, Windows):
         return rows_in(duration, 0)
+    if isinstance(constraint, Optional):
+        return st.none() | value_for(constraint.inner, duration)
     raise AssertionError(f"no strategy for {constraint!r}: add one")  # a new constraint kind
 
 
@@ -196,8 +199,9 @@ def sane_config(draw: Any, faults: bool = False) -> Config:
                 dropout_windows=tuple(tuple(r) for r in draw(rows_in(duration, 0))),
                 outlier_rate=draw(u(0.0, 0.5)),
                 outlier_size=tuple(draw(st.lists(u(0.0, 10.0), min_size=3, max_size=3))),
-                nis_gate=draw(st.none() | u(1.0, 100.0)),
+                nis_gate=(gate := draw(st.none() | u(1.0, 100.0))),
                 stuck_windows=tuple(tuple(r) for r in draw(rows_in(duration, 0))),
+                gate_max_rejections=None if gate is None else draw(st.none() | st.integers(1, 20)),
             ),
         )
     return cfg

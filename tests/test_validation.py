@@ -157,7 +157,7 @@ def _valid_arguments(tmp: Path) -> dict[str, dict[str, Any]]:
         "faults.fault_plan": {"config": cfg},
         "faults.fault_generator": {"seed": 0},
         "faults.fault_draws": {"faults": Faults(), "n": 10, "ts": 0.02, "seed": 0},
-        "faults.update_filter": {"kf": kf, "y": np.zeros(3), "nis_gate": None},
+        "faults.update_filter": {"kf": kf, "y": np.zeros(3), "nis_gate": None, "force": False},
         "faults.fault_spans": {"result": result},
         "faults.fault_metrics": {"result": result},
         "diagnostics.closed_loop_poles": {"config": cfg},

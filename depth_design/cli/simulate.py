@@ -58,6 +58,7 @@ def summary(metrics: dict[str, Any]) -> str:
             f"({fa['outliers']['rejected']} rejected), healthy rejected {g['rejected_healthy']}; "
             f"prediction only {f['prediction_only']} of {fa['samples']} steps "
             f"(longest {f['longest_prediction_only_s']:.2f} s)"
+            + (f"; the gate gave way {g['reacquired']} times" if g.get("max_rejections") else "")
         )
     return "\n".join(lines)
 
