@@ -168,7 +168,8 @@ class CascadeLaw(_ModelFollowingLaw):
         self.kq = np.array([c.kq for c in g])
         self.theta_lim = np.array([math.radians(c.theta_limit_deg) for c in g])
         self.integral = np.zeros(len(designs))
-        self._e = self._theta_clipped = self.integral
+        self._e = np.zeros(len(designs))  # this step's depth error, for the integral
+        self._theta_clipped = np.zeros(len(designs), dtype=bool)
 
     def _command(self, u_m: np.ndarray, xm: np.ndarray, fb: np.ndarray) -> np.ndarray:
         self._e = e = xm[0] - fb[0]

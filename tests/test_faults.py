@@ -299,14 +299,6 @@ def test_batch_engine_applies_the_same_faults() -> None:
     assert out.metrics["faults.dropout.samples"].tolist() != [0.0, 0.0]
 
 
-def _longest(mask: np.ndarray) -> int:
-    best = run = 0
-    for flag in mask:
-        run = run + 1 if flag else 0
-        best = max(best, run)
-    return best
-
-
 def test_the_gate_gives_way_after_max_rejections_and_ends_a_lock_out() -> None:
     # the paper's 15-17 s vertical disturbance, which the filter does not model: the gated
     # prediction drifts away and the gate rejects the healthy measurements that follow
@@ -315,8 +307,10 @@ def test_the_gate_gives_way_after_max_rejections_and_ends_a_lock_out() -> None:
     locked = simulate(with_faults(cfg, nis_gate=GATE_999))
     guarded = simulate(with_faults(cfg, nis_gate=GATE_999, gate_max_rejections=5))
     assert locked.fault_log is not None and guarded.fault_log is not None
-    assert _longest(locked.fault_log.status == REJECTED) > 50  # over a second, the lock-out
-    assert _longest(guarded.fault_log.status == REJECTED) <= 5
+    from depth_design.metrics import _longest_run
+
+    assert _longest_run(locked.fault_log.status == REJECTED) > 50  # over a second: a lock-out
+    assert _longest_run(guarded.fault_log.status == REJECTED) <= 5
     m = metrics_dict(guarded)["faults"]["gate"]
     assert m["max_rejections"] == 5 and m["reacquired"] == int(guarded.fault_log.reacquired.sum())
     assert m["reacquired"] > 0
