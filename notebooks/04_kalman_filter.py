@@ -21,7 +21,7 @@
 # (`depth_design.montecarlo`, `depth_design.consistency`). Then what goes wrong when the
 # filter's model is not the plant: a `Q` that does not match the process noise, an `R` that
 # does not match the sensors, and a restoring coefficient `a2_est ≠ a2` (the paper's eq. 14
-# allows one; notes item 3). The design is the stable `examples/passing_pid.toml` on the
+# allows one; notes item 3); and what sensor faults do with the NIS gate. The design is the stable `examples/passing_pid.toml` on the
 # paper's scenario, and, for the model mismatch, the paper's own limit-cycling gains too.
 
 # %%
@@ -159,6 +159,60 @@ for ax in (ax1, ax2):
 display(fig)
 
 # %% [markdown]
+# ## Sensor faults: the NIS gate, and how it locks out
+#
+# With `[faults]`, 1 % of the samples of each channel carry a spike, and the 99.9 % NIS gate
+# (`chi2.ppf(0.999, 3)` ≈ 16.27) rejects them. The filter does not model the scenario's
+# 15–17 s vertical disturbance, though: its prediction drifts away from the healthy
+# measurements, and the gate rejects those too, a lock-out. `gate_max_rejections` lets the
+# gate give way after that many rejections in a row. The campaigns run on the batch engine,
+# each run with its own covariance.
+
+# %%
+from depth_design import Faults  # noqa: E402
+
+spikes = {"outlier_rate": 0.01}
+fault_cases = {
+    "no faults": Faults(),
+    "1 % spikes, no gate": Faults(**spikes),
+    "1 % spikes, gate 16.27": Faults(**spikes, nis_gate=16.27),
+    "1 % spikes, gate, gives way after 5": Faults(**spikes, nis_gate=16.27, gate_max_rejections=5),
+}
+fault_campaigns = {
+    name: run_montecarlo(replace(design, faults=f), RUNS, progress=False)
+    for name, f in fault_cases.items()
+}
+rows = ["| faults | depth-estimate RMSE, median | longest prediction-only stretch, max "
+        "| spikes rejected | runs flagged diverging |", "|---|---|---|---|---|"]  # fmt: skip
+for name, mc in fault_campaigns.items():
+    runs = mc.per_run
+    spiked = runs["faults.outliers.samples"].sum()
+    caught = f"{100 * runs['faults.outliers.rejected'].sum() / spiked:.2f} %" if spiked else "—"
+    rows.append(
+        f"| {name} | {mc.metrics['estimation.z.rmse'].p50:.4f} m "
+        f"| {runs['faults.filter.longest_prediction_only_s'].max():.2f} s | {caught} "
+        f"| {100 * runs['filter.diverging'].mean():.0f} % |"
+    )
+display(Markdown("\n".join(rows)))
+
+# %%
+seed_cfg = replace(design, sensor=replace(design.sensor, seed=3))
+fig = Figure(figsize=(9, 3.6), layout="constrained")
+ax = fig.subplots()
+for label, f, color in (
+    ("gate, no way back", fault_cases["1 % spikes, gate 16.27"], "C3"),
+    ("gate that gives way after 5", fault_cases["1 % spikes, gate, gives way after 5"], "C0"),
+):
+    r = simulate(replace(seed_cfg, faults=f))
+    ax.plot(r.t, r.x[:, 0] - r.x_hat[:, 0], color=color, lw=0.8, label=label)
+ax.axvspan(15.0, 17.0, color="0.85", label="unmodelled disturbance")
+ax.set(xlim=(10, 30), xlabel="time [s]", ylabel="z − ẑ [m]",
+       title="Depth estimation error around the disturbance (seed 3)")  # fmt: skip
+ax.grid(True, alpha=0.3)
+ax.legend(loc="upper right", fontsize="small")
+display(fig)
+
+# %% [markdown]
 # ## What it found
 
 # %%
@@ -175,3 +229,13 @@ print(
 )
 print(f"Paper gains with a2_est = 0.5·a2 in one run: {100 * health.above_fraction:.0f} % of the "
       f"NIS windows above their bound, diverging: {health.diverging}.")  # fmt: skip
+locked = fault_campaigns["1 % spikes, gate 16.27"]
+guarded = fault_campaigns["1 % spikes, gate, gives way after 5"]
+longest = "faults.filter.longest_prediction_only_s"
+print(
+    f"NIS gate: {100 * (locked.per_run[longest] > 1).mean():.0f} % of the {RUNS} runs locked "
+    f"out for more than 1 s (median depth-estimate RMSE "
+    f"{locked.metrics['estimation.z.rmse'].p50:.4f} m); giving way after 5 rejections: median "
+    f"{guarded.metrics['estimation.z.rmse'].p50:.4f} m, longest stretch "
+    f"{guarded.per_run[longest].max():.2f} s."
+)
