@@ -50,6 +50,14 @@ def assert_run_equal(result: object, traj: batch_mod.BatchTrajectories, i: int) 
     np.testing.assert_array_equal(traj.saturated[i], result.saturated)  # type: ignore[attr-defined]
 
 
+def assert_batch_is_the_reference(configs: list[Config]) -> None:
+    """One batch of ``configs`` against ``simulate`` of each, run by run."""
+    out = simulate_batch(configs, keep="trajectories")
+    assert out.trajectories is not None
+    for i, c in enumerate(configs):
+        assert_run_equal(simulate(c), out.trajectories, i)
+
+
 def with_seeds(cfg: Config, seeds: list[int]) -> list[Config]:
     return [replace(cfg, sensor=replace(cfg.sensor, seed=s)) for s in seeds]
 
@@ -100,10 +108,7 @@ def test_mixed_batch_of_gains_vehicles_filters_seeds_and_process_noise() -> None
         replace(base, kalman=replace(base.kalman, a2_est=0.9, x0=(0.5, 0.0, 0.0, 0.0))),
         replace(base, scenario=replace(base.scenario, process_noise_std=(0.01, 0.0, 0.001, 0.0))),
     ]  # fmt: skip
-    out = simulate_batch(configs, keep="trajectories")
-    assert out.trajectories is not None
-    for i, c in enumerate(configs):
-        assert_run_equal(simulate(c), out.trajectories, i)
+    assert_batch_is_the_reference(configs)
 
 
 def test_true_plant_other_than_the_filters_model() -> None:
@@ -335,10 +340,7 @@ def test_faults_in_a_mixed_batch_of_plants_and_filters() -> None:
         replace(base, kalman=replace(base.kalman, a2_est=0.9, q_diag=(1e-4, 1e-5, 1e-4, 1e-6))),
         replace(base, vehicle=replace(base.vehicle, a2=1.5), sensor=replace(base.sensor, seed=4)),
     ]
-    out = simulate_batch(configs, keep="trajectories")
-    assert out.trajectories is not None
-    for i, c in enumerate(configs):
-        assert_run_equal(simulate(c), out.trajectories, i)
+    assert_batch_is_the_reference(configs)
 
 
 def test_non_finite_noise_is_missing_in_the_batch_as_in_the_reference() -> None:
