@@ -808,7 +808,7 @@ class _Accumulator:
         if status is None:
             nis_used = nis
             self.nis_count += T
-            used_count = np.ones((T, self.B), dtype=np.int64)
+            used_count = None  # every step used: a window's count is its length
             gated = None
         else:
             used = status == UPDATED
@@ -824,7 +824,7 @@ class _Accumulator:
         while w0 < edges.size - 1 and edges[w0] < k0 + T:
             a, b = max(int(edges[w0]), k0) - k0, min(int(edges[w0 + 1]), k0 + T) - k0
             self.win_total[w0] += nis_used[a:b].sum(axis=0)
-            self.win_count[w0] += used_count[a:b].sum(axis=0)
+            self.win_count[w0] += b - a if used_count is None else used_count[a:b].sum(axis=0)
             if gated is not None:
                 self.win_gated[w0] += gated[a:b].sum(axis=0)
             w0 += 1
@@ -1033,11 +1033,11 @@ class _Buffers:
         # fed back (the last finite one while y_k is missing)
         self.NIS = np.zeros((T, B)) if faulty else None
         self.PP = np.zeros((T, 4, 4, B)) if faulty else None
-        self.YF = np.zeros((T, 3, B))
         Xa, XY, XHd = self.Xa, self.XY, self.XHd
+        # without faults the measurement fed back is y_k itself
+        self.YF = np.zeros((T, 3, B)) if faulty else XY[:, 4:]
         # the fed-back signals: z, theta, q (and delta_act for the LQI), runs last
-        y_fed = self.YF if faulty else XY[:, 4:]
-        fbs = {"estimate": XHd[:, :4], "measurement": y_fed, "truth": Xa[:, :4]}[feedback]
+        fbs = {"estimate": XHd[:, :4], "measurement": self.YF, "truth": Xa[:, :4]}[feedback]
         # views made once: building them each step costs as much as some of the steps' arithmetic
         self.views = [
             (Xa[j], Xa[j, :3], Xa[j, 4], XY[j], XY[j, 4:], XHd[j], XHd[j, :4], fbs[j, 0],
