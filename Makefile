@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
-EXTRAS := test,dev,docs,dask
+EXTRAS := test,dev,docs,dask,notebook
 DEMO_OUT ?= results/paper
 
 .PHONY: setup browser demo test docs lint clean
@@ -36,8 +36,8 @@ docs: setup
 	@echo site/index.html
 
 lint: setup
-	$(BIN)/ruff check depth_design tests docs notebooks
-	$(BIN)/ruff format --check depth_design tests docs notebooks
+	$(BIN)/ruff check depth_design tests docs notebooks benchmarks
+	$(BIN)/ruff format --check depth_design tests docs notebooks benchmarks
 	$(BIN)/mypy
 
 clean:

@@ -65,6 +65,7 @@ validation:
 
 nav:
   - Getting started: index.md
+  - How the package is built: architecture.md
   - The model and its assumptions: model.md
   - The discrete algorithm: algorithm.md
   - Configuration reference: reference/configuration.md

@@ -4,10 +4,10 @@ Prints each figure with its reference beside it, all measured in this run:
 
 1. the reference loop (:func:`depth_design.simulate`, python-control + filterpy):
    seconds per paper-scenario run, from a few runs;
-2. :func:`depth_design.batch.simulate_batch` on 1,000 paper-scenario runs
+2. :func:`depth_design.simulation.batch.simulate_batch` on 1,000 paper-scenario runs
    (4,001 steps, filter + PID + saturation, streamed metrics): seconds, and the
    ratio of the reference's time for as many runs to it (target ≤ 1 s, ≥ 300×);
-3. :func:`depth_design.fastmargins.batch_margins` on 10,000 sampled loops
+3. :func:`depth_design.analysis.batch_margins.batch_margins` on 10,000 sampled loops
    against :func:`control.stability_margins` one loop at a time (timed on a
    sample and scaled to 10,000, as printed), with their largest disagreement;
    the same with sensor faults (``FAULTS``: dropouts, outliers, the NIS gate, a
@@ -37,9 +37,9 @@ from dataclasses import replace
 import numpy as np
 
 from depth_design import Config, Faults, simulate
-from depth_design.batch import BatchSpec, simulate_batch
-from depth_design.fastmargins import batch_margins, reference_margins
-from depth_design.stacked import vehicle_params
+from depth_design.analysis.batch_margins import batch_margins, reference_margins
+from depth_design.model.stacked import vehicle_params
+from depth_design.simulation import BatchSpec, simulate_batch
 
 #: Sensor faults of the fault-path figure: 10 % dropouts, 1 % spikes per channel, the
 #: 99.9 % NIS gate and a stuck second.
@@ -116,7 +116,7 @@ _MEMORY_CHILD = textwrap.dedent(
     import json, resource, sys, time, warnings
     from dataclasses import replace
     from depth_design import Config
-    from depth_design.montecarlo import run_montecarlo
+    from depth_design.campaigns import run_montecarlo
     n, quick = int(sys.argv[1]), sys.argv[2] == "1"
     cfg = Config()
     if quick:

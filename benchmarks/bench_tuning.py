@@ -4,10 +4,10 @@ Prints, measured in this run:
 
 1. the reference loop (:func:`depth_design.simulate`) on the paper scenario, per run,
    for the PID, the cascade and the LQI;
-2. :func:`depth_design.batch.simulate_batch` on a batch of designs of each
+2. :func:`depth_design.simulation.batch.simulate_batch` on a batch of designs of each
    structure (the size of one generation of the tuner), per design, and the
    ratio of the two;
-3. the margins of one candidate on every loop (:func:`depth_design.tuning.design_margins`
+3. the margins of one candidate on every loop (:func:`depth_design.analysis.summary.design_margins`
    with the search's grid), which the tuner computes for every candidate.
 
 Usage::
@@ -24,8 +24,9 @@ import warnings
 from dataclasses import replace
 
 from depth_design import Config, simulate
-from depth_design.batch import simulate_batch
-from depth_design.tuning import SEARCH_POINTS_PER_DECADE, design_margins
+from depth_design.analysis.summary import design_margins
+from depth_design.simulation import simulate_batch
+from depth_design.tuning import SEARCH_POINTS_PER_DECADE
 
 
 def _designs(structure: str, n: int) -> list[Config]:

@@ -5,35 +5,73 @@ PID with anti-windup and a Kalman filter, after the paper "Research and
 Synthesis of Tracking Controllers for Dynamic Systems Using an Integrated PID
 and Kalman Filter Approach", with the tools to check it.
 
+The package is layered; each layer imports only from the layers below it:
+
+``core`` (errors, declared constraints, files) → ``model`` (vehicle, discretisation,
+truth plant, scenario, sensors, faults) → ``estimation`` (Kalman filter and its
+tests) and ``control`` (the control structures, each a plug-in) → ``config``
+(a whole design and its TOML file) → ``system`` (every model of a design built
+once, its linear loops, its warnings) → ``simulation`` (the reference loop and
+the batch engine) → ``analysis`` (margins, limit cycle, figures, CI gate) →
+``tuning`` and ``campaigns`` → ``reporting`` → ``interactive`` (:class:`Design`)
+and ``cli``.
+
 Examples
 --------
 >>> import depth_design as dd
 >>> cfg = dd.Config()
 >>> cfg.vehicle.u0, cfg.controller.kp, cfg.scenario.discretization
 (10.0, 1.2, 'euler')
+>>> d = dd.Design.paper()
+>>> d.check().passed  # the paper's gains do not pass the gate
+False
 """
 
-from .config import Config, Controller, Faults, Kalman, Scenario, Sensor, Vehicle
-from .configio import config_from_toml, config_to_toml, load_config, save_config
-from .errors import ConfigError, OutputExistsError
-from .loop import SimulationResult, simulate
-
-__version__ = "0.1.0"
+from .config import (
+    Cascade,
+    Config,
+    Controller,
+    Faults,
+    Kalman,
+    Lqi,
+    ReferenceModel,
+    Scenario,
+    Sensor,
+    Vehicle,
+    config_from_toml,
+    config_to_toml,
+    load_config,
+    save_config,
+)
+from .core.errors import ConfigError, OutputExistsError, SimulationDivergedError
+from .core.version import __version__
+from .interactive import Design
+from .simulation import SimulationResult, simulate, simulate_batch
+from .system import LoopModels, build_models
 
 __all__ = [
+    "Cascade",
     "Config",
     "ConfigError",
     "Controller",
+    "Design",
     "Faults",
     "Kalman",
+    "LoopModels",
+    "Lqi",
     "OutputExistsError",
+    "ReferenceModel",
     "Scenario",
     "Sensor",
+    "SimulationDivergedError",
     "SimulationResult",
     "Vehicle",
+    "__version__",
+    "build_models",
     "config_from_toml",
     "config_to_toml",
     "load_config",
     "save_config",
     "simulate",
+    "simulate_batch",
 ]

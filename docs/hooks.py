@@ -43,8 +43,8 @@ from mkdocs.structure.pages import Page
 
 PACKAGE = "depth_design"
 #: Modules left out of the API reference: the command-line shell (see the CLI reference)
-#: and private helpers.
-API_EXCLUDE = re.compile(r"^depth_design\.(cli(\..*)?|__main__|_.*)$")
+#: and private helpers (a module whose name, at any level, starts with ``_``).
+API_EXCLUDE = re.compile(r"^depth_design\.(cli(\..*)?|(.*\.)?_.*)$")
 MARKER = re.compile(r"<!--\s*generated:\s*([a-z0-9-]+)\s*-->")
 NOTEBOOKS_ENV = "DEPTH_DESIGN_EXECUTED_NOTEBOOKS"
 
@@ -92,7 +92,7 @@ def _executed_notebooks(root: Path) -> dict[str, Path]:
         if missing:
             raise RuntimeError(f"${NOTEBOOKS_ENV} ({folder}) lacks executed {', '.join(missing)}")
         return {s.stem: found[s.stem] for s in sources}
-    from depth_design._notebooks import execute_notebook
+    from depth_design.interactive.notebooks import execute_notebook
 
     out = Path(tempfile.mkdtemp(prefix="depth-design-notebooks-"))
     return {s.stem: execute_notebook(s).write_ipynb(out / f"{s.stem}.ipynb") for s in sources}
@@ -267,13 +267,15 @@ def cli_reference() -> str:
 
 
 def loop_step_order() -> str:
-    """The numbered step order of one sample, from :mod:`depth_design.loop`'s docstring."""
-    import depth_design.loop as loop
+    """The step order of one sample, from :mod:`depth_design.simulation.loop`'s docstring."""
+    import depth_design.simulation.loop as loop
 
     doc = inspect.getdoc(loop) or ""
     m = re.search(r"in this order:\n\n(.*?)\n\n", doc, re.S)
     if not m:
-        raise RuntimeError("depth_design.loop's docstring no longer lists its step order")
+        raise RuntimeError(
+            "depth_design.simulation.loop's docstring no longer lists its step order"
+        )
     body = m.group(1)
     after = doc[m.end() :].split("\n\nExamples")[0].strip()
     return rst_to_md(f"{body}\n\n{after}\n")
@@ -321,7 +323,7 @@ def paper_limit_cycle() -> str:
 
 def paper_run_measured() -> str:
     """The paper's scenario with its published gains, simulated: the figures beside its claims."""
-    from depth_design.metrics import metrics_dict
+    from depth_design.simulation.metrics import metrics_dict
 
     result, caught = _paper_run()
     m = metrics_dict(result)
@@ -385,8 +387,11 @@ def paper_loop_analysis() -> str:
 
 
 def report_sections() -> str:
-    """The sections of the design report, from :data:`depth_design.report.DESIGN_SECTIONS`."""
-    from depth_design.report import DESIGN_SECTIONS
+    """The sections of the design report.
+
+    From :data:`depth_design.reporting.design_report.DESIGN_SECTIONS`.
+    """
+    from depth_design.reporting.design_report import DESIGN_SECTIONS
 
     return (
         "\n".join(

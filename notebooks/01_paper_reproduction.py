@@ -18,21 +18,19 @@
 # `ki = 0.4 rad/(m·s)`, `kd = 0.35 rad·s/m`, command limit ±20°, `ts = 0.02 s`, 80 s), draws
 # the paper's seven figures from the simulation, puts the measured figures beside the claims
 # the paper makes about them, and asks the linear analysis what it says about the published
-# gains. Everything below is computed here; nothing is typed in from the paper except its
-# claims, which are quoted as such.
+# gains. Everything below is computed here, on `depth_design.Design`; nothing is typed in
+# from the paper except its claims, which are quoted as such.
 
 # %%
 # %matplotlib inline
 from IPython.display import Markdown, display
 
-from depth_design import Config, config_to_toml, simulate
-from depth_design.analysis import continuous_loop, discrete_loop, estimator_loop
-from depth_design.analysis.margins import loop_margins
-from depth_design.figures import paper_figures
-from depth_design.metrics import metrics_dict
+import depth_design as dd
+from depth_design.simulation.figures import paper_figures
 
-config = Config()  # the paper's values, with the readings of its NOTES
-print(config_to_toml(config))
+d = dd.Design.paper()  # the paper's values, with the readings of its NOTES
+print(dd.config_to_toml(d.config))
+display(d)
 
 # %% [markdown]
 # ## The scenario
@@ -40,19 +38,20 @@ print(config_to_toml(config))
 # The reference depth steps to 10 m at 2 s and to 5 m at 40 s, with a 0.2 m sine on top (its
 # frequency, 0.05 Hz, is not given by the paper); a 1.2 m/s vertical velocity disturbs the
 # depth from 15 s to 17 s; depth, pitch and rate are measured with Gaussian noise (seed 0).
-# The PID is fed the Kalman filter's depth estimate.
+# The PID is fed the Kalman filter's depth estimate. `d.simulate()` runs it; the result
+# shows its error statistics, its steps and its saturation.
 
 # %%
-result = simulate(config)
-metrics = metrics_dict(result)
-figures = paper_figures(result)
+result = d.simulate()
+metrics = result.metrics()
 print(f"{len(result.t)} samples, t = {result.t[0]:g} … {result.t[-1]:g} s")
+display(result)
 
 # %% [markdown]
 # ## The seven figures
 
 # %%
-for fig in figures.values():
+for fig in paper_figures(result).values():
     display(fig)
 
 # %% [markdown]
@@ -60,20 +59,14 @@ for fig in figures.values():
 
 # %%
 tr, est, co = metrics["tracking"], metrics["estimation"], metrics["control"]
-steps = metrics["steps"]
-
-
-def settle(s: dict) -> str:
-    return "never" if s["settling_time"] is None else f"{s['settling_time']:.2f} s"
-
-
+settling = ", ".join(
+    f"{s['size']:+g} m step: "
+    + ("never" if s["settling_time"] is None else f"{s['settling_time']:.2f} s")
+    for s in metrics["steps"]
+)
 rows = [
     ("steady-state depth error", "below 0.05 m", f"depth MAE {tr['z']['mae']:.2f} m over the run"),
-    (
-        "settling time",
-        "under 3 s",
-        ", ".join(f"{s['size']:+g} m step: {settle(s)}" for s in steps),
-    ),
+    ("settling time", "under 3 s", settling),
     ("pitch", "within ±0.02 rad", f"max |θ| {tr['theta']['max_abs']:.3f} rad"),
     ("pitch rate", "below ±0.015 rad/s", f"max |q| {tr['q']['max_abs']:.3f} rad/s"),
     (
@@ -105,30 +98,19 @@ display(Markdown(table))
 #
 # ## What the linear analysis says about the published gains
 #
-# Three loops: the continuous loop `L(s) = C(s)·G(s)` with the ideal PID, the discrete loop
-# as the simulation runs it with the depth fed back directly (Euler, `ts = 0.02 s`), and the
-# loop broken at the plant input with the steady-state Kalman filter inside it (what runs
-# when the PID is fed the estimate).
+# Three loops (`d.margins()`): `continuous`, the loop `L(s) = C(s)·G(s)` with the ideal PID;
+# `discrete`, the loop as the simulation runs it with the depth fed back directly (Euler,
+# `ts = 0.02 s`); and `estimator_loop`, the loop broken at the plant input with the
+# steady-state Kalman filter inside it (what runs when the PID is fed the estimate). The
+# table's last column is each loop's largest closed-loop pole (`Re p` for the continuous
+# loop, `|p|` for the discrete ones); the unstable poles are listed below it.
 
 # %%
-loops = {
-    "continuous": continuous_loop(config),
-    "discrete": discrete_loop(config),
-    "with the filter": estimator_loop(config),
-}
-margins = {name: loop_margins(L) for name, L in loops.items()}
-lines = [
-    "| loop | stable | GM [dB] | PM [deg] | unstable closed-loop poles |",
-    "|---|---|---|---|---|",
-]
-for name, m in margins.items():
-    if m.dt is None:
-        bad = [p for p in m.poles if p.real >= 0]
-    else:
-        bad = [p for p in m.poles if abs(p) >= 1]
-    poles = ", ".join(f"{p.real:.4g}{p.imag:+.4g}j" for p in bad)
-    lines.append(f"| {name} | {m.stable} | {m.gm_db:.2f} | {m.pm_deg:.1f} | {poles} |")
-display(Markdown("\n".join(lines)))
+margins = d.margins()
+display(margins)
+for key, m in margins.loops.items():
+    bad = [p for p in m.poles if (p.real >= 0 if m.dt is None else abs(p) >= 1)]
+    print(f"{key}: unstable closed-loop poles " + ", ".join(f"{p:.4g}" for p in bad))
 
 # %% [markdown]
 # A negative gain margin means the loop gain must be *reduced* by that much to reach the
@@ -136,17 +118,22 @@ display(Markdown("\n".join(lines)))
 # crossover. The closed loop has a pair of poles in the right half plane (outside the unit
 # circle for the discrete loops), so the small-signal response grows until the rudder
 # saturates, and the saturated loop settles into the limit cycle the paper's figures show
-# (notebook 6 predicts it with the describing function).
-#
+# (notebook 6 predicts it with the describing function). The CI gate says the same:
+
+# %%
+d.check()
+
+# %% [markdown]
 # ## What it found
 
 # %%
-cont = margins["continuous"]
+loops = margins.loops
+cont = loops["continuous"]
 unstable = [p for p in cont.poles if p.real >= 0]
 z_tail = result.x[result.t >= 50.0, 0]
 print(
-    f"The published gains give an unstable loop: {sum(not m.stable for m in margins.values())} "
-    f"of {len(margins)} loops are unstable; continuous closed-loop poles "
+    f"The published gains give an unstable loop: {sum(not m.stable for m in loops.values())} "
+    f"of {len(loops)} loops are unstable; continuous closed-loop poles "
     + ", ".join(f"{p.real:.3f}{p.imag:+.3f}j" for p in unstable)
     + f"; GM {cont.gm_db:.2f} dB, PM {cont.pm_deg:.1f}°."
 )

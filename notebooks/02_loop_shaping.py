@@ -20,40 +20,31 @@
 # sensitivity `T` (with the rest of the gang of four), and the closed-loop time response of
 # the same design beside them. Two designs: the paper's published gains and
 # `examples/passing_pid.toml`, a PID that passes the margin gate (GM ≥ 6 dB, PM ≥ 45° in
-# every loop). Everything is computed with `depth_design.analysis` and
-# `depth_design.fastmargins`.
+# every loop). Each is a `depth_design.Design`, whose methods give the margins, the gate and
+# the figures; the margin maps use `depth_design.analysis.batch_margins` and the gang of four
+# `depth_design.analysis.plots`.
 
 # %%
 # %matplotlib inline
 import warnings
-from dataclasses import replace
 from pathlib import Path
 
 import matplotlib as mpl
 import numpy as np
-from IPython.display import Markdown, display
+from IPython.display import display
 from matplotlib.figure import Figure
 
-from depth_design import Config, load_config, simulate
-from depth_design.analysis.gate import check_margins
-from depth_design.analysis.loops import continuous_loop, discrete_loop, estimator_loop
-from depth_design.analysis.margins import loop_margins
-from depth_design.analysis.plots import (
-    bode_figure,
-    gang_of_four_figure,
-    nyquist_figure,
-    root_locus_figure,
-)
-from depth_design.diagnostics import DepthDesignWarning
-from depth_design.fastmargins import config_margins
-from depth_design.metrics import metrics_dict
+import depth_design as dd
+from depth_design.analysis.batch_margins import config_margins
+from depth_design.analysis.plots import bode_figure, gang_of_four_figure
+from depth_design.system.warnings import DepthDesignWarning
 
 warnings.simplefilter("ignore", DepthDesignWarning)
 mpl.rcParams["figure.dpi"] = 80
 
-paper = Config()
-design = load_config(Path("..") / "examples" / "passing_pid.toml")
-c = design.controller
+paper = dd.Design.paper()
+design = dd.Design.from_toml(Path("..") / "examples" / "passing_pid.toml")
+c = design.config.controller
 print(f"passing design: kp = {c.kp:g} rad/m, ki = {c.ki:g} rad/(m·s), kd = {c.kd:g} rad·s/m")
 
 # %% [markdown]
@@ -61,42 +52,28 @@ print(f"passing design: kp = {c.kp:g} rad/m, ki = {c.ki:g} rad/(m·s), kd = {c.k
 #
 # `continuous` is `L(s) = C(s)·G(s)` with the ideal PID; `discrete` the loop as the simulation
 # runs it with the depth fed back (Euler, `ts = 0.02 s`); `estimator_loop` the loop broken at
-# the plant input with the steady-state Kalman filter inside it.
-
+# the plant input with the steady-state Kalman filter inside it. `margins()` computes them
+# once per design; `check()` is the CI gate on them.
 
 # %%
-def loops_of(cfg: Config) -> dict:
-    return {
-        "continuous": continuous_loop(cfg),
-        "discrete": discrete_loop(cfg),
-        "estimator_loop": estimator_loop(cfg),
-    }
-
-
-margins = {name: {k: loop_margins(L) for k, L in loops_of(cfg).items()}
-           for name, cfg in (("paper", paper), ("passing", design))}  # fmt: skip
-rows = ["| design | loop | stable | GM [dB] | PM [deg] | ω_gc [rad/s] | Ms |", "|---" * 7 + "|"]
-for name, by_loop in margins.items():
-    for key, m in by_loop.items():
-        rows.append(f"| {name} | {key} | {m.stable} | {m.gm_db:.2f} | {m.pm_deg:.1f} "
-                    f"| {m.wgc_rad_s:.3f} | {m.ms:.2f} |")  # fmt: skip
-display(Markdown("\n".join(rows)))
-gate = check_margins(margins["passing"])
-print(gate.summary())
+margins = {"paper": paper.margins(), "passing": design.margins()}
+display(margins["paper"], margins["passing"])
+gate = design.check()
+display(gate)
 
 # %% [markdown]
 # ## Bode plot with the margins marked
 
 # %%
-display(bode_figure(list(margins["passing"].values()), title="Passing design: Bode plot"))
-display(bode_figure([margins["paper"]["continuous"], margins["passing"]["continuous"]],
+display(design.bode())
+display(bode_figure([margins["paper"].loops["continuous"], margins["passing"].loops["continuous"]],
                     title="Continuous loop: paper gains against the passing design"))  # fmt: skip
 
 # %% [markdown]
 # ## Nyquist
 
 # %%
-display(nyquist_figure(list(margins["passing"].values()), title="Passing design: Nyquist"))
+design.nyquist()
 
 # %% [markdown]
 # ## Root locus against the overall gain
@@ -105,22 +82,24 @@ display(nyquist_figure(list(margins["passing"].values()), title="Passing design:
 # paper's loop the design point lies past the crossing of the imaginary axis.
 
 # %%
-display(root_locus_figure(continuous_loop(design), title="Passing design: root locus of k·L(s)"))
-display(root_locus_figure(continuous_loop(paper), title="Paper gains: root locus of k·L(s)"))
+for name, d in (("Passing design", design), ("Paper gains", paper)):
+    fig = d.root_locus("continuous")
+    fig.axes[0].set_title(f"{name}: root locus of k·L(s)")
+    display(fig)
 
 # %% [markdown]
 # ## Gain and phase margins against `kp` and `kd`
 #
 # With `ki` held at the passing design's value, the critical gain margin and the phase margin
-# of the continuous loop on a grid of `kp` and `kd` (vectorised, `depth_design.fastmargins`);
-# the white area is unstable.
+# of the continuous loop on a grid of `kp` and `kd` (vectorised,
+# `depth_design.analysis.batch_margins`); the white area is unstable.
 
 # %%
 kp_grid = np.geomspace(1e-3, 0.05, 60)
 kd_grid = np.geomspace(1e-3, 0.15, 60)
 KP, KD = np.meshgrid(kp_grid, kd_grid)
 gains = np.column_stack([KP.ravel(), np.full(KP.size, c.ki), KD.ravel()])
-sweep = config_margins(design, gains=gains)
+sweep = config_margins(design.config, gains=gains)
 gm_map = np.where(sweep.stable, sweep.gm_db, np.nan).reshape(KP.shape)
 pm_map = np.where(sweep.stable, sweep.pm_deg, np.nan).reshape(KP.shape)
 fig = Figure(figsize=(10, 4.2), layout="constrained")
@@ -144,7 +123,7 @@ print(f"{sweep.stable.mean():.1%} of the {len(sweep)} (kp, kd) pairs are stable;
 # ## Sensitivity and complementary sensitivity (the gang of four)
 
 # %%
-display(gang_of_four_figure(design))
+gang_of_four_figure(design.models)
 
 # %% [markdown]
 # ## The closed-loop time response of the same design
@@ -152,23 +131,23 @@ display(gang_of_four_figure(design))
 # The nonlinear loop (saturation, anti-windup, Kalman filter) over the paper's scenario.
 
 # %%
-result = simulate(design)
-metrics = metrics_dict(result)
+result = design.simulate()
+metrics = result.metrics()
+paper_run = paper.with_(scenario=design.config.scenario).simulate()
 fig = Figure(figsize=(9, 5), layout="constrained")
 ax1, ax2 = fig.subplots(2, 1, sharex=True)
 ax1.plot(result.t, result.z_ref, "k--", lw=1, label="z reference")
 ax1.plot(result.t, result.x[:, 0], lw=1.2, label="z (passing design)")
-paper_run = simulate(replace(paper, scenario=design.scenario))
 ax1.plot(paper_run.t, paper_run.x[:, 0], lw=0.8, alpha=0.6, label="z (paper gains)")
 ax1.set(ylabel="depth [m]", title="Depth over the paper's scenario")
 ax2.plot(result.t, result.delta_cmd, lw=1, label="δ_cmd (passing design)")
-ax2.axhline(design.controller.u_limit, color="k", ls=":", lw=0.8)
-ax2.axhline(-design.controller.u_limit, color="k", ls=":", lw=0.8)
+ax2.axhline(c.u_limit, color="k", ls=":", lw=0.8)
+ax2.axhline(-c.u_limit, color="k", ls=":", lw=0.8)
 ax2.set(xlabel="time [s]", ylabel="command [rad]")
 for ax in (ax1, ax2):
     ax.grid(True, alpha=0.3)
     ax.legend(loc="upper right", fontsize="small")
-display(fig)
+display(fig, result)
 step = metrics["steps"][0]
 tr = metrics["tracking"]
 
@@ -176,7 +155,7 @@ tr = metrics["tracking"]
 # ## What it found
 
 # %%
-mp, mc = margins["passing"], margins["paper"]["continuous"]
+mp, mc = margins["passing"].loops, margins["paper"].loops["continuous"]
 print(f"Paper gains: continuous loop unstable (GM {mc.gm_db:.2f} dB, PM {mc.pm_deg:.1f}°).")
 print("Passing design: " + "; ".join(
     f"{k} GM {m.gm_db:.2f} dB, PM {m.pm_deg:.1f}° at {m.wgc_rad_s:.3f} rad/s, Ms {m.ms:.2f}"

@@ -20,13 +20,14 @@
 # `exp(s·ts)`, the closed-loop step responses against the continuous loop, the margins of
 # each discrete loop, and the sampling time at which the Euler-discretised loop loses
 # stability. The design is `examples/passing_pid.toml` (the paper's gains are unstable at
-# every `ts`, so they have no such threshold); everything comes from
-# `depth_design.analysis.discretization_study` and python-control.
+# every `ts`, so they have no such threshold), as a `depth_design.Design` whose
+# `with_(scenario={"ts": …})` gives the same design at another sampling time (its vehicle
+# model reused); everything comes from `depth_design.analysis.discretization_study` and
+# python-control.
 
 # %%
 # %matplotlib inline
 import warnings
-from dataclasses import replace
 from pathlib import Path
 
 import control as ct
@@ -35,27 +36,21 @@ import numpy as np
 from IPython.display import Markdown, display
 from matplotlib.figure import Figure
 
-from depth_design import Config, load_config, simulate
+import depth_design as dd
 from depth_design.analysis.discretization_study import (
     closed_loop_spectral_radius,
     discretization_study,
     max_stable_ts,
 )
-from depth_design.analysis.loops import continuous_loop, discrete_loop
-from depth_design.diagnostics import DepthDesignWarning
+from depth_design.system.loops import continuous_loop, discrete_loop
+from depth_design.system.warnings import DepthDesignWarning
 
 warnings.simplefilter("ignore", DepthDesignWarning)
 mpl.rcParams["figure.dpi"] = 80
 
-design = load_config(Path("..") / "examples" / "passing_pid.toml")
+design = dd.Design.from_toml(Path("..") / "examples" / "passing_pid.toml")
 METHODS = ("euler", "zoh", "tustin")
 TS = (0.02, 0.1, 0.2, 0.3)
-
-
-def at_ts(cfg: Config, ts: float, method: str | None = None) -> Config:
-    sc = replace(cfg.scenario, ts=ts, discretization=method or cfg.scenario.discretization)
-    return replace(cfg, scenario=sc)
-
 
 # %% [markdown]
 # ## Plant poles against `exp(s·ts)`
@@ -65,7 +60,7 @@ def at_ts(cfg: Config, ts: float, method: str | None = None) -> Config:
 # eventually outside the unit circle; Tustin to `(1 + s·ts/2)/(1 − s·ts/2)` (error `O(ts³)`).
 
 # %%
-studies = {ts: discretization_study(at_ts(design, ts)) for ts in TS}
+studies = {ts: discretization_study(design.with_(scenario={"ts": ts}).models) for ts in TS}
 display(studies[0.1].plot())
 display(studies[0.3].plot())
 
@@ -74,7 +69,7 @@ lines = ["| ts [s] | method | max pole error | plant max \\|p\\| | closed-loop m
          "| GM [dB] | PM [deg] |", "|---" * 7 + "|"]  # fmt: skip
 for ts, study in studies.items():
     for method, comp in study.methods.items():
-        rho = closed_loop_spectral_radius(design, ts, method)
+        rho = closed_loop_spectral_radius(design.models, ts, method)
         m = comp.margins
         lines.append(f"| {ts:g} | {method} | {comp.max_pole_error:.2e} | "
                      f"{comp.max_pole_modulus:.4f} | {rho:.4f} | {m.gm_db:.2f} | "
@@ -91,12 +86,16 @@ display(Markdown("\n".join(lines)))
 T_END = 60.0
 fig = Figure(figsize=(10, 4), layout="constrained")
 axes = fig.subplots(1, 2, sharey=True)
-cont = ct.step_response(ct.feedback(continuous_loop(design), 1), T=np.linspace(0, T_END, 1500))
+cont = ct.step_response(
+    ct.feedback(continuous_loop(design.models), 1), T=np.linspace(0, T_END, 1500)
+)
 for ax, ts in zip(axes, (0.1, 0.25), strict=True):
     ax.plot(cont.time, np.squeeze(cont.outputs), "k", lw=1.5, label="continuous")
+    at_ts = design.with_(scenario={"ts": ts}).models
     for method in METHODS:
-        cl = ct.feedback(discrete_loop(at_ts(design, ts), method), 1)
-        resp = ct.step_response(cl, T=np.arange(0, T_END + ts / 2, ts))
+        resp = ct.step_response(
+            ct.feedback(discrete_loop(at_ts, method), 1), T=np.arange(0, T_END + ts / 2, ts)
+        )
         ax.step(resp.time, np.squeeze(resp.outputs), where="post", lw=1, label=method)
     ax.set(title=f"ts = {ts:g} s", xlabel="time [s]", ylim=(-0.5, 2.5))
     ax.grid(True, alpha=0.3)
@@ -112,13 +111,13 @@ display(fig)
 # the law is rediscretised at each `ts`, as the simulation would run it.
 
 # %%
-thresholds = {method: max_stable_ts(design, method) for method in METHODS}
-thresholds["euler, with the filter"] = max_stable_ts(design, "euler", loop="estimator")
+thresholds = {method: max_stable_ts(design.models, method) for method in METHODS}
+thresholds["euler, with the filter"] = max_stable_ts(design.models, "euler", loop="estimator")
 for name, s in thresholds.items():
     print(f"{name:>24}: {s.note}")
 ts_euler = thresholds["euler"].ts_max
 grid = np.linspace(0.01, 0.4, 40)
-rho = {m: [closed_loop_spectral_radius(design, t, m) for t in grid] for m in METHODS}
+rho = {m: [closed_loop_spectral_radius(design.models, t, m) for t in grid] for m in METHODS}
 fig = Figure(figsize=(7, 3.8), layout="constrained")
 ax = fig.subplots()
 for m in METHODS:
@@ -137,12 +136,13 @@ display(fig)
 # two discretisations of the plant, over a 10 m step.
 
 # %%
-runs = {}
-for method in ("euler", "zoh"):
-    cfg = at_ts(design, 0.3, method)
-    cfg = replace(cfg, scenario=replace(cfg.scenario, duration=120.0, steps=((3.0, 10.0),),
-                                        disturbance=()))  # fmt: skip
-    runs[method] = simulate(cfg)
+runs = {
+    method: design.with_(
+        scenario={"ts": 0.3, "discretization": method, "duration": 120.0,
+                  "steps": ((3.0, 10.0),), "disturbance": ()}
+    ).simulate()
+    for method in ("euler", "zoh")
+}  # fmt: skip
 fig = Figure(figsize=(9, 3.8), layout="constrained")
 ax = fig.subplots()
 for method, r in runs.items():
@@ -168,7 +168,7 @@ print(f"The Euler-discretised loop loses stability at ts = {ts_euler:.4f} s "
       f"(with the filter inside: {thresholds['euler, with the filter'].ts_max:.4f} s); "
       f"ZOH: {thresholds['zoh'].note}; Tustin: {thresholds['tustin'].note}.")  # fmt: skip
 s03 = studies[0.3].methods
-rho03 = {m: closed_loop_spectral_radius(design, 0.3, m) for m in ("euler", "zoh")}
+rho03 = {m: closed_loop_spectral_radius(design.models, 0.3, m) for m in ("euler", "zoh")}
 print(
     f"At ts = 0.3 s: plant pole error Euler {s03['euler'].max_pole_error:.3f}, ZOH "
     f"{s03['zoh'].max_pole_error:.1e}, Tustin {s03['tustin'].max_pole_error:.4f}; "

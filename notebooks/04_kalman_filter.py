@@ -17,50 +17,51 @@
 # The paper's filter (eqs. 13–20) estimates depth, pitch, pitch rate and the actuator angle
 # from noisy depth, pitch and rate measurements. This notebook shows its estimation errors in
 # one run, then asks whether its covariance is honest: the NEES `(x − x̂)ᵀP⁻¹(x − x̂)` and the
-# NIS `rᵀS⁻¹r` averaged over a Monte Carlo campaign, against their two-sided χ² bounds
-# (`depth_design.montecarlo`, `depth_design.consistency`). Then what goes wrong when the
-# filter's model is not the plant: a `Q` that does not match the process noise, an `R` that
-# does not match the sensors, and a restoring coefficient `a2_est ≠ a2` (the paper's eq. 14
-# allows one; notes item 3); and what sensor faults do with the NIS gate. The design is the stable `examples/passing_pid.toml` on the
-# paper's scenario, and, for the model mismatch, the paper's own limit-cycling gains too.
+# NIS `rᵀS⁻¹r` averaged over a Monte Carlo campaign (`Design.montecarlo`, on
+# `depth_design.campaigns`), against their two-sided χ² bounds
+# (`depth_design.estimation.consistency`). Then what goes wrong when the filter's model is
+# not the plant: a `Q` that does not match the process noise, an `R` that does not match the
+# sensors, and a restoring coefficient `a2_est ≠ a2` (the paper's eq. 14 allows one; notes
+# item 3); and what sensor faults do with the NIS gate. The design is the stable
+# `examples/passing_pid.toml` on the paper's scenario, and, for the model mismatch, the
+# paper's own limit-cycling gains too.
 
 # %%
 # %matplotlib inline
 import math
 import warnings
-from dataclasses import replace
 from pathlib import Path
 
 import matplotlib as mpl
 from IPython.display import Markdown, display
 from matplotlib.figure import Figure
 
-from depth_design import Config, load_config, simulate
-from depth_design.diagnostics import DepthDesignWarning, filter_health
-from depth_design.figures import fig_estimation_errors
-from depth_design.metrics import metrics_dict
-from depth_design.montecarlo import run_montecarlo
+import depth_design as dd
+from depth_design.simulation.figures import fig_estimation_errors
+from depth_design.simulation.metrics import filter_health
+from depth_design.system.warnings import DepthDesignWarning
 
 warnings.simplefilter("ignore", DepthDesignWarning)
 mpl.rcParams["figure.dpi"] = 80
 RUNS = 60  # Monte Carlo runs per campaign (batch engine)
 
-design = load_config(Path("..") / "examples" / "passing_pid.toml")
-print(f"Q = diag{design.kalman.q_diag}, R = diag"
-      f"{tuple(float(f'{r:.4g}') for r in design.kalman.r_diag)}")  # fmt: skip
+design = dd.Design.from_toml(Path("..") / "examples" / "passing_pid.toml")
+kalman, sensor = design.config.kalman, design.config.sensor
+print(f"Q = diag{kalman.q_diag}, R = diag"
+      f"{tuple(float(f'{r:.4g}') for r in kalman.r_diag)}")  # fmt: skip
 
 # %% [markdown]
 # ## Estimation errors in one run
+#
+# The run's error statistics (its `estimation` rows are the filter's), against the standard
+# deviations of the measurement noise printed below them.
 
 # %%
-result = simulate(design)
-est = metrics_dict(result)["estimation"]
-display(fig_estimation_errors(result))
-display(Markdown(
-    "| state | RMSE | max \\|e\\| | measurement noise std |\n|---|---|---|---|\n"
-    + "\n".join(f"| {k} | {est[k]['rmse']:.4g} | {est[k]['max_abs']:.4g} | {s:.4g} |"
-                for k, s in zip(("z", "theta", "q"), design.sensor.noise_std, strict=True))
-))  # fmt: skip
+result = design.simulate()
+est = result.metrics()["estimation"]
+display(fig_estimation_errors(result), result)
+noise = sensor.noise_std
+print(f"measurement noise std: z {noise[0]:.4g} m, θ {noise[1]:.4g} rad, q {noise[2]:.4g} rad/s")
 
 # %% [markdown]
 # The estimates are better than the raw measurements. The depth error grows during the
@@ -76,44 +77,40 @@ display(Markdown(
 # should make it consistent.
 
 # %%
-matched_noise = tuple(math.sqrt(q) for q in design.kalman.q_diag)
-matched = replace(design, scenario=replace(design.scenario, process_noise_std=matched_noise))
-k = matched.kalman
+matched_noise = tuple(math.sqrt(q) for q in kalman.q_diag)
+matched = design.with_(scenario={"process_noise_std": matched_noise})
 cases = {
     "the paper's: no process noise, Q > 0": design,
     "process noise = Q (matched)": matched,
-    "R ten times the sensor variance": replace(
-        matched, kalman=replace(k, r_diag=tuple(10 * r for r in k.r_diag))
+    "R ten times the sensor variance": matched.with_(
+        kalman={"r_diag": tuple(10 * r for r in kalman.r_diag)}
     ),
-    "Q a hundredth of the process noise": replace(
-        matched, kalman=replace(k, q_diag=tuple(q / 100 for q in k.q_diag))
+    "Q a hundredth of the process noise": matched.with_(
+        kalman={"q_diag": tuple(q / 100 for q in kalman.q_diag)}
     ),
 }
-campaigns = {name: run_montecarlo(cfg, RUNS, progress=False) for name, cfg in cases.items()}
-
-
-def consistency_table(campaigns: dict) -> str:
-    lines = [
-        "| case | NEES mean | NEES verdict | NIS mean | NIS verdict | RMSE z [m] "
-        "| RMSE q [rad/s] |",
-        "|---" * 7 + "|",
-    ]
-    for name, mc in campaigns.items():
-        nees, nis = mc.consistency["nees"], mc.consistency["nis"]
-        lines.append(
-            f"| {name} | {nees.mean:.3g} | {nees.verdict} ({100 * nees.inside_fraction:.0f} % in) "
-            f"| {nis.mean:.3g} | {nis.verdict} ({100 * nis.inside_fraction:.0f} % in) "
-            f"| {mc.metrics['estimation.z.rmse'].mean:.4g} "
-            f"| {mc.metrics['estimation.q.rmse'].mean:.4g} |"
-        )
-    return "\n".join(lines)
-
-
+campaigns = {name: d.montecarlo(RUNS) for name, d in cases.items()}
+TABLE = [
+    "| case | NEES mean | NEES verdict | NIS mean | NIS verdict | RMSE z [m] | RMSE q [rad/s] |",
+    "|---" * 7 + "|",
+]
+ROW = (  # filled with name, c = a campaign's consistency tests, m = its metric summaries
+    "| {name} | {c[nees].mean:.3g} | {c[nees].verdict} ({c[nees].inside_fraction:.0%} in) "
+    "| {c[nis].mean:.3g} | {c[nis].verdict} ({c[nis].inside_fraction:.0%} in) "
+    "| {m[estimation.z.rmse].mean:.4g} | {m[estimation.q.rmse].mean:.4g} |"
+)
 nees0 = campaigns["process noise = Q (matched)"].consistency["nees"]
 print(f"{RUNS} runs per case; NEES (4 dof) interval of the run average "
       f"[{nees0.lower:.3f}, {nees0.upper:.3f}], at {100 * nees0.confidence:g} % confidence; "
       f"a case passes with ≥ {100 * nees0.required_inside:g} % of the steps inside.")  # fmt: skip
-display(Markdown(consistency_table(campaigns)))
+rows = [ROW.format(name=name, c=mc.consistency, m=mc.metrics) for name, mc in campaigns.items()]
+display(Markdown("\n".join(TABLE + rows)))
+
+# %% [markdown]
+# One campaign as it shows itself: the statistics of its runs and its consistency verdicts.
+
+# %%
+display(campaigns["process noise = Q (matched)"])
 
 # %%
 for name in ("the paper's: no process noise, Q > 0", "process noise = Q (matched)"):
@@ -131,22 +128,22 @@ for name in ("the paper's: no process noise, Q > 0", "process noise = Q (matched
 # limit cycle, where the wrong `a2` predicts the pitch acceleration badly.
 
 # %%
-paper_matched = replace(Config(), scenario=replace(Config().scenario,
-                                                    process_noise_std=matched_noise))  # fmt: skip
-mismatch = {}
-for label, base in (("passing design", matched), ("paper gains", paper_matched)):
-    for factor in (1.0, 0.5, 2.0):
-        cfg = replace(base, kalman=replace(base.kalman, a2_est=factor * base.vehicle.a2))
-        mismatch[f"{label}, a2_est = {factor:g}·a2"] = run_montecarlo(cfg, RUNS, progress=False)
-display(Markdown(consistency_table(mismatch)))
+paper_matched = dd.Design.paper().with_(scenario={"process_noise_std": matched_noise})
+mismatch = {
+    f"{label}, a2_est = {factor:g}·a2": base.with_(
+        kalman={"a2_est": factor * base.config.vehicle.a2}
+    ).montecarlo(RUNS)
+    for label, base in (("passing design", matched), ("paper gains", paper_matched))
+    for factor in (1.0, 0.5, 2.0)
+}
+rows = [ROW.format(name=name, c=mc.consistency, m=mc.metrics) for name, mc in mismatch.items()]
+display(Markdown("\n".join(TABLE + rows)))
 
 # %%
 fig = Figure(figsize=(9, 5), layout="constrained")
 ax1, ax2 = fig.subplots(2, 1, sharex=True)
 for factor, color in ((1.0, "C0"), (0.5, "C3")):
-    a2_est = factor * paper_matched.vehicle.a2
-    cfg = replace(paper_matched, kalman=replace(paper_matched.kalman, a2_est=a2_est))
-    r = simulate(cfg)
+    r = paper_matched.with_(kalman={"a2_est": factor * paper_matched.config.vehicle.a2}).simulate()
     ax1.plot(r.t, r.x[:, 2] - r.x_hat[:, 2], color=color, lw=0.7, label=f"a2_est = {factor:g}·a2")
     ax2.plot(r.t, r.nis, ".", color=color, ms=1.5, label=f"a2_est = {factor:g}·a2")
     if factor == 0.5:
@@ -169,18 +166,17 @@ display(fig)
 # each run with its own covariance.
 
 # %%
-from depth_design import Faults  # noqa: E402
-
 spikes = {"outlier_rate": 0.01}
 fault_cases = {
-    "no faults": Faults(),
-    "1 % spikes, no gate": Faults(**spikes),
-    "1 % spikes, gate 16.27": Faults(**spikes, nis_gate=16.27),
-    "1 % spikes, gate, gives way after 5": Faults(**spikes, nis_gate=16.27, gate_max_rejections=5),
+    "no faults": dd.Faults(),
+    "1 % spikes, no gate": dd.Faults(**spikes),
+    "1 % spikes, gate 16.27": dd.Faults(**spikes, nis_gate=16.27),
+    "1 % spikes, gate, gives way after 5": dd.Faults(
+        **spikes, nis_gate=16.27, gate_max_rejections=5
+    ),
 }
 fault_campaigns = {
-    name: run_montecarlo(replace(design, faults=f), RUNS, progress=False)
-    for name, f in fault_cases.items()
+    name: design.with_(faults=f).montecarlo(RUNS) for name, f in fault_cases.items()
 }
 rows = ["| faults | depth-estimate RMSE, median | longest prediction-only stretch, max "
         "| spikes rejected | runs flagged diverging |", "|---|---|---|---|---|"]  # fmt: skip
@@ -196,14 +192,14 @@ for name, mc in fault_campaigns.items():
 display(Markdown("\n".join(rows)))
 
 # %%
-seed_cfg = replace(design, sensor=replace(design.sensor, seed=3))
+seed3 = design.with_(sensor={"seed": 3})
 fig = Figure(figsize=(9, 3.6), layout="constrained")
 ax = fig.subplots()
 for label, f, color in (
     ("gate, no way back", fault_cases["1 % spikes, gate 16.27"], "C3"),
     ("gate that gives way after 5", fault_cases["1 % spikes, gate, gives way after 5"], "C0"),
 ):
-    r = simulate(replace(seed_cfg, faults=f))
+    r = seed3.with_(faults=f).simulate()
     ax.plot(r.t, r.x[:, 0] - r.x_hat[:, 0], color=color, lw=0.8, label=label)
 ax.axvspan(15.0, 17.0, color="0.85", label="unmodelled disturbance")
 ax.set(xlim=(10, 30), xlabel="time [s]", ylabel="z − ẑ [m]",
@@ -224,8 +220,8 @@ for name, mc in {**campaigns, **mismatch}.items():
           f"{mc.metrics['estimation.q.rmse'].mean:.4f} rad/s.")  # fmt: skip
 print(
     f"One run: estimation RMSE z {est['z']['rmse']:.4f} m, θ {est['theta']['rmse']:.5f} rad, "
-    f"q {est['q']['rmse']:.5f} rad/s against sensor noise {design.sensor.noise_std[0]:g} m, "
-    f"{design.sensor.noise_std[1]:.5f} rad, {design.sensor.noise_std[2]:g} rad/s."
+    f"q {est['q']['rmse']:.5f} rad/s against sensor noise {sensor.noise_std[0]:g} m, "
+    f"{sensor.noise_std[1]:.5f} rad, {sensor.noise_std[2]:g} rad/s."
 )
 print(f"Paper gains with a2_est = 0.5·a2 in one run: {100 * health.above_fraction:.0f} % of the "
       f"NIS windows above their bound, diverging: {health.diverging}.")  # fmt: skip

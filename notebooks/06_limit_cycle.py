@@ -17,34 +17,33 @@
 # With the paper's gains the linear depth loop is unstable (notebook 1), yet the simulated
 # vehicle does not run away: the ±20° rudder limit holds it in a sustained oscillation. This
 # notebook predicts that oscillation with the describing function of the saturation
-# (`depth_design.analysis.limitcycle`, built on `control.describing_function_response`) and
-# sets the prediction beside the oscillation measured in the simulation: its frequency and
-# its amplitudes at the saturation input, in depth, pitch and pitch rate. It then changes the
-# command limit, where the describing function says the amplitude scales with the limit and
-# the frequency does not move.
+# (`depth_design.analysis.limitcycle`, built on `control.describing_function_response`, which
+# `Design.analyse` runs with the margins) and sets the prediction beside the oscillation
+# measured in the simulation: its frequency and its amplitudes at the saturation input, in
+# depth, pitch and pitch rate. It then changes the command limit, where the describing
+# function says the amplitude scales with the limit and the frequency does not move.
 
 # %%
 # %matplotlib inline
 import math
 import warnings
-from dataclasses import replace
 
 import matplotlib as mpl
 import numpy as np
 from IPython.display import Markdown, display
 from matplotlib.figure import Figure
 
-from depth_design import Config, simulate
-from depth_design.analysis.limitcycle import limit_cycle, measure_oscillation, predict_limit_cycle
-from depth_design.diagnostics import DepthDesignWarning
+import depth_design as dd
+from depth_design.analysis.limitcycle import measure_oscillation, predict_limit_cycle
+from depth_design.system.warnings import DepthDesignWarning
 
 warnings.simplefilter("ignore", DepthDesignWarning)  # the unstable loop is the subject here
 mpl.rcParams["figure.dpi"] = 80
 
-config = Config()
 # a 60 s run with one reference step: the tail (last 40 %) holds several whole cycles
-sc = replace(config.scenario, duration=60.0, steps=((2.0, 10.0),), disturbance=())
-config = replace(config, scenario=sc)
+design = dd.Design.paper().with_(
+    scenario={"duration": 60.0, "steps": ((2.0, 10.0),), "disturbance": ()}
+)
 
 # %% [markdown]
 # ## The loop the saturation sees
@@ -55,11 +54,14 @@ config = replace(config, scenario=sc)
 # function (real, in (0, 1]). With the anti-windup the integral is held while the command is
 # clipped, which is nearly all the time at these amplitudes, so `H` is analysed with the
 # integral held; the textbook model with the integrator running is shown beside it.
+# `design.analyse(discretization=False)` gives the margins of the three loops (all unstable) and
+# the limit cycle: both predictions and the oscillation measured in a simulated run.
 
 # %%
-lc = limit_cycle(config)  # prediction (both integral models) and the simulated run
+analysis = design.analyse(discretization=False)
+lc = analysis.limit_cycle
 held, running, measured = lc.prediction, lc.alternative, lc.measured
-display(lc.plot())
+display(analysis, lc.plot())
 
 # %%
 rows = [("model", "predicted", "ω [rad/s]", "period [s]", "a at the saturation input [rad]")]
@@ -79,7 +81,7 @@ display(Markdown(table))
 # ## The simulated oscillation against the prediction
 
 # %%
-result = simulate(config)
+result = design.simulate()
 t = result.t
 fig = Figure(figsize=(9, 6), layout="constrained")
 axes = fig.subplots(3, 1, sharex=True)
@@ -106,7 +108,7 @@ compared = [
     *((k, held.amplitudes[k], measured.first_harmonic[k], diff[k]) for k in ("z", "theta", "q")),
 ]
 lines = ["| quantity | predicted | simulated | simulated / predicted − 1 |", "|---|---|---|---|"]
-lines += [f"| {a} | {p:.4g} | {m:.4g} | {100 * d:+.2f} % |" for a, p, m, d in compared]
+lines += [f"| {a} | {p:.4g} | {m:.4g} | {100 * r:+.2f} % |" for a, p, m, r in compared]
 display(Markdown("\n".join(lines)))
 
 # %% [markdown]
@@ -114,16 +116,17 @@ display(Markdown("\n".join(lines)))
 #
 # The describing function of a saturation depends only on `a/d` (amplitude over limit), so
 # with the same linear part the predicted cycle has the same frequency and an amplitude
-# proportional to the limit `d`. Three limits, each predicted and simulated:
+# proportional to the limit `d`. Three limits (`design.with_gains(u_limit_deg=…)`), each predicted
+# and simulated:
 
 # %%
 limits_deg = (10.0, 20.0, 30.0)
 scaling = []
 for limit in limits_deg:
-    cfg = replace(config, controller=replace(config.controller, u_limit_deg=limit))
-    p = predict_limit_cycle(cfg)
-    m = measure_oscillation(simulate(cfg))
-    scaling.append((limit, p, m))
+    at_limit = design.with_gains(u_limit_deg=limit)
+    scaling.append(
+        (limit, predict_limit_cycle(at_limit.models), measure_oscillation(at_limit.simulate()))
+    )
 
 fig = Figure(figsize=(8, 3.6), layout="constrained")
 ax1, ax2 = fig.subplots(1, 2)

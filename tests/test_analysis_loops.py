@@ -24,8 +24,9 @@ from depth_design.analysis import (
     open_controller_ss,
     steady_state_kalman_gain,
 )
-from depth_design.estimator import kalman_filter
-from depth_design.plant import vehicle_ss
+from depth_design.estimation.kalman import kalman_filter
+from depth_design.model.vehicle import vehicle_ss
+from depth_design.system.models import filter_model, plant_model
 
 from .conftest import short_config
 
@@ -57,7 +58,7 @@ def euler_plant(cfg: Config) -> tuple[np.ndarray, np.ndarray]:
 
 def converged_kalman_gain(cfg: Config, steps: int = 4000) -> np.ndarray:
     """filterpy's gain after many predict/update cycles (it converges to the steady state)."""
-    kf = kalman_filter(cfg)
+    kf = kalman_filter(cfg.kalman, filter_model(cfg))
     for _ in range(steps):
         kf.update(np.zeros((3, 1)))
         kf.predict(u=np.zeros((1, 1)))
@@ -99,7 +100,7 @@ def estimator_closed_loop_by_hand(cfg: Config, law: ct.StateSpace | None = None)
     """Plant, filter (current form, gain from filterpy) and law fed the posterior:
     states [x (4), x̂⁻ (4), law states]."""
     A, B = euler_plant(cfg)
-    kf = kalman_filter(cfg)
+    kf = kalman_filter(cfg.kalman, filter_model(cfg))
     Af, Bf, C = np.asarray(kf.F), np.asarray(kf.B), np.asarray(kf.H)
     M = converged_kalman_gain(cfg)
     # posterior x̂ = (I − MC) x̂⁻ + M C x  →  as a row map of [x, x̂⁻]
@@ -228,7 +229,7 @@ def test_measurement_feedback_has_no_filter() -> None:
 
 def test_steady_state_gain_matches_filterpy() -> None:
     cfg = Config()
-    M, P = steady_state_kalman_gain(cfg)
+    M, P = steady_state_kalman_gain(cfg.kalman, filter_model(cfg))
     assert np.allclose(M, converged_kalman_gain(cfg), rtol=1e-8, atol=1e-12)
     assert np.all(np.linalg.eigvalsh(P) > 0)
 
@@ -240,8 +241,8 @@ def test_controller_ss_runs_the_loops_step_order() -> None:
     ts = cfg.scenario.ts
     c = cfg.controller
     K = controller_ss(cfg)
-    kf = kalman_filter(cfg)
-    _, P_prior = steady_state_kalman_gain(cfg)
+    kf = kalman_filter(cfg.kalman, filter_model(cfg))
+    _, P_prior = steady_state_kalman_gain(cfg.kalman, filter_model(cfg))
     kf.P = P_prior.copy()
     kf.x = np.zeros((4, 1))
     rng = np.random.default_rng(3)
@@ -267,7 +268,7 @@ def test_controller_ss_runs_the_loops_step_order() -> None:
     assert np.allclose(u_lin, u_ref, rtol=1e-9, atol=1e-9)
 
 
-@pytest.mark.filterwarnings("ignore::depth_design.diagnostics.DepthDesignWarning")
+@pytest.mark.filterwarnings("ignore::depth_design.system.warnings.DepthDesignWarning")
 @pytest.mark.parametrize("feedback", ["truth", "estimate"])
 def test_linear_loop_reproduces_the_simulation_without_saturation(feedback: str) -> None:
     """No noise, no disturbance, a 1 cm step (the command stays inside ±20°): the
@@ -279,8 +280,6 @@ def test_linear_loop_reproduces_the_simulation_without_saturation(feedback: str)
     result = simulate(cfg)
     assert not result.saturated.any()
     K = controller_ss(cfg)
-    from depth_design.discretization import plant_model
-
     P = plant_model(cfg).sys
     plant = ct.ss(
         P.A,

@@ -4,7 +4,7 @@ Reference: :func:`depth_design.simulate` (python-control interconnection and
 filterpy) on each run's configuration and the same noise. Tolerance 1e-9 on
 every trajectory (the same arithmetic in another order over a few hundred
 steps; measured differences are about 1e-12), 1e-9 relative on the metrics of
-:func:`depth_design.metrics.metrics_dict`. Short scenarios keep the reference
+:func:`depth_design.simulation.metrics.metrics_dict`. Short scenarios keep the reference
 runs fast.
 """
 
@@ -18,20 +18,18 @@ import numpy as np
 import pytest
 
 from depth_design import Config, ConfigError, Faults, simulate
-from depth_design import batch as batch_mod
-from depth_design.batch import (
-    BatchSpec,
-    FilterGains,
-    flatten_metrics,
-    metric_names,
-    simulate_batch,
-)
-from depth_design.discretization import plant_model
-from depth_design.estimator import kalman_filter
-from depth_design.loop import draw_noise
-from depth_design.metrics import metrics_dict, step_figures
-from depth_design.scenario import scenario_signals
-from depth_design.stacked import vehicle_params
+from depth_design.estimation import gains as gains_mod
+from depth_design.estimation.gains import FilterGains, riccati_step
+from depth_design.estimation.kalman import kalman_filter
+from depth_design.model.scenario import scenario_signals
+from depth_design.model.sensors import draw_noise
+from depth_design.model.stacked import vehicle_params
+from depth_design.simulation.batch import simulate_batch
+from depth_design.simulation.batch_result import BatchResult, BatchTrajectories
+from depth_design.simulation.metrics import metrics_dict, step_figures
+from depth_design.simulation.spec import BatchSpec
+from depth_design.simulation.streamed import StreamedMetrics, flatten_metrics, metric_names
+from depth_design.system.models import build_models, filter_model, plant_model
 
 from .conftest import short_config
 
@@ -39,10 +37,10 @@ TRAJECTORIES = ("x", "y", "x_hat", "P_diag", "innovation", "nis", "delta_cmd", "
 
 
 # simulate() states the paper design's warnings (unstable loop) on every run
-pytestmark = pytest.mark.filterwarnings("ignore::depth_design.diagnostics.DepthDesignWarning")
+pytestmark = pytest.mark.filterwarnings("ignore::depth_design.system.warnings.DepthDesignWarning")
 
 
-def assert_run_equal(result: object, traj: batch_mod.BatchTrajectories, i: int) -> None:
+def assert_run_equal(result: object, traj: BatchTrajectories, i: int) -> None:
     for key in TRAJECTORIES:
         np.testing.assert_allclose(
             getattr(traj, key)[i], getattr(result, key), rtol=0, atol=1e-9, err_msg=key
@@ -68,7 +66,7 @@ def test_equal_to_reference_for_the_same_noise_arrays(feedback: str, method: str
     cfg = short_config(3.0, steps=((0.5, 10.0), (2.0, 5.0)), discretization=method)
     cfg = replace(cfg, controller=replace(cfg.controller, feedback=feedback))
     configs = with_seeds(cfg, [3, 4])
-    noise = np.stack([draw_noise(c)[0] for c in configs])
+    noise = np.stack([draw_noise(c.sensor, c.scenario)[0] for c in configs])
     out = simulate_batch(configs, noise=noise, keep="trajectories")
     assert out.trajectories is not None
     for i, c in enumerate(configs):
@@ -145,7 +143,7 @@ def test_nees_is_that_of_the_filterpy_covariance() -> None:
     cfg = short_config(2.0, steps=((0.5, 10.0),))
     out = simulate_batch([cfg], keep="trajectories")
     assert out.trajectories is not None
-    kf = kalman_filter(cfg)
+    kf = kalman_filter(cfg.kalman, filter_model(cfg))
     ref = simulate(cfg)
     e = ref.x - ref.x_hat
     nees = np.empty(cfg.n_steps)
@@ -169,7 +167,7 @@ def test_step_figures_streamed_across_blocks_equal_step_figures() -> None:
         before, level = sig.z_base[k0 - 1], sig.z_base[k0]
         s = t[k0:k1, None] - t[k0]
         z[k0:k1] = level + (before - level) * np.exp(-s / tau) * np.cos(2 * s)
-    acc = batch_mod._Accumulator(3, n, sig, tail_start=n - 1, ts=cfg.scenario.ts)
+    acc = StreamedMetrics(3, n, sig, tail_start=n - 1, ts=cfg.scenario.ts)
     for k0 in range(0, n, 23):
         k1 = min(k0 + 23, n)
         X = np.zeros((k1 - k0, 4, 3))
@@ -177,7 +175,7 @@ def test_step_figures_streamed_across_blocks_equal_step_figures() -> None:
         zeros = np.zeros((k1 - k0, 3))
         acc.add(k0, sig.z_ref[k0:k1], X, X.copy(), zeros, zeros.astype(bool), zeros, zeros)
     spec = BatchSpec.from_config(cfg, seeds=[0, 1, 2])
-    got = acc.result(spec, cfg.scenario.ts)
+    got = acc.result(spec.gains[:, 3], cfg.scenario.ts)
     for i in range(3):
         ref = step_figures(t, z[:, i], sig.z_ref, sig.z_base, sig.step_indices)
         for j, fig in enumerate(ref):
@@ -217,7 +215,7 @@ def test_filter_gains_follow_filterpy_and_stop_at_the_fixed_point() -> None:
         cfg.scenario.ts, "euler", n,
     )  # fmt: skip
     block = gains.block(0, n)
-    kf = kalman_filter(cfg)
+    kf = kalman_filter(cfg.kalman, filter_model(cfg))
     for k in range(n):
         kf.update(np.zeros(3))
         np.testing.assert_allclose(block.UK[k, :, 4:, 0], kf.K, rtol=1e-10, atol=1e-14)
@@ -235,8 +233,8 @@ def test_block_by_block_filter_recursion_equals_the_kept_sequence(
     cfg = short_config(2.0, steps=((0.5, 10.0),))
     configs = [cfg, replace(cfg, kalman=replace(cfg.kalman, a2_est=1.0))]
     kept = simulate_batch(configs, keep="trajectories")
-    monkeypatch.setattr(batch_mod, "_FILTER_BUDGET_BYTES", 0)
-    monkeypatch.setattr(batch_mod, "_gain_cache", {})
+    monkeypatch.setattr(gains_mod, "_FILTER_BUDGET_BYTES", 0)
+    monkeypatch.setattr(gains_mod, "_gain_cache", {})
     stepped = simulate_batch(configs, keep="trajectories", block_steps=13)
     assert kept.trajectories is not None and stepped.trajectories is not None
     for key in TRAJECTORIES:
@@ -262,7 +260,7 @@ def test_batches_share_one_structure() -> None:
     with pytest.raises(ConfigError, match=r"configs\[1\]\.controller\.structure is 'cascade'"):
         simulate_batch([cfg, cascade])
     with pytest.raises(ConfigError, match=r"designs\[0\]\.controller\.structure is 'cascade'"):
-        replace(BatchSpec.from_config(cfg, seeds=[0]), designs=(cascade,))
+        replace(BatchSpec.from_config(cfg, seeds=[0]), designs=(build_models(cascade),))
 
 
 def test_bad_batches_are_refused_naming_what() -> None:
@@ -299,7 +297,7 @@ FAULTS = Faults(
 )
 
 
-def assert_metrics_equal(out: batch_mod.BatchResult, i: int, result: object) -> None:
+def assert_metrics_equal(out: BatchResult, i: int, result: object) -> None:
     flat = flatten_metrics(metrics_dict(result))  # type: ignore[arg-type]
     names = metric_names(out.signals)
     streamed = [k for k in names if k in flat]
@@ -345,7 +343,7 @@ def test_faults_in_a_mixed_batch_of_plants_and_filters() -> None:
 
 def test_non_finite_noise_is_missing_in_the_batch_as_in_the_reference() -> None:
     cfg = short_config(2.0, steps=((0.5, 10.0),))
-    noise = np.stack([draw_noise(c)[0] for c in with_seeds(cfg, [0, 1])])
+    noise = np.stack([draw_noise(c.sensor, c.scenario)[0] for c in with_seeds(cfg, [0, 1])])
     noise[0, 10:14, 1] = np.nan
     noise[1, 30, 0] = np.inf
     noise[1, 31, 2] = -np.inf
@@ -373,8 +371,8 @@ def test_a_filter_fed_bad_spikes_is_flagged_diverging_by_the_stream() -> None:
 
 def test_windowed_nis_streamed_across_blocks_equals_filter_divergence() -> None:
     # synthetic NIS: consistent, inflated 50×, and deflated, with missing and gated steps
-    from depth_design.diagnostics import filter_divergence
-    from depth_design.faults import MISSING, REJECTED
+    from depth_design.estimation.nis import filter_divergence
+    from depth_design.model.faults import MISSING, REJECTED
 
     cfg = short_config(12.0, steps=((0.5, 1.0),), disturbance=())
     sig = scenario_signals(cfg.scenario)
@@ -387,14 +385,14 @@ def test_windowed_nis_streamed_across_blocks_equals_filter_divergence() -> None:
     status[200:260, 0] = REJECTED  # a gate lock-out of more than a window
     status[400:520, 2] = MISSING  # windows with no measurement at all
     nis[status == MISSING] = np.nan
-    acc = batch_mod._Accumulator(3, n, sig, tail_start=n - 1, ts=ts)
+    acc = StreamedMetrics(3, n, sig, tail_start=n - 1, ts=ts)
     for k0 in range(0, n, 37):
         k1 = min(k0 + 37, n)
         X = np.zeros((k1 - k0, 4, 3))
         zeros = np.zeros((k1 - k0, 3))
         acc.add(k0, sig.z_ref[k0:k1], X, X.copy(), zeros, zeros.astype(bool), nis[k0:k1],
                 zeros, status[k0:k1])  # fmt: skip
-    got = acc.result(BatchSpec.from_config(cfg, seeds=[0, 1, 2]), ts)
+    got = acc.result(BatchSpec.from_config(cfg, seeds=[0, 1, 2]).gains[:, 3], ts)
     for i in range(3):
         ref = filter_divergence(nis[:, i], ts, status[:, i] == REJECTED).to_dict()
         for key in ("window_s", "windows", "above_fraction", "below_fraction",
@@ -428,9 +426,7 @@ def test_filter_gains_freeze_fixed_points_and_two_cycles_bit_for_bit() -> None:
     k = 0
     for blk in got:
         for t in range(blk.UK.shape[0]):
-            K, S_inv, P_post, P_next = batch_mod.riccati_step(
-                P, gains.F, gains.H, gains.Q, gains.R
-            )
+            K, S_inv, P_post, P_next = riccati_step(P, gains.F, gains.H, gains.Q, gains.R)
             np.testing.assert_array_equal(blk.UK[t, :, 4:], K.transpose(1, 2, 0))
             np.testing.assert_array_equal(blk.SI[t], S_inv.transpose(1, 2, 0))
             np.testing.assert_array_equal(blk.Ppost[t], P_post.transpose(1, 2, 0))

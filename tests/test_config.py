@@ -14,7 +14,7 @@ import pytest
 
 from depth_design import Config, ConfigError, Controller, Kalman, Scenario, Sensor, Vehicle
 from depth_design.config import SECTIONS
-from depth_design.configio import config_from_dict, config_from_toml, config_to_toml
+from depth_design.config.toml import config_from_dict, config_from_toml, config_to_toml
 
 
 def test_defaults_are_the_papers_values() -> None:

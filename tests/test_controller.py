@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from depth_design import Controller
-from depth_design.controller import initial_state, pid_controller
+from depth_design.control.pid import initial_state, pid_controller
 
 
 def plain_pid(

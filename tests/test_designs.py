@@ -6,7 +6,7 @@ References, each independent of the code under test:
   the equations in their docstrings (not through python-control), agreement 1e-12;
 * the LQI gain from scipy's discrete Riccati solver, ``K = (r + BᵀPB)⁻¹ BᵀPA``,
   agreement 1e-8 relative;
-* the batch loop against the reference loop :func:`depth_design.loop.simulate`
+* the batch loop against the reference loop :func:`depth_design.simulation.loop.simulate`
   sample by sample, agreement 1e-9 (the same arithmetic in another order);
 * ``controller_ss`` closed with the plant by hand (block matrices written here)
   against the closed-loop poles the analysis reports (``feedback(L)``), 1e-8;
@@ -27,18 +27,17 @@ import pytest
 from scipy.linalg import solve_discrete_are
 from scipy.optimize import linear_sum_assignment
 
-from depth_design import Config, ConfigError, Faults, simulate
+from depth_design import Config, ConfigError, Faults, build_models, simulate
 from depth_design.analysis import controller_ss, estimator_loop
 from depth_design.analysis.margins import loop_margins
-from depth_design.batch import simulate_batch
-from depth_design.cascade import cascade_block
-from depth_design.configio import config_from_toml, config_to_toml, load_config
-from depth_design.controller import build_controller, control_law_ss, initial_state
-from depth_design.diagnostics import DepthDesignWarning
-from depth_design.discretization import filter_model, plant_model
-from depth_design.lqi import augmented_model, lqi_block, lqi_gain
-from depth_design.reference import reference_block, reference_gain, reference_ss
-from depth_design.structures import Cascade, Lqi, ReferenceModel
+from depth_design.config.toml import config_from_toml, config_to_toml, load_config
+from depth_design.control.base import initial_state
+from depth_design.control.cascade import Cascade, cascade_block
+from depth_design.control.lqi import Lqi, augmented_model, lqi_block, lqi_gain
+from depth_design.control.reference import ReferenceModel, ShapedReference
+from depth_design.simulation.batch import simulate_batch
+from depth_design.system.models import filter_model, plant_model
+from depth_design.system.warnings import DepthDesignWarning
 
 from .conftest import short_config
 
@@ -61,10 +60,17 @@ def design(structure: str, cfg: Config | None = None, **controller: object) -> C
 # ----------------------------------------------------------------------------- reference model
 
 
+def shaped_reference(cfg: Config) -> ShapedReference:
+    """The design's shaped reference (built as the cascade's and the LQI's laws build it)."""
+    return ShapedReference(
+        cfg.reference, filter_model(cfg), cfg.vehicle.u0, cfg.controller.u_limit
+    )
+
+
 def plain_reference(cfg: Config, z_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The reference model's equations as a plain loop."""
     m = filter_model(cfg)
-    K = reference_gain(cfg)
+    K = shaped_reference(cfg).K
     ts, u0 = cfg.scenario.ts, cfg.vehicle.u0
     th_lim = math.radians(cfg.reference.theta_limit_deg)
     u_lim = cfg.reference.u_fraction * math.radians(cfg.controller.u_limit_deg)
@@ -94,14 +100,14 @@ def test_reference_block_matches_its_equations_and_its_poles() -> None:
     cfg = Config()
     t = np.arange(600) * cfg.scenario.ts
     z_ref = np.where(t >= 1.0, 10.0, 0.0) + 0.2 * np.sin(0.3 * t)  # clips: 10 m in one sample
-    got = run_block(reference_block(cfg), z_ref[:, None])
+    got = run_block(shaped_reference(cfg).block(), z_ref[:, None])
     X, U = plain_reference(cfg, z_ref)
     np.testing.assert_allclose(got[:, :4], X, rtol=0, atol=1e-12)
     np.testing.assert_allclose(got[:, 4], U, rtol=0, atol=1e-12)
     assert np.max(np.abs(U)) == pytest.approx(0.6 * math.radians(20.0), abs=1e-15)
     # the placed poles: eig(A - B K) against the Bessel pattern exp(ω_m·p·ts)
     m = filter_model(cfg)
-    eig = np.linalg.eigvals(m.A - m.B @ reference_gain(cfg)[None, :])
+    eig = np.linalg.eigvals(m.A - m.B @ shaped_reference(cfg).K[None, :])
     from scipy.signal import besselap
 
     expected = np.exp(np.asarray(besselap(4, norm="phase")[1]) * 3.0 * cfg.scenario.ts)
@@ -112,12 +118,13 @@ def test_reference_ss_is_the_block_without_its_limits() -> None:
     cfg = Config()
     t = np.arange(800) * cfg.scenario.ts
     z_ref = 1e-3 * np.where(t >= 0.5, 1.0, 0.0) + 1e-3 * np.sin(0.5 * t)  # small: no limit
-    nonlinear = run_block(reference_block(cfg), z_ref[:, None])
-    linear = ct.forced_response(reference_ss(cfg), t, z_ref).outputs
+    ref = shaped_reference(cfg)
+    nonlinear = run_block(ref.block(), z_ref[:, None])
+    linear = ct.forced_response(ref.ss(), t, z_ref).outputs
     np.testing.assert_allclose(nonlinear, np.asarray(linear).T, rtol=0, atol=1e-12)
     assert np.max(np.abs(nonlinear[:, 1])) < math.radians(20.0)
     # the model follows a constant reference: unit DC gain from z_ref to z_m
-    assert reference_ss(cfg).dcgain()[0, 0] == pytest.approx(1.0, rel=1e-9)
+    assert ref.ss().dcgain()[0, 0] == pytest.approx(1.0, rel=1e-9)
 
 
 # ----------------------------------------------------------------------------- cascade and LQI
@@ -126,7 +133,7 @@ def test_reference_ss_is_the_block_without_its_limits() -> None:
 def test_cascade_block_limits_pitch_and_holds_its_integral_while_clipped() -> None:
     cfg = replace(Config(), cascade=Cascade(kz=0.2, kiz=0.05, ktheta=2.0, kq=1.0,
                                             theta_limit_deg=10.0))  # fmt: skip
-    blk = cascade_block(cfg)
+    blk = cascade_block(cfg.cascade, cfg.scenario.ts)
     ts, lim = cfg.scenario.ts, math.radians(10.0)
     # 10 m below the model: theta_c = clip(0.2·10 + 0.05·(0 + 10·ts)) = the limit
     u = [10.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
@@ -144,18 +151,18 @@ def test_cascade_block_limits_pitch_and_holds_its_integral_while_clipped() -> No
 
 def test_lqi_gain_solves_the_riccati_equation() -> None:
     cfg = replace(Config(), lqi=Lqi(q_diag=(2.0, 1.0, 0.5, 0.1, 3.0), r=7.0))
-    A, B = augmented_model(cfg)
+    A, B = augmented_model(filter_model(cfg))
     Q, R = np.diag(cfg.lqi.q_diag), np.array([[7.0]])
     P = solve_discrete_are(A, B, Q, R)
     K_ref = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A).ravel()
-    np.testing.assert_allclose(lqi_gain(cfg), K_ref, rtol=1e-8)
+    np.testing.assert_allclose(lqi_gain(filter_model(cfg), cfg.lqi), K_ref, rtol=1e-8)
     assert np.max(np.abs(np.linalg.eigvals(A - B @ K_ref[None, :]))) < 1.0
 
 
 def test_lqi_block_is_its_equation() -> None:
     cfg = Config()
-    K = lqi_gain(cfg)
-    blk = lqi_block(cfg)
+    K = lqi_gain(filter_model(cfg), cfg.lqi)
+    blk = lqi_block(K, cfg.scenario.ts)
     rng = np.random.default_rng(3)
     for _ in range(5):
         ref, est, xi = rng.normal(size=5), rng.normal(size=4), rng.normal()
@@ -172,10 +179,11 @@ def test_structure_selects_the_controller_and_its_law() -> None:
     for structure, inputs in [("pid", ["z_ref", "z"]), ("cascade", ["z_ref", "z", "theta", "q"]),
                               ("lqi", ["z_ref", "z", "theta", "q", "delta_act"])]:  # fmt: skip
         cfg = design(structure)
-        assert list(build_controller(cfg).input_labels) == inputs
-        law = control_law_ss(cfg)
+        models = build_models(cfg)
+        assert list(models.controller().input_labels) == inputs
+        law = models.law_ss()
         assert law.noutputs == 1 and law.dt == cfg.scenario.ts
-    assert list(control_law_ss(design("lqi")).input_labels)[-1] == "delta_act"
+    assert list(build_models(design("lqi")).law_ss().input_labels)[-1] == "delta_act"
 
 
 def test_lqi_needs_an_estimate_of_the_actuator() -> None:

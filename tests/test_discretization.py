@@ -13,8 +13,9 @@ import pytest
 import scipy.linalg
 
 from depth_design import Config, Vehicle
-from depth_design.discretization import discretize, filter_model, plant_model
-from depth_design.plant import depth_tf, vehicle_ss
+from depth_design.model.discretization import discretize
+from depth_design.model.vehicle import depth_tf, vehicle_ss
+from depth_design.system.models import filter_model, plant_model
 
 TS_VALUES = [0.005, 0.02, 0.1, 0.5]
 

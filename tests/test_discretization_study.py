@@ -20,7 +20,7 @@ from depth_design.analysis import (
     discretization_study,
     max_stable_ts,
 )
-from depth_design.plant import vehicle_ss
+from depth_design.model.vehicle import vehicle_ss
 
 from .test_analysis_loops import pid_closed_loop_by_hand
 

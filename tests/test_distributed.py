@@ -15,11 +15,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from depth_design.montecarlo import run_montecarlo
+from depth_design.campaigns import run_montecarlo
 
 from .conftest import short_config
 
-pytestmark = pytest.mark.filterwarnings("ignore::depth_design.diagnostics.DepthDesignWarning")
+pytestmark = pytest.mark.filterwarnings("ignore::depth_design.system.warnings.DepthDesignWarning")
 
 VARY = "u0=±10%,a2=±20%,b1=±20%,tau_act=±30%"
 
@@ -92,7 +92,7 @@ def test_the_local_path_needs_no_dask() -> None:
         """
         from depth_design import cli
         from tests.conftest import short_config
-        from depth_design.montecarlo import run_montecarlo
+        from depth_design.campaigns import run_montecarlo
         mc = run_montecarlo(short_config(2.0, steps=((0.5, 5.0),)), 4, progress=False)
         assert mc.n == 4 and "dask" not in [m for m in sys.modules if sys.modules[m]]
         try:

@@ -3,7 +3,7 @@
 The generated pages (configuration and CLI reference, API pages, notebooks with
 their outputs, measured figures) are checked against the code they come from.
 The notebooks are executed once for the whole test session
-(:mod:`depth_design._notebooks`) and handed to the build as ``.ipynb`` files.
+(:mod:`depth_design.interactive.notebooks`) and handed to the build as ``.ipynb`` files.
 """
 
 from __future__ import annotations
@@ -20,9 +20,9 @@ from types import ModuleType
 
 import pytest
 
-from depth_design._notebooks import execute_notebook, notebook_sources
 from depth_design.cli import build_parser
 from depth_design.config import SECTIONS
+from depth_design.interactive.notebooks import execute_notebook, notebook_sources
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -70,8 +70,8 @@ def _page(site: Path, path: str) -> str:
 
 
 def test_site_has_every_page(site: Path) -> None:
-    for page in ("model", "algorithm", "reference/configuration", "reference/cli", "report",
-                 "tuning", "faults"):  # fmt: skip
+    for page in ("architecture", "model", "algorithm", "reference/configuration",
+                 "reference/cli", "report", "tuning", "faults"):  # fmt: skip
         assert (site / page / "index.html").is_file(), page
     assert (site / "ci-gate" / "index.html").is_file()
     assert (site / "index.html").is_file()
@@ -113,7 +113,7 @@ def test_cli_reference_has_every_subcommand_and_option(site: Path) -> None:
 
 
 def test_step_order_comes_from_the_loop_docstring(site: Path) -> None:
-    import depth_design.loop as loop
+    import depth_design.simulation.loop as loop
 
     text = _page(site, "algorithm")
     first_step = re.search(r"\n1\. ``(.*?)``", loop.__doc__ or "")
@@ -131,7 +131,7 @@ def test_notebooks_are_rendered_with_their_outputs(site: Path) -> None:
 
 
 def test_api_reference_renders_docstrings(site: Path) -> None:
-    text = _page(site, "api/depth_design.loop")
+    text = _page(site, "api/depth_design.simulation.loop")
     assert "simulate" in text and "SimulationResult" in text
     assert "Run the closed loop" in text
 

@@ -12,8 +12,8 @@ from dataclasses import replace
 import numpy as np
 
 from depth_design import Config
-from depth_design.discretization import filter_model
-from depth_design.estimator import kalman_filter
+from depth_design.estimation.kalman import kalman_filter
+from depth_design.system.models import filter_model
 
 
 def test_filterpy_estimator_matches_plain_kalman_filter() -> None:
@@ -24,7 +24,7 @@ def test_filterpy_estimator_matches_plain_kalman_filter() -> None:
     Q, R = np.diag(cfg.kalman.q_diag), np.diag(cfg.kalman.r_diag)
     x = np.array(cfg.kalman.x0)
     P = np.diag(cfg.kalman.p0_diag)
-    kf = kalman_filter(cfg)
+    kf = kalman_filter(cfg.kalman, model)
     rng = np.random.default_rng(3)
     for _ in range(500):
         y = rng.normal(size=3) * [1.0, 0.1, 0.1]

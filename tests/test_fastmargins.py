@@ -20,16 +20,15 @@ import numpy as np
 import pytest
 
 from depth_design import Config, ConfigError, Vehicle
-from depth_design.discretization import discretize
-from depth_design.fastmargins import (
+from depth_design.analysis.batch_margins import (
     MarginsBatch,
     batch_margins,
     config_margins,
     loop_polynomials,
     reference_margins,
 )
-from depth_design.plant import vehicle_ss
-from depth_design.stacked import (
+from depth_design.model.discretization import discretize
+from depth_design.model.stacked import (
     VEHICLE_FIELDS,
     discretize_stack,
     roots_stack,
@@ -37,6 +36,7 @@ from depth_design.stacked import (
     vehicle_matrices,
     vehicle_params,
 )
+from depth_design.model.vehicle import depth_tf, vehicle_ss
 
 NOMINAL = vehicle_params(Vehicle())
 
@@ -56,8 +56,6 @@ def sample(n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
 def test_paper_design_matches_stability_margins() -> None:
     m = config_margins(Config())
     c = Config().controller
-    from depth_design.plant import depth_tf
-
     L = ct.tf([c.kd, c.kp, c.ki], [1.0, 0.0]) * depth_tf(Config().vehicle)
     gm, pm, _sm, wpc, wgc, _wms = ct.stability_margins(L)
     assert m.gm[0] == pytest.approx(gm, rel=1e-9)  # 0.02628…, −31.6 dB

@@ -19,16 +19,23 @@ import numpy as np
 import pytest
 
 from depth_design import Config, ConfigError, Faults, simulate
-from depth_design.configio import config_from_toml, config_to_toml
-from depth_design.discretization import filter_model
-from depth_design.faults import FAULT_COUNTS, MISSING, REJECTED, UPDATED, fault_plan
-from depth_design.figures import fig_depth
-from depth_design.loop import draw_noise
-from depth_design.metrics import metrics_dict
+from depth_design.config.toml import config_from_toml, config_to_toml
+from depth_design.model.faults import (
+    FAULT_COUNTS,
+    MISSING,
+    REJECTED,
+    UPDATED,
+    FaultPlan,
+    fault_plan,
+)
+from depth_design.model.sensors import draw_noise
+from depth_design.simulation.figures import fig_depth
+from depth_design.simulation.metrics import metrics_dict
+from depth_design.system.models import filter_model
 
 from .conftest import short_config
 
-pytestmark = pytest.mark.filterwarnings("ignore::depth_design.diagnostics.DepthDesignWarning")
+pytestmark = pytest.mark.filterwarnings("ignore::depth_design.system.warnings.DepthDesignWarning")
 
 GATE_999 = 16.266  # scipy.stats.chi2.ppf(0.999, 3) = 16.2662...
 
@@ -42,8 +49,13 @@ def quiet(duration: float = 20.0) -> Config:
     return short_config(duration, steps=((0.5, 5.0),), disturbance=())
 
 
+def plan_of(cfg: Config) -> FaultPlan:
+    """The run's fault plan (drawn from the run's seed)."""
+    return fault_plan(cfg.faults, cfg.scenario, cfg.sensor.seed)
+
+
 def healthy_readings(cfg: Config, x: np.ndarray) -> np.ndarray:
-    v, _ = draw_noise(cfg)
+    v, _ = draw_noise(cfg.sensor, cfg.scenario)
     return x[:, :3] + v
 
 
@@ -80,14 +92,14 @@ def test_dropout_window_filter_only_predicts() -> None:
 
 def test_dropout_probability_rate_and_reproducibility() -> None:
     cfg = with_faults(quiet(20.0), dropout_probability=0.3)
-    plan = fault_plan(cfg)
+    plan = plan_of(cfg)
     n = cfg.n_steps
     count = int(plan.dropout.sum())
     sigma = math.sqrt(n * 0.3 * 0.7)
     assert abs(count - 0.3 * n) < 4 * sigma, count
-    np.testing.assert_array_equal(fault_plan(cfg).dropout, plan.dropout)
+    np.testing.assert_array_equal(plan_of(cfg).dropout, plan.dropout)
     other = replace(cfg, sensor=replace(cfg.sensor, seed=1))
-    assert not np.array_equal(fault_plan(other).dropout, plan.dropout)
+    assert not np.array_equal(plan_of(other).dropout, plan.dropout)
     # the faults have their own generator: the run's noise is the same with and without them
     r, clean = simulate(cfg), simulate(quiet(20.0))
     ok = ~plan.dropout
@@ -138,7 +150,7 @@ def test_outliers_are_exact_spikes_at_the_declared_rate() -> None:
     sigma = math.sqrt(n * 0.05 * 0.95)
     assert abs(hit.sum() - 0.05 * n) < 4 * sigma
     # y = (C x + v) + spike, so the difference is the spike to one rounding
-    np.testing.assert_allclose(spikes, fault_plan(cfg).spikes, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(spikes, plan_of(cfg).spikes, rtol=0, atol=1e-12)
 
 
 def estimation_rmse(cfg: Config) -> float:
@@ -171,7 +183,7 @@ def test_nis_gate_removes_outliers_from_the_estimate() -> None:
 def test_non_finite_measurements_are_missing_and_never_propagate(feedback: str) -> None:
     cfg = short_config(6.0)
     cfg = replace(cfg, controller=replace(cfg.controller, feedback=feedback))
-    v, _ = draw_noise(cfg)
+    v, _ = draw_noise(cfg.sensor, cfg.scenario)
     v = v.copy()
     v[50, 0] = np.nan
     v[60, 1] = np.inf
@@ -286,8 +298,9 @@ def test_cli_summary_and_metrics_report_the_faults(tmp_path: Any, capsys: Any) -
 
 def test_batch_engine_applies_the_same_faults() -> None:
     # reference: fault_metrics of simulate() on each seed (tests/test_batch.py checks the rest)
-    from depth_design.batch import flatten_metrics, simulate_batch
-    from depth_design.metrics import metrics_dict
+    from depth_design.simulation.batch import simulate_batch
+    from depth_design.simulation.metrics import metrics_dict
+    from depth_design.simulation.streamed import flatten_metrics
 
     cfg = with_faults(quiet(2.0), dropout_probability=0.1, outlier_rate=0.05, nis_gate=16.27)
     configs = [replace(cfg, sensor=replace(cfg.sensor, seed=s)) for s in (0, 1)]
@@ -307,7 +320,7 @@ def test_the_gate_gives_way_after_max_rejections_and_ends_a_lock_out() -> None:
     locked = simulate(with_faults(cfg, nis_gate=GATE_999))
     guarded = simulate(with_faults(cfg, nis_gate=GATE_999, gate_max_rejections=5))
     assert locked.fault_log is not None and guarded.fault_log is not None
-    from depth_design.metrics import _longest_run
+    from depth_design.simulation.metrics import _longest_run
 
     assert _longest_run(locked.fault_log.status == REJECTED) > 50  # over a second: a lock-out
     assert _longest_run(guarded.fault_log.status == REJECTED) <= 5
@@ -321,7 +334,7 @@ def test_the_gate_gives_way_after_max_rejections_and_ends_a_lock_out() -> None:
     err = [float(np.sqrt(np.mean((r.x[:, 0] - r.x_hat[:, 0]) ** 2))) for r in (locked, guarded)]
     assert err[1] < err[0] / 3
     # and the batch engine gives way at the same steps
-    from depth_design.batch import simulate_batch
+    from depth_design.simulation.batch import simulate_batch
 
     faulty = with_faults(cfg, nis_gate=GATE_999, gate_max_rejections=5)
     out = simulate_batch([faulty], keep="trajectories")

@@ -33,7 +33,7 @@ from depth_design.analysis import (
 
 from .conftest import short_config
 
-pytestmark = pytest.mark.filterwarnings("ignore::depth_design.diagnostics.DepthDesignWarning")
+pytestmark = pytest.mark.filterwarnings("ignore::depth_design.system.warnings.DepthDesignWarning")
 
 PASSING: dict[str, Any] = dict(kp=0.016, ki=0.001, kd=0.015)
 

@@ -17,14 +17,14 @@ import pytest
 import scipy.linalg
 
 from depth_design import Config, simulate
-from depth_design.loop import draw_measurement_noise
-from depth_design.scenario import scenario_signals
+from depth_design.model.scenario import scenario_signals
+from depth_design.model.sensors import draw_measurement_noise
 
 from .conftest import short_config
 
 # the paper's gains give an unstable linear loop: simulate() says so on every run
 # (tests/test_warnings.py checks the warnings themselves)
-pytestmark = pytest.mark.filterwarnings("ignore::depth_design.diagnostics.DepthDesignWarning")
+pytestmark = pytest.mark.filterwarnings("ignore::depth_design.system.warnings.DepthDesignWarning")
 
 
 def plain_matrices(cfg: Config, a2: float) -> tuple[np.ndarray, np.ndarray]:
@@ -102,7 +102,7 @@ def test_noisy_loop_matches_plain_loop(feedback: str) -> None:
         controller=replace(cfg.controller, feedback=feedback),
         kalman=replace(cfg.kalman, a2_est=1.0),
     )
-    noise = draw_measurement_noise(cfg)
+    noise = draw_measurement_noise(cfg.sensor, cfg.n_steps)
     result = simulate(cfg)
     ref = plain_loop(cfg, noise)
     for key in ("x", "x_hat", "delta_cmd"):

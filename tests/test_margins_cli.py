@@ -15,7 +15,7 @@ import pytest
 from depth_design import Config, config_from_toml
 from depth_design.cli import main
 
-pytestmark = pytest.mark.filterwarnings("ignore::depth_design.diagnostics.DepthDesignWarning")
+pytestmark = pytest.mark.filterwarnings("ignore::depth_design.system.warnings.DepthDesignWarning")
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 PASSING = str(EXAMPLES / "passing_pid.toml")

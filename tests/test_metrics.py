@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from depth_design.metrics import error_stats, running_stats, step_figures
+from depth_design.simulation.metrics import error_stats, running_stats, step_figures
 
 
 def test_error_stats_by_hand() -> None:

@@ -19,11 +19,7 @@ import pytest
 from scipy import stats
 
 from depth_design import Config, ConfigError, simulate
-from depth_design.batch import flatten_metrics
-from depth_design.consistency import chi2_bounds, ensemble_test
-from depth_design.errors import SimulationDivergedError
-from depth_design.metrics import metrics_dict
-from depth_design.montecarlo import (
+from depth_design.campaigns import (
     VARY_FIELDS,
     MetricSummary,
     parse_vary,
@@ -31,10 +27,14 @@ from depth_design.montecarlo import (
     run_seeds,
     sample_parameters,
 )
+from depth_design.core.errors import SimulationDivergedError
+from depth_design.estimation.consistency import chi2_bounds, ensemble_test
+from depth_design.simulation.metrics import metrics_dict
+from depth_design.simulation.streamed import flatten_metrics
 
 from .conftest import short_config
 
-pytestmark = pytest.mark.filterwarnings("ignore::depth_design.diagnostics.DepthDesignWarning")
+pytestmark = pytest.mark.filterwarnings("ignore::depth_design.system.warnings.DepthDesignWarning")
 
 
 def small() -> Config:

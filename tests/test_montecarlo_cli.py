@@ -9,7 +9,7 @@ import pytest
 
 from depth_design.cli import main
 
-pytestmark = pytest.mark.filterwarnings("ignore::depth_design.diagnostics.DepthDesignWarning")
+pytestmark = pytest.mark.filterwarnings("ignore::depth_design.system.warnings.DepthDesignWarning")
 
 SHORT = """
 [scenario]

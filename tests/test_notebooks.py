@@ -1,7 +1,7 @@
 """The notebooks of ``notebooks/`` run top to bottom on a fresh kernel.
 
 Each ``py:percent`` file is read with jupytext and executed with nbclient on a new
-``python3`` kernel of this interpreter (:mod:`depth_design._notebooks`). A guard
+``python3`` kernel of this interpreter (:mod:`depth_design.interactive.notebooks`). A guard
 counts them, so a notebook cannot silently drop out of the run, and each run time
 is written to ``test-artifacts/notebook_times.json``.
 """
@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from depth_design._notebooks import execute_notebook, notebook_sources
+from depth_design.interactive.notebooks import execute_notebook, notebook_sources
 
 ROOT = Path(__file__).resolve().parents[1]
 ARTIFACTS = ROOT / "test-artifacts"

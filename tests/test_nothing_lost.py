@@ -19,11 +19,11 @@ from typing import Any
 import pytest
 
 from depth_design import ConfigError, save_config
-from depth_design import runs as runs_mod
 from depth_design.cli import main
-from depth_design.configio import config_from_toml, load_config
-from depth_design.loop import simulate
-from depth_design.outputs import write_text_atomic
+from depth_design.config.toml import config_from_toml, load_config
+from depth_design.core.files import write_text_atomic
+from depth_design.reporting import outputs as outputs_mod
+from depth_design.simulation.loop import simulate
 
 from .conftest import short_config
 
@@ -70,9 +70,9 @@ def test_interrupt_between_figures_keeps_the_old_folder(
     old_run: Path, result: Any, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     before = snapshot(old_run)
-    monkeypatch.setattr(runs_mod, "figure_png", interrupt_after(3, runs_mod.figure_png))
+    monkeypatch.setattr(outputs_mod, "figure_png", interrupt_after(3, outputs_mod.figure_png))
     with pytest.raises(KeyboardInterrupt):
-        runs_mod.write_simulation(result, old_run, force=True)
+        outputs_mod.write_simulation(result, old_run, force=True)
     assert snapshot(old_run) == before
     assert leftovers(old_run.parent, {"run"}) == []
 
@@ -84,7 +84,7 @@ def test_interrupt_inside_a_file_write_leaves_no_temporary_file(
     # the bytes of the first file are written, then fsync is "interrupted" before the rename
     monkeypatch.setattr(os, "fsync", interrupt_after(0, os.fsync))
     with pytest.raises(KeyboardInterrupt):
-        runs_mod.write_simulation(result, old_run, force=True)
+        outputs_mod.write_simulation(result, old_run, force=True)
     assert snapshot(old_run) == before
     assert leftovers(old_run.parent, {"run"}) == []
 
@@ -110,7 +110,7 @@ def test_ctrl_c_in_the_cli_writes_nothing(
     cfg = tmp_path / "short.toml"
     cfg.write_text(SHORT)
     before = snapshot(old_run)
-    monkeypatch.setattr(runs_mod, "figure_png", interrupt_after(5, runs_mod.figure_png))
+    monkeypatch.setattr(outputs_mod, "figure_png", interrupt_after(5, outputs_mod.figure_png))
     status = main(["simulate", "--config", str(cfg), "--out", str(old_run), "--force"])
     assert status == 130
     assert "interrupted; nothing was written" in capsys.readouterr().err

@@ -1,13 +1,14 @@
 """Property-based tests over random valid configurations, and a fuzz test of the loader.
 
 Valid configurations are drawn from the same constraint declarations the
-dataclasses validate with (:mod:`depth_design.validation`), section by section,
+dataclasses validate with (:mod:`depth_design.core.validation`), section by section,
 so a new key is drawn as soon as it is declared. Properties:
 
 - load → save → load is the identity (TOML round trip);
-- the batch engine equals the reference loop to 1e-9 on every trajectory, for
-  random fault-free designs and scenarios (the batch engine refuses sensor
-  faults, see :func:`depth_design.batch.check_supported`);
+- the batch engine equals the reference loop to 1e-9 on every trajectory (or
+  1e-12 relative where a value is large: the NIS of a spike the gate rejects
+  reaches 1e6, where 1e-9 is a few units in the last place), for random designs
+  and scenarios with and without sensor faults;
 - the filter's covariance stays symmetric positive definite along the run's
   own update pattern (faults included), and every metric is finite;
 - the TOML loader, given random bytes, random text or random nested
@@ -34,13 +35,13 @@ from hypothesis import strategies as st
 
 from depth_design import Config, ConfigError, Faults, simulate
 from depth_design.config import SECTIONS
-from depth_design.configio import config_from_dict, config_from_toml, config_to_toml, load_config
-from depth_design.covariance import covariance_run
-from depth_design.estimator import kalman_filter
-from depth_design.faults import UPDATED
-from depth_design.loop import draw_noise
-from depth_design.metrics import metrics_dict
-from depth_design.validation import (
+from depth_design.config.toml import (
+    config_from_dict,
+    config_from_toml,
+    config_to_toml,
+    load_config,
+)
+from depth_design.core.validation import (
     Events,
     Interval,
     IntInterval,
@@ -50,8 +51,14 @@ from depth_design.validation import (
     Vector,
     Windows,
 )
+from depth_design.estimation.covariance import covariance_run
+from depth_design.estimation.kalman import kalman_filter
+from depth_design.model.faults import UPDATED
+from depth_design.model.sensors import draw_noise
+from depth_design.simulation.metrics import metrics_dict
+from depth_design.system.models import filter_model
 
-pytestmark = pytest.mark.filterwarnings("ignore::depth_design.diagnostics.DepthDesignWarning")
+pytestmark = pytest.mark.filterwarnings("ignore::depth_design.system.warnings.DepthDesignWarning")
 
 FLOAT_SPAN = 1e6  # finite stand-in for an unbounded side of an interval
 
@@ -219,10 +226,11 @@ TRAJECTORIES = ("x", "y", "x_hat", "P_diag", "innovation", "nis", "delta_cmd", "
 @given(st.booleans().flatmap(lambda faults: sane_config(faults=faults)))
 def test_batch_engine_equals_the_reference(cfg: Config) -> None:
     # with and without [faults]: dropouts, outliers, the NIS gate and a stuck sensor
-    from depth_design.batch import flatten_metrics, metric_names, simulate_batch
-    from depth_design.scenario import scenario_signals
+    from depth_design.model.scenario import scenario_signals
+    from depth_design.simulation.batch import simulate_batch
+    from depth_design.simulation.streamed import flatten_metrics, metric_names
 
-    noise = draw_noise(cfg)[0][None]
+    noise = draw_noise(cfg.sensor, cfg.scenario)[0][None]
     out = simulate_batch([cfg], noise=noise, keep="trajectories")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the design warnings of a random design
@@ -230,8 +238,9 @@ def test_batch_engine_equals_the_reference(cfg: Config) -> None:
     assert out.trajectories is not None
     for key in TRAJECTORIES:
         np.testing.assert_allclose(
-            getattr(out.trajectories, key)[0], getattr(ref, key), rtol=0, atol=1e-9, err_msg=key
-        )
+            getattr(out.trajectories, key)[0], getattr(ref, key), rtol=1e-12, atol=1e-9,
+            err_msg=key,
+        )  # fmt: skip
     assert ref.fault_log is not None
     np.testing.assert_array_equal(out.trajectories.status[0], ref.fault_log.status)
     flat = flatten_metrics(metrics_dict(ref))
@@ -266,7 +275,7 @@ def test_covariance_stays_positive_definite_and_metrics_are_finite(cfg: Config) 
     assert np.all(np.isfinite(r.x_hat)) and np.all(r.P_diag > 0)
     m = metrics_dict(r)
     assert _finite_numbers(m), m
-    kf = kalman_filter(cfg)
+    kf = kalman_filter(cfg.kalman, filter_model(cfg))
     run = covariance_run(kf.F, kf.Q, kf.R, kf.P, (r.fault_log.status == UPDATED)[:, None], 10)
     assert bool(run.positive_definite[0]) and run.max_asymmetry[0] < 1e-12
 

@@ -9,13 +9,14 @@ from pathlib import Path
 import pytest
 from matplotlib.figure import Figure
 
-from depth_design import ConfigError, OutputExistsError, load_config
+from depth_design import Config, ConfigError, OutputExistsError, load_config
 from depth_design.analysis.gate import GateThresholds
-from depth_design.analysis.loops import continuous_loop
 from depth_design.analysis.margins import loop_margins
 from depth_design.cli import main
-from depth_design.configio import save_config
-from depth_design.report import DESIGN_SECTIONS, Cell, Report, design_report
+from depth_design.config.toml import save_config
+from depth_design.reporting.design_report import DESIGN_SECTIONS, design_report
+from depth_design.reporting.report import Cell, Report, Section, TableBlock
+from depth_design.system.loops import continuous_loop, design_loops
 from tests.conftest import short_config
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -112,12 +113,51 @@ def test_paper_design_fails_the_summary_with_the_libraries_numbers(paper_report:
     assert paper_report.section("Limit cycle").status == "fail"
 
 
+def _table(section: Section, column: str) -> TableBlock:
+    """The one table of ``section`` that has ``column`` in its header."""
+    (table,) = [b for b in section.blocks if isinstance(b, TableBlock) and column in b.header]
+    return table
+
+
+@pytest.fixture(scope="module")
+def full_paper_report() -> Report:
+    """The paper's design, ``Config()`` as it is (the whole 80 s scenario)."""
+    return design_report(Config())
+
+
+def test_gate_table_shows_the_signed_gain_margin(full_paper_report: Report) -> None:
+    """The paper's loops are unstable with GM ≈ −31.6 dB: the CI-gate table's value is the
+    signed margin of the critical crossing (as :func:`loop_margins` gives it), not |GM|."""
+    table = _table(full_paper_report.section("Summary"), "criterion")
+    col = {name: i for i, name in enumerate(table.header)}
+    values = {
+        row[col["loop"]].text: row[col["value"]].text
+        for row in table.rows
+        if row[col["criterion"]].text == "gain_margin"
+    }
+    margins = {k: loop_margins(L) for k, L in design_loops(Config()).items()}
+    assert set(values) == set(margins) == {"continuous", "discrete", "estimator_loop"}
+    for key, text in values.items():
+        assert margins[key].gm_db < 0
+        assert text == f"{margins[key].gm_db:.4g} dB", key
+        assert text.startswith("-"), key
+    assert values["continuous"] == "-31.61 dB"
+
+
+def test_unstable_loops_have_undefined_peak_sensitivity(full_paper_report: Report) -> None:
+    """Every loop of the paper's design is unstable: its Ms cell says so, not a number."""
+    table = _table(full_paper_report.section("Margins of every loop"), "Ms")
+    ms = [row[table.header.index("Ms")] for row in table.rows]
+    assert len(ms) == 3
+    assert all(cell == Cell("undefined (unstable)", "fail") for cell in ms)
+
+
 def test_stable_design_passes_and_has_no_limit_cycle_section() -> None:
     # Small gains found by a coarse grid search on the continuous loop (GM ≈ 10 dB,
     # PM ≈ 95°); every loop's margins are recomputed below by the analysis, not assumed.
     from dataclasses import replace
 
-    from depth_design.analysis.loops import discrete_loop, estimator_loop
+    from depth_design.system.loops import discrete_loop, estimator_loop
 
     cfg = short_config(duration=12.0)
     cfg = replace(cfg, controller=replace(cfg.controller, kp=0.01, ki=0.0002, kd=0.02))

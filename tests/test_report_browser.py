@@ -51,7 +51,7 @@ def _require_browser() -> None:
 @pytest.fixture(scope="module")
 def report_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The report of the paper's design over a short scenario, written by the command."""
-    from depth_design.configio import save_config
+    from depth_design.config.toml import save_config
 
     tmp = tmp_path_factory.mktemp("report")
     save_config(short_config(duration=20.0), tmp / "short.toml")

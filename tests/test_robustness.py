@@ -1,6 +1,6 @@
 """Numerical robustness: the filter's covariance over 10⁶ steps and under bad scaling.
 
-The covariance recursion is run by :func:`depth_design.covariance.covariance_run`,
+The covariance recursion is run by :func:`depth_design.estimation.covariance.covariance_run`,
 which is checked here to be the same arithmetic as filterpy's
 ``KalmanFilter.update``/``predict`` (bit for bit: the same numpy and LAPACK calls
 in the same order), and then run for 10⁶ steps on a stack of filters at once:
@@ -19,13 +19,14 @@ import numpy as np
 import pytest
 
 from depth_design import Config, simulate
-from depth_design.covariance import covariance_run
-from depth_design.errors import SimulationDivergedError
-from depth_design.estimator import kalman_filter
+from depth_design.core.errors import SimulationDivergedError
+from depth_design.estimation.covariance import covariance_run
+from depth_design.estimation.kalman import kalman_filter
+from depth_design.system.models import filter_model
 
 from .conftest import run_command, short_config
 
-PAPER = kalman_filter(Config())
+PAPER = kalman_filter(Config().kalman, filter_model(Config()))
 
 #: (Q, R, P0): entries from 1e-12 to 1e0 (Q, R) and 1e-6 to 1e6 (P0).
 BADLY_SCALED = {
@@ -57,7 +58,7 @@ def test_fast_path_is_filterpys_arithmetic_bit_for_bit() -> None:
     updates = rng.random((n, len(names))) < 0.6
     run = covariance_run(PAPER.F, Q, R, P0, updates, check_every=n)
     for b in range(len(names)):
-        kf = kalman_filter(Config())
+        kf = kalman_filter(Config().kalman, filter_model(Config()))
         kf.Q, kf.R, kf.P = Q[b].copy(), R[b].copy(), P0[b].copy()
         for k in range(n):
             if updates[k, b]:
@@ -88,7 +89,7 @@ def test_covariance_stays_symmetric_positive_definite_over_a_million_steps() -> 
         assert run.max_asymmetry[i] < 1e-13, (label, run.max_asymmetry[i])
     # The all-updates paper filter converged: its covariance is filterpy's steady state
     # to 1e-12 (same recursion, 10^6 steps against 5,000).
-    kf = kalman_filter(Config())
+    kf = kalman_filter(Config().kalman, filter_model(Config()))
     for _ in range(5000):
         kf.update(np.zeros((3, 1)))
         kf.predict(u=np.zeros((1, 1)))

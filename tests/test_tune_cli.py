@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from depth_design.cli import main
-from depth_design.configio import load_config
+from depth_design.config.toml import load_config
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 LOOPS = ("continuous", "discrete", "estimator_loop")

@@ -18,18 +18,19 @@ import pytest
 from depth_design import Config, ConfigError, simulate
 from depth_design.analysis import continuous_loop
 from depth_design.analysis.margins import loop_margins
-from depth_design.plant import depth_tf
-from depth_design.step import rmse_window, step_config, step_report
+from depth_design.control.registry import STRUCTURES
+from depth_design.model.vehicle import depth_tf
 from depth_design.tuning import (
     InfeasibleTuningError,
     MarginRequirements,
-    _event_times,
     design_cost,
     pid_from_crossover,
     search_space,
     tune_lqi,
     tune_pid,
 )
+from depth_design.tuning.cost import _event_times
+from depth_design.tuning.evaluation import rmse_window, step_config, step_report
 
 from .conftest import short_config
 
@@ -126,13 +127,16 @@ def test_analytic_pid_refuses_phase_it_cannot_give(cfg12: Config) -> None:
 def test_search_space_writes_the_design_into_the_config() -> None:
     space = search_space("lqi")
     x = [0.0, 1.0, -1.0, -2.0, 0.5, 2.5, 15.0, 0.5, -3.0]
-    cfg = space.to_config(Config(), x)
+    cfg = STRUCTURES["lqi"].apply(Config(), space.values(x))
     assert cfg.controller.structure == "lqi"
     assert cfg.lqi.q_diag == pytest.approx((1.0, 10.0, 0.1, 0.01, 10**0.5))
     assert cfg.lqi.r == 1.0
     assert (cfg.reference.bandwidth_rad_s, cfg.reference.theta_limit_deg) == (2.5, 15.0)
     assert cfg.kalman.q_diag[3] == pytest.approx(1e-3)
-    cas = search_space("cascade").to_config(Config(), [-1, -2, 0, 0, 3.0, 20.0, 0.6, -2])
+    cas_space = search_space("cascade")
+    cas = STRUCTURES["cascade"].apply(
+        Config(), cas_space.values([-1, -2, 0, 0, 3.0, 20.0, 0.6, -2])
+    )
     assert cas.cascade.theta_limit_deg == 25.0 and cas.cascade.kz == pytest.approx(0.1)
 
 

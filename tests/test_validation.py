@@ -28,9 +28,7 @@ from matplotlib.figure import Figure
 import depth_design
 from depth_design import Config, ConfigError, Controller, Scenario, Vehicle
 from depth_design.config import SECTIONS
-from depth_design.estimator import kalman_filter
-from depth_design.faults import Faults
-from depth_design.validation import (
+from depth_design.core.validation import (
     Array,
     Covariance,
     Events,
@@ -44,19 +42,34 @@ from depth_design.validation import (
     Windows,
     checked,
 )
+from depth_design.estimation.kalman import kalman_filter
+from depth_design.model.faults import Faults
+from depth_design.system.models import filter_model
 
 from .conftest import run_command, short_config
 
-#: Modules whose public functions must declare a constraint for every argument.
+#: Modules (their path inside ``depth_design``) whose public functions must declare a
+#: constraint for every argument. They cover the flat modules of the old layout: configio,
+#: controller, covariance, diagnostics, discretization, estimator, faults, figures, loop,
+#: metrics, outputs, plant, runs and scenario.
 CHECKED_MODULES = (
-    "configio", "controller", "covariance", "diagnostics", "discretization", "estimator",
-    "faults", "figures", "loop", "metrics", "outputs", "plant", "runs", "scenario",
+    "config.toml", "control.base", "control.pid", "core.files", "estimation.covariance",
+    "estimation.kalman", "estimation.nis", "model.discretization", "model.faults",
+    "model.scenario", "model.sensors", "model.vehicle", "reporting.outputs",
+    "simulation.figures", "simulation.loop", "simulation.metrics", "system.models",
+    "system.warnings",
 )  # fmt: skip
 #: Public functions that are exempt, and why.
 EXEMPT = {
-    "depth_design.validation.checked": "the decorator itself",
-    "depth_design.validation.validate_dataclass": "called by the dataclasses on themselves",
-    "depth_design.plant.measurement_matrix": "takes no argument",
+    "depth_design.core.validation.checked": "the decorator itself",
+    "depth_design.core.validation.validate_dataclass": "called by the dataclasses on themselves",
+    "depth_design.model.vehicle.measurement_matrix": "takes no argument",
+    "depth_design.control.base.laws_of": "internal helper of the structures' batch laws",
+    "depth_design.control.base.relabel": "internal helper naming python-control's results",
+    "depth_design.estimation.nis.nis_window_edges": "internal helper shared with the batch engine",
+    "depth_design.estimation.nis.window_verdicts": "internal helper shared with the batch engine",
+    "depth_design.model.faults.fault_counts": "internal helper shared with the batch engine",
+    "depth_design.system.models.as_models": "internal helper: a design as its built models",
 }
 
 
@@ -84,7 +97,7 @@ def _public_functions() -> list[tuple[str, Callable[..., Any]]]:
 
 PUBLIC = _public_functions()
 #: Public functions that take any keyword by design, and why.
-ANY_KEYWORD = {"depth_design.validation.checked": "takes the constraints by argument name"}
+ANY_KEYWORD = {"depth_design.core.validation.checked": "takes the constraints by argument name"}
 WALKED = [(q, f) for q, f in PUBLIC if q not in ANY_KEYWORD]
 
 
@@ -98,46 +111,58 @@ def test_unknown_keyword_is_a_type_error(qualname: str, func: Callable[..., Any]
 
 def _valid_arguments(tmp: Path) -> dict[str, dict[str, Any]]:
     """A valid call of every checked public function (the baseline of the invalid cases)."""
-    from depth_design.controller import pid_controller
-    from depth_design.plant import vehicle_ss
+    from depth_design.control.pid import pid_controller
+    from depth_design.model.vehicle import vehicle_ss
 
     cfg = short_config(2.0, steps=((0.5, 1.0),), disturbance=())
     sig = np.linspace(0.0, 1.0, 11)
-    kf = kalman_filter(cfg)
+    kf = kalman_filter(cfg.kalman, filter_model(cfg))
     result = _short_result()
     return {
-        "configio.config_from_dict": {"data": {}},
-        "configio.config_from_toml": {"text": ""},
-        "configio.load_config": {"path": tmp / "c.toml"},
-        "configio.config_to_dict": {"config": cfg},
-        "configio.config_to_toml": {"config": cfg},
-        "configio.save_config": {"config": cfg, "path": tmp / "c.toml"},
-        "plant.vehicle_ss": {"vehicle": Vehicle(), "a2": 1.0, "name": "v"},
-        "plant.depth_tf": {"vehicle": Vehicle()},
-        "discretization.discretize": {"sys": vehicle_ss(Vehicle()), "ts": 0.02, "method": "zoh"},
-        "discretization.plant_model": {"config": cfg, "method": "euler"},
-        "discretization.filter_model": {"config": cfg, "method": "euler"},
-        "controller.saturation_block": {"u_limit": 0.3, "ts": 0.02, "name": "s"},
-        "controller.pid_controller": {"gains": Controller(), "ts": 0.02},
-        "controller.initial_state": {"controller": pid_controller(Controller(), 0.02)},
-        "controller.pid_law_ss": {"gains": Controller(), "ts": 0.02},
-        "controller.build_controller": {"config": cfg},
-        "controller.control_law_ss": {"config": cfg},
-        "estimator.kalman_filter": {"config": cfg, "model": None},
-        "scenario.event_index": {"t": 1.0, "ts": 0.02},
-        "scenario.scenario_signals": {"scenario": Scenario()},
-        "loop.draw_measurement_noise": {"config": cfg, "rng": np.random.default_rng(0)},
-        "loop.draw_noise": {"config": cfg},
-        "loop.simulate": {
-            "config": cfg,
+        "config.toml.config_from_dict": {"data": {}},
+        "config.toml.config_from_toml": {"text": ""},
+        "config.toml.load_config": {"path": tmp / "c.toml"},
+        "config.toml.config_to_dict": {"config": cfg},
+        "config.toml.config_to_toml": {"config": cfg},
+        "config.toml.save_config": {"config": cfg, "path": tmp / "c.toml"},
+        "model.vehicle.vehicle_ss": {"vehicle": Vehicle(), "a2": 1.0, "name": "v"},
+        "model.vehicle.depth_tf": {"vehicle": Vehicle()},
+        "model.discretization.discretize": {
+            "sys": vehicle_ss(Vehicle()),
+            "ts": 0.02,
+            "method": "zoh",
+        },
+        "system.models.plant_model": {"config": cfg, "method": "euler"},
+        "system.models.filter_model": {"config": cfg, "method": "euler"},
+        "system.models.build_models": {"config": cfg, "reuse": None},
+        "system.models.truth_plant": {"vehicle": Vehicle(), "ts": 0.02, "method": "zoh"},
+        "control.base.saturation_block": {"u_limit": 0.3, "ts": 0.02, "name": "s"},
+        "control.pid.pid_controller": {"gains": Controller(), "ts": 0.02},
+        "control.base.initial_state": {"controller": pid_controller(Controller(), 0.02)},
+        "control.pid.pid_law_ss": {"gains": Controller(), "ts": 0.02},
+        "estimation.kalman.kalman_filter": {"kalman": cfg.kalman, "model": filter_model(cfg)},
+        "estimation.kalman.steady_state_kalman_gain": {
+            "kalman": cfg.kalman,
+            "model": filter_model(cfg),
+        },
+        "model.scenario.event_index": {"t": 1.0, "ts": 0.02},
+        "model.scenario.scenario_signals": {"scenario": Scenario()},
+        "model.sensors.draw_measurement_noise": {
+            "sensor": cfg.sensor,
+            "n": cfg.n_steps,
+            "rng": np.random.default_rng(0),
+        },
+        "model.sensors.draw_noise": {"sensor": cfg.sensor, "scenario": cfg.scenario},
+        "simulation.loop.simulate": {
+            "design": cfg,
             "noise": None,
             "process_noise": None,
             "controller": None,
             "plant": None,
         },
-        "metrics.error_stats": {"e": sig},
-        "metrics.running_stats": {"e": sig},
-        "metrics.step_figures": {
+        "simulation.metrics.error_stats": {"e": sig},
+        "simulation.metrics.running_stats": {"e": sig},
+        "simulation.metrics.step_figures": {
             "t": sig,
             "z": sig,
             "z_ref": sig,
@@ -145,33 +170,51 @@ def _valid_arguments(tmp: Path) -> dict[str, dict[str, Any]]:
             "step_indices": (1,),
             "band_fraction": 0.02,
         },
-        "metrics.metrics_dict": {"result": result},
-        "figures.paper_figures": {"result": result},
-        "outputs.write_bytes_atomic": {"path": tmp / "a.bin", "data": b""},
-        "outputs.write_text_atomic": {"path": tmp / "a.txt", "text": ""},
-        "outputs.check_output_dir": {"out": tmp / "o", "force": False},
-        "outputs.staged_output_dir": {"out": tmp / "o", "force": False},
-        "runs.figure_png": {"fig": Figure(), "dpi": 50},
-        "runs.write_json": {"path": tmp / "m.json", "data": {}},
-        "runs.write_simulation": {"result": result, "out": tmp / "o", "force": False},
-        "faults.fault_plan": {"config": cfg},
-        "faults.fault_generator": {"seed": 0},
-        "faults.fault_draws": {"faults": Faults(), "n": 10, "ts": 0.02, "seed": 0},
-        "faults.update_filter": {"kf": kf, "y": np.zeros(3), "nis_gate": None, "force": False},
-        "faults.fault_spans": {"result": result},
-        "faults.fault_metrics": {"result": result},
-        "diagnostics.closed_loop_poles": {"config": cfg},
-        "diagnostics.design_warnings": {"config": cfg},
-        "diagnostics.warn_design": {"config": cfg},
-        "diagnostics.filter_divergence": {
+        "simulation.metrics.tracking_errors": {"result": result},
+        "simulation.metrics.estimation_errors": {"result": result},
+        "simulation.metrics.metrics_dict": {"result": result},
+        "simulation.figures.paper_figures": {"result": result},
+        "core.files.write_bytes_atomic": {"path": tmp / "a.bin", "data": b""},
+        "core.files.write_text_atomic": {"path": tmp / "a.txt", "text": ""},
+        "core.files.check_output_dir": {"out": tmp / "o", "force": False},
+        "core.files.staged_output_dir": {"out": tmp / "o", "force": False},
+        "reporting.outputs.figure_png": {"fig": Figure(), "dpi": 50},
+        "reporting.outputs.write_json": {"path": tmp / "m.json", "data": {}},
+        "reporting.outputs.write_simulation": {"result": result, "out": tmp / "o", "force": False},
+        "model.faults.fault_plan": {
+            "faults": cfg.faults,
+            "scenario": cfg.scenario,
+            "seed": cfg.sensor.seed,
+        },
+        "model.faults.fault_generator": {"seed": 0},
+        "model.faults.fault_draws": {"faults": Faults(), "n": 10, "ts": 0.02, "seed": 0},
+        "model.faults.fault_spans": {"log": result.fault_log, "t": result.t, "ts": 0.02},
+        "model.faults.fault_summary": {
+            "faults": Faults(),
+            "log": result.fault_log,
+            "ts": 0.02,
+            "n": result.config.n_steps,
+        },
+        "estimation.kalman.update_filter": {
+            "kf": kf,
+            "y": np.zeros(3),
+            "nis_gate": None,
+            "force": False,
+        },
+        "simulation.metrics.result_fault_spans": {"result": result},
+        "simulation.metrics.fault_metrics": {"result": result},
+        "system.warnings.closed_loop_poles": {"design": cfg},
+        "system.warnings.design_warnings": {"design": cfg},
+        "system.warnings.warn_design": {"design": cfg},
+        "estimation.nis.filter_divergence": {
             "nis": sig,
             "ts": 0.02,
             "rejected": None,
             "window_s": 1.0,
             "confidence": 0.9,
         },
-        "diagnostics.filter_health": {"result": result},
-        "covariance.covariance_run": {
+        "simulation.metrics.filter_health": {"result": result},
+        "estimation.covariance.covariance_run": {
             "F": np.eye(4),
             "Q": np.eye(4),
             "R": np.eye(3),
@@ -201,14 +244,16 @@ def _checked_functions() -> list[tuple[str, Callable[..., Any]]]:
     return [
         (q.removeprefix("depth_design."), f)
         for q, f in PUBLIC
-        if q.split(".")[1] in CHECKED_MODULES and q not in EXEMPT
+        if f.__module__.removeprefix("depth_design.") in CHECKED_MODULES and q not in EXEMPT
     ]
 
 
 def test_every_argument_of_every_checked_function_is_declared(tmp_path: Path) -> None:
     valid = _valid_arguments(tmp_path)
     funcs = _checked_functions()
-    assert len(funcs) >= 45  # a guard: functions cannot silently drop out of the walk
+    assert len(funcs) >= 51  # a guard: functions cannot silently drop out of the walk
+    # and no listed module can drop out (a misspelt or moved module path)
+    assert {f.__module__.removeprefix("depth_design.") for _, f in funcs} == set(CHECKED_MODULES)
     assert {name for name, _ in funcs} == set(valid), "a public function has no valid call"
     for name, func in funcs:
         declared = getattr(func, "__constraints__", None)
@@ -252,14 +297,14 @@ def test_invalid_argument_is_a_one_line_config_error(
 
 
 def test_the_walk_covers_many_cases() -> None:
-    assert len(INVALID) > 300
+    assert len(INVALID) > 500
 
 
 def test_cross_argument_checks() -> None:
     cfg = short_config(1.0, steps=((0.5, 1.0),), disturbance=())
     with pytest.raises(ConfigError, match=r"noise must be an array of shape \(51, 3\)"):
         depth_design.simulate(cfg, noise=np.zeros((50, 3)))
-    from depth_design.covariance import covariance_run
+    from depth_design.estimation.covariance import covariance_run
 
     with pytest.raises(ConfigError, match=r"covariance_run: R must have shape \(3, 3\)"):
         covariance_run(np.eye(4), np.eye(4), np.eye(4), np.eye(4), np.ones((2, 1), dtype=bool))
@@ -271,7 +316,7 @@ def test_cross_argument_checks() -> None:
     asymmetric[0, 1] = 1.0
     with pytest.raises(ConfigError, match=r"covariance_run: Q\[0\] must be .*; got a non-symm"):
         covariance_run(np.eye(4), asymmetric, np.eye(3), np.eye(4), np.ones((2, 1), dtype=bool))
-    from depth_design.diagnostics import filter_divergence
+    from depth_design.estimation.nis import filter_divergence
 
     with pytest.raises(ConfigError, match="rejected must have the shape of nis"):
         filter_divergence(np.ones(10), 0.1, rejected=np.ones(9, dtype=bool))
@@ -381,4 +426,4 @@ def test_cli_debug_shows_the_traceback(tmp_path: Path) -> None:
     assert "controller.kp must be a float in the range (-inf, inf); got nan" in plain.stderr
     debug = run_command("--debug", *tail)
     assert debug.returncode == 1 and "Traceback (most recent call last)" in debug.stderr
-    assert "depth_design.errors.ConfigError: controller.kp must be" in debug.stderr
+    assert "depth_design.core.errors.ConfigError: controller.kp must be" in debug.stderr

@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 from depth_design import Config, Controller, Kalman, Scenario, Sensor, simulate
-from depth_design.diagnostics import (
+from depth_design.system.warnings import (
     DepthDesignWarning,
     closed_loop_poles,
     design_warnings,

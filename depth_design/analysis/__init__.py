@@ -1,7 +1,8 @@
-"""Loop analysis of the depth loop, on python-control.
+"""Loop analysis of a design, on python-control.
 
-* :mod:`.loops` — loop transfer functions: continuous, discrete, and with the filter in the loop;
+* :mod:`.frequency` — frequency responses and the grids they are evaluated on;
 * :mod:`.margins` — gain, phase, delay and disk margins, peak sensitivity, closed-loop stability;
+* :mod:`.batch_margins` — the same for thousands of sampled PID loops at once;
 * :mod:`.limitcycle` — describing-function prediction of the saturation limit cycle, and the
   oscillation measured in a simulation;
 * :mod:`.discretization_study` — Euler, ZOH and Tustin side by side, the largest stable Euler ts;
@@ -9,15 +10,29 @@
 * :mod:`.gate` — the CI gate on margin thresholds, with a JUnit XML report;
 * :mod:`.summary` — all of it for one design (what ``depth-design margins`` prints).
 
+The loops themselves are built with the design's models
+(:mod:`depth_design.system.loops`) and re-exported here.
+
 Examples
 --------
->>> from depth_design import Config
+>>> from depth_design.config import Config
 >>> from depth_design.analysis import continuous_loop, loop_margins
 >>> m = loop_margins(continuous_loop(Config()))
 >>> m.stable, round(m.gm_db, 2), round(m.pm_deg, 2)
 (False, -31.61, -91.25)
 """
 
+from ..estimation.kalman import steady_state_kalman_gain
+from ..system.loops import (
+    LOOP_KEYS,
+    MEASUREMENT_INPUTS,
+    continuous_loop,
+    controller_ss,
+    design_loops,
+    discrete_loop,
+    estimator_loop,
+    open_controller_ss,
+)
 from .discretization_study import (
     DiscretizationStudy,
     MethodComparison,
@@ -26,6 +41,7 @@ from .discretization_study import (
     discretization_study,
     max_stable_ts,
 )
+from .frequency import frequency_grid, frequency_response
 from .gate import CriterionResult, GateResult, GateThresholds, check_margins
 from .limitcycle import (
     DescribingFunctionPrediction,
@@ -36,17 +52,8 @@ from .limitcycle import (
     predict_limit_cycle,
     saturation_linear_part,
 )
-from .loops import (
-    MEASUREMENT_INPUTS,
-    continuous_loop,
-    controller_ss,
-    discrete_loop,
-    estimator_loop,
-    open_controller_ss,
-    steady_state_kalman_gain,
-)
-from .margins import LoopMargins, frequency_grid, frequency_response, loop_margins
-from .summary import LOOP_KEYS, DesignAnalysis, analyse_design
+from .margins import LoopMargins, loop_margins
+from .summary import DesignAnalysis, analyse_design, design_margins
 
 __all__ = [
     "LOOP_KEYS",
@@ -67,6 +74,8 @@ __all__ = [
     "closed_loop_spectral_radius",
     "continuous_loop",
     "controller_ss",
+    "design_loops",
+    "design_margins",
     "discrete_loop",
     "discretization_study",
     "estimator_loop",

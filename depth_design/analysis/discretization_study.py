@@ -35,12 +35,14 @@ from typing import Any
 import numpy as np
 from scipy.optimize import brentq, linear_sum_assignment
 
-from ..config import Config
-from ..discretization import METHODS, plant_model
-from ..errors import ConfigError
-from ..plant import vehicle_ss
-from .loops import continuous_loop, discrete_loop, estimator_loop
+from ..config.config import Config
+from ..core.errors import ConfigError
+from ..core.html import Mark, html_table
+from ..model.discretization import METHODS
+from ..system.loops import continuous_loop, discrete_loop, estimator_loop
+from ..system.models import LoopModels, as_models
 from .margins import LoopMargins, loop_margins
+from .plots import discretization_figure
 
 __all__ = [
     "DiscretizationStudy",
@@ -171,42 +173,63 @@ class DiscretizationStudy:
             "notes": dict(self.notes),
         }
 
+    def _repr_html_(self) -> str:
+        rows: list[list[Any]] = [
+            [name, c.max_pole_error, c.max_pole_modulus, c.margins.gm_db, c.margins.pm_deg,
+             Mark("yes" if c.margins.stable else "NO", c.margins.stable)]
+            for name, c in self.methods.items()
+        ]  # fmt: skip
+        e = self.euler_stability
+        caption = f"Discretisations at ts = {self.ts:g} s (depth loop)"
+        if e is not None:
+            ts_max = "none" if e.ts_max is None else f"{e.ts_max:.4g} s"
+            caption += f"; largest stable Euler ts: {ts_max}"
+        return html_table(
+            ["method", "max pole error", "max |pole|", "GM dB", "PM °", "stable"], rows,
+            caption=caption,
+        )  # fmt: skip
+
     def plot(self, **kwargs: Any) -> Any:
         """Pole map of the three discretisations (:func:`~.plots.discretization_figure`)."""
-        from .plots import discretization_figure
-
         return discretization_figure(self, **kwargs)
 
 
-def _at_ts(config: Config, ts: float) -> Config:
-    sc = config.scenario
-    return replace(config, scenario=replace(sc, ts=float(ts), duration=max(sc.duration, ts)))
+def _at_ts(m: LoopModels, ts: float) -> LoopModels:
+    """The design's models at sampling time ``ts`` (the vehicle's continuous model reused)."""
+    sc = m.config.scenario
+    at = replace(sc, ts=float(ts), duration=max(sc.duration, ts))
+    return m.with_config(replace(m.config, scenario=at))
 
 
 def closed_loop_spectral_radius(
-    config: Config, ts: float | None = None, method: str = "euler", loop: str = "discrete"
+    design: Config | LoopModels,
+    ts: float | None = None,
+    method: str = "euler",
+    loop: str = "discrete",
 ) -> float:
-    """``max |p|`` of the closed discrete loop at sampling time ``ts`` (default the config's).
+    """``max |p|`` of the closed discrete loop at sampling time ``ts`` (default the design's).
 
     Examples
     --------
-    >>> from depth_design import Config
+    >>> from depth_design.config import Config
     >>> round(closed_loop_spectral_radius(Config()), 6)  # the paper's gains: > 1, unstable
     1.027093
     """
     if loop not in LOOPS:
         raise ConfigError(f"loop must be one of {', '.join(map(repr, LOOPS))}; got {loop!r}")
-    cfg = config if ts is None else _at_ts(config, ts)
+    m = as_models(design)
+    m = m if ts is None else _at_ts(m, ts)
     if loop == "discrete":
-        L = discrete_loop(cfg, method)
+        L = discrete_loop(m, method)
     else:
-        L = estimator_loop(replace(cfg, scenario=replace(cfg.scenario, discretization=method)))
+        sc = replace(m.config.scenario, discretization=method)
+        L = estimator_loop(m.with_config(replace(m.config, scenario=sc)))
     A = np.asarray(L.A) - np.asarray(L.B) @ np.asarray(L.C) / (1.0 + float(L.D[0, 0]))
     return float(np.max(np.abs(np.linalg.eigvals(A)))) if A.size else 0.0
 
 
 def max_stable_ts(
-    config: Config,
+    design: Config | LoopModels,
     method: str = "euler",
     *,
     loop: str = "discrete",
@@ -221,7 +244,7 @@ def max_stable_ts(
 
     Parameters
     ----------
-    config : Config
+    design : Config or LoopModels
         The design (its ``scenario.ts`` is replaced during the scan).
     method : {"euler", "zoh", "tustin"}
         Discretisation of the plant.
@@ -248,10 +271,12 @@ def max_stable_ts(
     if loop == "estimator" and method == "tustin":
         raise ConfigError("loop 'estimator' needs method 'euler' or 'zoh' (the filter's model)")
 
-    def excess(ts: float) -> float:
-        return closed_loop_spectral_radius(config, ts, method, loop) - 1.0
+    m = as_models(design)
 
-    rho_ts = excess(config.scenario.ts) + 1.0
+    def excess(ts: float) -> float:
+        return closed_loop_spectral_radius(m, ts, method, loop) - 1.0
+
+    rho_ts = excess(m.ts) + 1.0
     grid = np.geomspace(ts_lo, ts_hi, n_scan)
     values = [excess(t) for t in grid]
     if values[0] >= 0.0:
@@ -294,7 +319,7 @@ def _match(poles: np.ndarray, exact: np.ndarray) -> tuple[np.ndarray, np.ndarray
 
 
 def discretization_study(
-    config: Config,
+    design: Config | LoopModels,
     methods: tuple[str, ...] = ("euler", "zoh", "tustin"),
     *,
     scan_ts: bool = True,
@@ -303,7 +328,7 @@ def discretization_study(
 
     Parameters
     ----------
-    config : Config
+    design : Config or LoopModels
         The design, at its own ``scenario.ts``.
     methods : tuple of str
         Methods to compare, among ``"euler"``, ``"zoh"``, ``"tustin"``.
@@ -314,12 +339,17 @@ def discretization_study(
     -------
     DiscretizationStudy
     """
-    ts = config.scenario.ts
-    s = np.linalg.eigvals(np.asarray(vehicle_ss(config.vehicle).A)).astype(complex)
+    m = as_models(design)
+    ts = m.ts
+    s = np.linalg.eigvals(np.asarray(m.plant_ss.A)).astype(complex)
     exact_all = np.exp(s * ts)
     out: dict[str, MethodComparison] = {}
     for method in methods:
-        sysd = plant_model(config, method).sys
+        if method not in METHODS:
+            raise ConfigError(
+                f"methods must be among {', '.join(map(repr, METHODS))}; got {method!r}"
+            )
+        sysd = m.discrete_plant(method).sys
         p = np.linalg.eigvals(np.asarray(sysd.A)).astype(complex)
         pm, ex = _match(p, exact_all)
         out[method] = MethodComparison(
@@ -328,9 +358,9 @@ def discretization_study(
             exact=tuple(complex(v) for v in ex),
             max_pole_error=float(np.max(np.abs(pm - ex))),
             max_pole_modulus=float(np.max(np.abs(p))),
-            margins=loop_margins(discrete_loop(config, method), name=f"L_discrete_{method}"),
+            margins=loop_margins(discrete_loop(m, method), name=f"L_discrete_{method}"),
         )
-    cont = loop_margins(continuous_loop(config))
+    cont = loop_margins(continuous_loop(m))
     notes = {}
     if scan_ts and not cont.stable:
         notes["euler_stability"] = (
@@ -342,6 +372,6 @@ def discretization_study(
         continuous_poles=tuple(complex(v) for v in s),
         methods=out,
         continuous_margins=cont,
-        euler_stability=max_stable_ts(config, "euler") if scan_ts else None,
+        euler_stability=max_stable_ts(m, "euler") if scan_ts else None,
         notes=notes,
     )

@@ -16,7 +16,7 @@ Criteria, for each loop (``continuous``, ``discrete``, ``estimator_loop``):
 
 Examples
 --------
->>> from depth_design import Config
+>>> from depth_design.config import Config
 >>> from depth_design.analysis import continuous_loop, loop_margins
 >>> result = check_margins({"continuous": loop_margins(continuous_loop(Config()))})
 >>> result.passed
@@ -30,20 +30,17 @@ from __future__ import annotations
 import math
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from ..outputs import write_text_atomic
-from ..validation import Interval, OptionalInterval, validate_dataclass
+from ..core.files import write_text_atomic
+from ..core.html import Mark, fmt_number, html_table
+from ..core.params import param
+from ..core.validation import Interval, OptionalInterval, validate_dataclass
 from .margins import LoopMargins
 
 __all__ = ["CriterionResult", "GateResult", "GateThresholds", "check_margins", "junit_error_xml"]
-
-
-def _f(default: Any, constraint: Any, doc: str, unit: str = "") -> Any:
-    """A dataclass field with its constraint, unit and one-line doc in metadata."""
-    return field(default=default, metadata={"constraint": constraint, "doc": doc, "unit": unit})
 
 
 @dataclass(frozen=True)
@@ -61,9 +58,9 @@ class GateThresholds:
         does not check it.
     """
 
-    min_gm_db: float = _f(6.0, Interval(0.0, None, "left"), "smallest gain margin", "dB")
-    min_pm_deg: float = _f(45.0, Interval(0.0, 180.0, "left"), "smallest phase margin", "deg")
-    min_disk_margin: float | None = _f(
+    min_gm_db: float = param(6.0, Interval(0.0, None, "left"), "smallest gain margin", "dB")
+    min_pm_deg: float = param(45.0, Interval(0.0, 180.0, "left"), "smallest phase margin", "deg")
+    min_disk_margin: float | None = param(
         None, OptionalInterval(0.0, 2.0, "left"), "smallest disk margin α"
     )
 
@@ -93,6 +90,10 @@ class CriterionResult:
         loop (meaningless).
     message : str
         One line saying what was checked and the outcome.
+    signed : float or None
+        The value as a table shows it: for ``gain_margin`` the critical crossing's
+        signed margin (negative: the gain must fall by that much, or the loop is past
+        instability), whose magnitude ``value`` is; otherwise ``value``.
     """
 
     loop: str
@@ -102,6 +103,12 @@ class CriterionResult:
     threshold: float | None
     shortfall: float
     message: str
+    signed: float | None = None
+
+    @property
+    def shown(self) -> float | None:
+        """:attr:`signed` when set, else :attr:`value`."""
+        return self.value if self.signed is None else self.signed
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -138,6 +145,18 @@ class GateResult:
     def failures(self) -> tuple[CriterionResult, ...]:
         return tuple(c for c in self.checks if not c.passed)
 
+    def _repr_html_(self) -> str:
+        rows = [
+            [c.loop, c.criterion, fmt_number(c.shown), fmt_number(c.threshold),
+             Mark("PASS" if c.passed else "FAIL", c.passed), c.message]
+            for c in self.checks
+        ]  # fmt: skip
+        verdict = "PASSED" if self.passed else f"FAILED ({len(self.failures)} checks)"
+        return html_table(
+            ["loop", "criterion", "value", "threshold", "result", "detail"], rows,
+            caption=f"CI gate: {verdict}",
+        )  # fmt: skip
+
     def summary(self) -> str:
         """``gate: PASSED`` or ``gate: FAILED`` and one line per failed criterion."""
         head = f"gate: {'PASSED' if self.passed else 'FAILED'} ({len(self.checks)} checks, " + (
@@ -163,7 +182,7 @@ class GateResult:
 
         Examples
         --------
-        >>> from depth_design import Config
+        >>> from depth_design.config import Config
         >>> from depth_design.analysis import continuous_loop, loop_margins
         >>> xml = check_margins({"continuous": loop_margins(continuous_loop(Config()))}
         ...                     ).to_junit_xml()
@@ -288,13 +307,12 @@ def _loop_checks(key: str, m: LoopMargins, t: GateThresholds) -> list[CriterionR
             )
         )
     gm = m.gm_min_abs_db
-    out.append(
-        _threshold_check(
-            key, "gain_margin", m.stable, gm, gm, t.min_gm_db, " dB",
-            f"min |GM| = {_fmt(gm, ' dB')} (GM {_fmt(m.gm_db, ' dB')} at {m.wpc_rad_s:.4g} rad/s)",
-            f"≥ {t.min_gm_db:g} dB",
-        )
+    gain = _threshold_check(
+        key, "gain_margin", m.stable, gm, gm, t.min_gm_db, " dB",
+        f"min |GM| = {_fmt(gm, ' dB')} (GM {_fmt(m.gm_db, ' dB')} at {m.wpc_rad_s:.4g} rad/s)",
+        f"≥ {t.min_gm_db:g} dB",
     )  # fmt: skip
+    out.append(replace(gain, signed=m.gm_db))
     out.append(
         _threshold_check(
             key, "phase_margin", m.stable, abs(m.pm_deg), m.pm_deg, t.min_pm_deg, "°",

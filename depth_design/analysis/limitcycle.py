@@ -31,7 +31,7 @@ amplitudes of depth, pitch, rate and saturation input.
 
 Examples
 --------
->>> from depth_design import Config
+>>> from depth_design.config import Config
 >>> p = predict_limit_cycle(Config())
 >>> p.predicted, round(p.frequency_rad_s, 3), round(p.amplitude, 2)
 (True, 1.017, 15.18)
@@ -41,19 +41,23 @@ from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any
 
 import control as ct
 import numpy as np
 from scipy.optimize import brentq
 
-from ..config import Config
-from ..controller import control_law_ss, pid_law_ss
-from ..errors import ConfigError
-from ..loop import SimulationResult
-from .loops import _plant_y, open_controller_ss
-from .margins import frequency_grid, frequency_response, loop_margins
+from ..config.config import Config
+from ..core.errors import ConfigError
+from ..core.html import html_table
+from ..simulation.loop import simulate
+from ..simulation.result import SimulationResult
+from ..system.loops import open_controller_ss, plant_outputs
+from ..system.models import LoopModels, as_models
+from .frequency import frequency_grid, frequency_response
+from .margins import loop_margins
+from .plots import describing_function_figure
 
 __all__ = [
     "DescribingFunctionPrediction",
@@ -249,10 +253,24 @@ class LimitCycle:
         }
         return out
 
+    def _repr_html_(self) -> str:
+        p, m = self.prediction, self.measured
+        harmonic = m.first_harmonic if m is not None and m.periodic else {}
+        rows: list[list[Any]] = [
+            ["frequency [rad/s]", p.frequency_rad_s,
+             m.frequency_rad_s if harmonic and m is not None else None],
+            ["amplitude at the saturation input [rad]", p.amplitude, harmonic.get("u")],
+        ]  # fmt: skip
+        for key, unit in (("z", "m"), ("theta", "rad"), ("q", "rad/s")):
+            rows.append([f"amplitude of {key} [{unit}]", p.amplitudes[key], harmonic.get(key)])
+        verdict = "a limit cycle predicted" if p.predicted else "no limit cycle predicted"
+        return html_table(
+            ["", f"describing function ({p.model})", "simulated (first harmonic)"], rows,
+            caption=verdict,
+        )  # fmt: skip
+
     def plot(self, **kwargs: Any) -> Any:
         """Describing-function plot (:func:`~.plots.describing_function_figure`)."""
-        from .plots import describing_function_figure
-
         return describing_function_figure(self.prediction, **kwargs)
 
 
@@ -288,7 +306,7 @@ def _drop_dead_states(sys: ct.StateSpace) -> ct.StateSpace:
 
 
 def saturation_linear_part(
-    config: Config, law: ct.StateSpace | None = None, *, anti_windup: bool = True
+    design: Config | LoopModels, law: ct.StateSpace | None = None, *, anti_windup: bool = True
 ) -> ct.StateSpace:
     """``H``: the loop seen by the saturation, from ``δ_cmd`` to ``−u`` (``z_ref = 0``).
 
@@ -297,30 +315,28 @@ def saturation_linear_part(
 
     Parameters
     ----------
-    config : Config
+    design : Config or LoopModels
         The design.
     law : control.StateSpace, optional
         A linear law from ``[z_ref, z, theta, q]`` to ``u``, taken as given;
-        default the config's PID.
+        default the design's.
     anti_windup : bool
-        With the config's PID, model the conditional integration by holding the
-        integral (the PID with ``ki = 0``); ignored when ``law`` is given or the
-        config runs another structure (its law is then taken as given).
+        Model the conditional integration by holding the integral (for the PID:
+        ``ki = 0``, :meth:`~depth_design.control.base.ControlLaw.held_integral_ss`);
+        ignored when ``law`` is given or the design's law has no such form (its
+        linear part is then taken as given).
 
     Returns
     -------
     control.StateSpace
         Discrete SISO, named ``H_saturation``.
     """
-    if law is None and not _is_pid(config):
-        law = control_law_ss(config)
+    m = as_models(design)
     if law is None:
-        gains = replace(config.controller, ki=0.0) if anti_windup else config.controller
-        law = pid_law_ss(gains, config.scenario.ts)
-        if anti_windup:
-            law = _drop_dead_states(law)
-    K = open_controller_ss(config, law)
-    P = _plant_y(config, None, full_state="delta_act" in K.input_labels)
+        held = m.law.held_integral_ss() if anti_windup else None
+        law = m.law_ss() if held is None else _drop_dead_states(held)
+    K = open_controller_ss(m, law)
+    P = plant_outputs(m, None, full_state="delta_act" in K.input_labels)
     # the plant's outputs and δ_cmd itself, so that the controller's states appear once in H
     P_aug = ct.ss(
         P.A,
@@ -348,10 +364,6 @@ def _df_minus(a: float, F: Any, target: float) -> float:
     return float(F.describing_function(a)) - target
 
 
-def _is_pid(config: Config) -> bool:
-    return getattr(config.controller, "structure", "pid") == "pid"
-
-
 def _closed_loop_stable(H: ct.StateSpace, gain: float) -> bool:
     poles = np.atleast_1d(ct.feedback(gain * H, 1).poles())
     return (
@@ -362,7 +374,7 @@ def _closed_loop_stable(H: ct.StateSpace, gain: float) -> bool:
 
 
 def predict_limit_cycle(
-    config: Config,
+    design: Config | LoopModels,
     law: ct.StateSpace | None = None,
     *,
     anti_windup: bool = True,
@@ -372,7 +384,7 @@ def predict_limit_cycle(
 
     Parameters
     ----------
-    config : Config
+    design : Config or LoopModels
         The design; ``controller.u_limit`` is the saturation.
     law : control.StateSpace, optional
         A linear law taken as given (see :func:`saturation_linear_part`).
@@ -388,13 +400,15 @@ def predict_limit_cycle(
     """
     if not isinstance(n_amplitudes, int) or n_amplitudes < 2:
         raise ConfigError(f"n_amplitudes must be an integer ≥ 2; got {n_amplitudes!r}")
+    models = as_models(design)
+    config = models.config
     d = config.controller.u_limit
-    held = anti_windup and law is None and _is_pid(config)
-    H = saturation_linear_part(config, law, anti_windup=anti_windup)
+    has_held = law is None and models.law.held_integral_ss() is not None
+    H = saturation_linear_part(models, law, anti_windup=anti_windup)
     model = (
         "integral held while saturated"
-        if held
-        else ("integrator running" if law is None and _is_pid(config) else "law as given")
+        if has_held and anti_windup
+        else ("integrator running" if has_held else "law as given")
     )
     F = ct.saturation_nonlinearity(d)
     notes: dict[str, str] = {}
@@ -443,7 +457,7 @@ def predict_limit_cycle(
     if stable_ones:
         a, w_lc, _ = min(stable_ones, key=lambda x: x[0])
         N = F.describing_function(a)
-        P = _plant_y(config, None)
+        P = plant_outputs(models, None)
         Pw = np.asarray(P(np.exp(1j * w_lc * config.scenario.ts))).reshape(3)
         amps = {k: float(abs(Pw[i]) * N * a) for i, k in enumerate(("z", "theta", "q"))}
         frac = 2.0 / math.pi * math.asin(d / a)
@@ -497,7 +511,7 @@ def measure_oscillation(result: SimulationResult, tail_fraction: float = 0.4) ->
     Parameters
     ----------
     result : SimulationResult
-        A run of :func:`depth_design.simulate`.
+        A run of :func:`depth_design.simulation.loop.simulate`.
     tail_fraction : float
         Fraction of the run, at its end, that is analysed (in (0, 1]).
 
@@ -508,7 +522,7 @@ def measure_oscillation(result: SimulationResult, tail_fraction: float = 0.4) ->
     Examples
     --------
     >>> from dataclasses import replace
-    >>> from depth_design import Config, simulate
+    >>> from depth_design.config import Config
     >>> cfg = Config()
     >>> cfg = replace(cfg, scenario=replace(cfg.scenario, duration=40.0, steps=((0.5, 10.0),),
     ...                                        disturbance=(), sine_amplitude=0.0))
@@ -561,7 +575,7 @@ def measure_oscillation(result: SimulationResult, tail_fraction: float = 0.4) ->
 
 
 def limit_cycle(
-    config: Config,
+    design: Config | LoopModels,
     result: SimulationResult | None = None,
     *,
     law: ct.StateSpace | None = None,
@@ -571,26 +585,24 @@ def limit_cycle(
 
     Parameters
     ----------
-    config : Config
+    design : Config or LoopModels
         The design.
     result : SimulationResult, optional
-        A run to measure; default a run of ``config`` when ``simulate_run``.
+        A run to measure; default a run of the design when ``simulate_run``.
     law : control.StateSpace, optional
         A linear law taken as given (then only one prediction is made).
     simulate_run : bool
-        Simulate ``config`` when no ``result`` is given.
+        Simulate the design when no ``result`` is given.
 
     Returns
     -------
     LimitCycle
     """
-    prediction = predict_limit_cycle(config, law, anti_windup=True)
-    alternative = (
-        predict_limit_cycle(config, anti_windup=False) if law is None and _is_pid(config) else None
-    )
+    m = as_models(design)
+    prediction = predict_limit_cycle(m, law, anti_windup=True)
+    held = law is None and m.law.held_integral_ss() is not None
+    alternative = predict_limit_cycle(m, anti_windup=False) if held else None
     if result is None and simulate_run:
-        from ..loop import simulate
-
-        result = simulate(config)
+        result = simulate(m)
     measured = None if result is None else measure_oscillation(result)
     return LimitCycle(prediction=prediction, alternative=alternative, measured=measured)

@@ -56,12 +56,12 @@ import control as ct
 import numpy as np
 from scipy.optimize import brentq, minimize_scalar
 
-from ..errors import ConfigError
+from ..core.errors import ConfigError
+from ..core.html import Mark, fmt_number, html_table
+from .frequency import frequency_grid, frequency_response, is_discrete, nyquist_frequency
+from .plots import bode_figure
 
 __all__ = ["LoopMargins", "frequency_grid", "frequency_response", "loop_margins"]
-
-#: Grid density used to bracket crossings and extrema.
-POINTS_PER_DECADE = 400
 
 
 @dataclass(frozen=True)
@@ -173,10 +173,22 @@ class LoopMargins:
         out["notes"] = dict(self.notes)
         return out
 
+    def _repr_html_(self) -> str:
+        rows: list[list[Any]] = [
+            ["stable", Mark("yes" if self.stable else "NO", self.stable)],
+            ["gain margin [dB] (critical; upper, lower)",
+             f"{fmt_number(self.gm_db)} ({fmt_number(self.gm_upper_db)}, "
+             f"{fmt_number(self.gm_lower_db)}) at {fmt_number(self.wpc_rad_s)} rad/s"],
+            ["phase margin [°]",
+             f"{fmt_number(self.pm_deg)} at {fmt_number(self.wgc_rad_s)} rad/s"],
+            ["delay margin [s]", self.delay_margin_s],
+            ["disk margin α", self.disk_margin],
+            ["peak sensitivity Ms", self.ms if self.stable else "undefined (unstable)"],
+        ]  # fmt: skip
+        return html_table(["", self.name], rows)
+
     def plot(self, **kwargs: Any) -> Any:
         """Bode plot of the loop with these margins marked (:func:`~.plots.bode_figure`)."""
-        from .plots import bode_figure
-
         if self.system is None:
             raise ConfigError(f"LoopMargins {self.name!r} holds no system to plot")
         return bode_figure([self], **kwargs)
@@ -184,84 +196,6 @@ class LoopMargins:
 
 def _finite_or_none(x: float) -> float | None:
     return float(x) if math.isfinite(x) else None
-
-
-def _is_discrete(L: ct.LTI) -> bool:
-    return bool(L.isdtime(strict=True))
-
-
-def _nyquist_frequency(dt: float) -> float:
-    """``π/dt``, rounded down so that ``ω·dt ≤ π`` holds in floating point."""
-    top = math.pi / dt
-    while top * dt > math.pi:
-        top = float(np.nextafter(top, 0.0))
-    return top
-
-
-def frequency_response(L: ct.LTI, omega: np.ndarray) -> np.ndarray:
-    """``L(jω)`` (continuous) or ``L(e^{jω·dt})`` (discrete) as a complex array.
-
-    A state space is evaluated as ``C (xI − A)⁻¹ B + D`` with one batched
-    :func:`numpy.linalg.solve` over every frequency: the same arithmetic as
-    python-control's ``StateSpace.__call__``, which solves one frequency at a
-    time and is some twenty times slower on the grids used here.
-    """
-    omega = np.asarray(omega, dtype=float)
-    x = np.exp(1j * omega * L.dt) if _is_discrete(L) else 1j * omega
-    if isinstance(L, ct.StateSpace) and L.nstates > 0:
-        A, B = np.asarray(L.A, dtype=float), np.asarray(L.B, dtype=float)
-        C, D = np.asarray(L.C, dtype=float), np.asarray(L.D, dtype=float)
-        flat = x.reshape(-1)
-        out = np.empty(flat.size, dtype=complex)
-        eye = np.eye(A.shape[0])
-        for i in range(0, flat.size, 2048):  # bounded memory: 2048 n×n systems at a time
-            chunk = flat[i : i + 2048]
-            M = chunk[:, None, None] * eye - A
-            with np.errstate(all="ignore"):
-                X = np.linalg.solve(M, np.broadcast_to(B, (chunk.size, *B.shape)))
-            out[i : i + chunk.size] = (C @ X)[:, 0, 0] + D[0, 0]
-        return out.reshape(omega.shape)
-    return np.asarray(L(x), dtype=complex).reshape(omega.shape)
-
-
-def _characteristic_frequencies(L: ct.LTI) -> np.ndarray:
-    roots = np.concatenate([np.atleast_1d(L.poles()), np.atleast_1d(L.zeros())])
-    if _is_discrete(L):
-        roots = roots[np.abs(roots) > 1e-12]
-        w = np.abs(np.log(roots.astype(complex))) / L.dt
-    else:
-        w = np.abs(roots)
-    w = w[np.isfinite(w)]
-    # integrators computed as roots (|s| or |ln z|/dt of order 1e-11) are not break frequencies
-    w = w[w > 1e-7 * w.max()] if w.size else w
-    return np.unique(w)
-
-
-def frequency_grid(
-    L: ct.LTI, points_per_decade: int = POINTS_PER_DECADE, decades: float = 3.0
-) -> np.ndarray:
-    """A logarithmic grid for ``L``: ``decades`` beyond its poles and zeros each way
-    (up to ``π/dt`` for a discrete loop), with the pole and zero frequencies themselves.
-
-    Examples
-    --------
-    >>> import control as ct
-    >>> w = frequency_grid(ct.tf([1.0], [1.0, 1.0]), points_per_decade=10)
-    >>> float(w[0]), float(w[-1])
-    (0.001, 1000.0)
-    """
-    wc = _characteristic_frequencies(L)
-    lo = (wc.min() if wc.size else 1.0) / 10**decades
-    if _is_discrete(L):
-        hi = _nyquist_frequency(float(L.dt))
-        lo = min(lo, hi / 10 ** (2 * decades))
-    else:
-        hi = (wc.max() if wc.size else 1.0) * 10**decades
-    n = max(2, int(points_per_decade * math.log10(hi / lo)) + 1)
-    grid = np.logspace(math.log10(lo), math.log10(hi), n)
-    grid[-1] = hi
-    extra = wc[(wc > lo) & (wc < hi)]
-    return np.unique(np.concatenate([grid, extra, extra * 0.999, extra * 1.001]).clip(lo, hi))
 
 
 def _refine_roots(f: Any, omega: np.ndarray, values: np.ndarray, ok: np.ndarray) -> list[float]:
@@ -316,7 +250,7 @@ def loop_margins(
     """
     if not isinstance(L, ct.TransferFunction | ct.StateSpace) or not L.issiso():
         raise ConfigError(f"L must be a SISO control.TransferFunction or StateSpace; got {L!r}")
-    discrete = _is_discrete(L)
+    discrete = is_discrete(L)
     dt = float(L.dt) if discrete else None
     w = frequency_grid(L) if omega is None else np.unique(np.asarray(omega, dtype=float))
     if w.size < 2 or np.any(w <= 0) or (discrete and w[-1] * L.dt > math.pi + 1e-12):
@@ -326,7 +260,7 @@ def loop_margins(
             + f"; got {w.size} in [{w.min() if w.size else 0:g}, {w.max() if w.size else 0:g}]"
         )
     if discrete:
-        w = np.minimum(w, _nyquist_frequency(float(L.dt)))
+        w = np.minimum(w, nyquist_frequency(float(L.dt)))
     Lw = frequency_response(L, w)
     notes: dict[str, str] = {}
 
@@ -337,7 +271,7 @@ def loop_margins(
     ang = np.angle(-Lw)
     near = np.abs(ang) < math.pi / 2
     w180 = _refine_roots(lambda x: float(np.angle(-resp(x))), w, ang, near[:-1] & near[1:])
-    if discrete and w[-1] >= _nyquist_frequency(float(L.dt)) * (1 - 1e-12):
+    if discrete and w[-1] >= nyquist_frequency(float(L.dt)) * (1 - 1e-12):
         # L(e^{jπ}) = L(−1) is real: a negative value is a crossing at the Nyquist frequency,
         # where the curve ends on the axis and need not change sign on the grid
         if abs(ang[-1]) < 1e-9 and not any(abs(x - w[-1]) <= 1e-9 * w[-1] for x in w180):

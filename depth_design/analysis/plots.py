@@ -9,7 +9,8 @@
 * :func:`root_locus_figure` — closed-loop poles of ``k·L`` against the overall
   gain ``k`` (:func:`control.root_locus_map`), the design point ``k = 1`` marked;
 * :func:`gang_of_four_figure` — ``|S|``, ``|PS|``, ``|CS|``, ``|T|`` of the depth
-  PID loop, continuous and discrete;
+  PID loop, continuous and discrete (:func:`input_sensitivity_figure`, ``|S|`` and
+  ``|T|`` at the plant input, for a state-feedback design);
 * :func:`describing_function_figure` — ``H(jω)`` against ``−1/N(a)`` with the
   predicted limit cycle marked;
 * :func:`discretization_figure` — discrete plant poles of each method against
@@ -20,7 +21,7 @@ responses and drawn here, so each figure is one ``Figure`` that the caller owns.
 
 Examples
 --------
->>> from depth_design import Config
+>>> from depth_design.config import Config
 >>> from depth_design.analysis import continuous_loop, loop_margins
 >>> fig = bode_figure([loop_margins(continuous_loop(Config()))])
 >>> len(fig.axes)
@@ -31,23 +32,26 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import control as ct
 import numpy as np
 from matplotlib.figure import Figure
 
-from ..config import Config
-from ..controller import pid_law_ss
-from ..discretization import plant_model
-from ..plant import depth_tf
-from .margins import LoopMargins, frequency_grid, frequency_response
+from ..config.config import Config
+from ..core.errors import ConfigError
+from ..system.models import LoopModels, as_models
+from .frequency import frequency_grid, frequency_response
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .margins import LoopMargins
 
 __all__ = [
     "bode_figure",
     "describing_function_figure",
     "discretization_figure",
     "gang_of_four_figure",
+    "input_sensitivity_figure",
     "nyquist_figure",
     "root_locus_figure",
 ]
@@ -238,7 +242,7 @@ def root_locus_figure(
     return fig
 
 
-def gang_of_four_figure(config: Config, omega: np.ndarray | None = None) -> Figure:
+def gang_of_four_figure(design: Config | LoopModels, omega: np.ndarray | None = None) -> Figure:
     """``|S|``, ``|PS|``, ``|CS|``, ``|T|`` of the depth PID loop, continuous and discrete.
 
     ``P`` is ``z/δ_cmd`` and ``C`` the PID on the depth error; the discrete pair is
@@ -246,13 +250,24 @@ def gang_of_four_figure(config: Config, omega: np.ndarray | None = None) -> Figu
     are formed here from the responses of ``P`` and ``C``:
     :func:`control.gangof4_response` (0.10.2) evaluates discrete systems at
     ``z = jω`` instead of ``e^{jω·ts}``.
+
+    Raises
+    ------
+    ConfigError
+        For a structure whose law does not act on the depth error alone (the gang of
+        four of a one-degree-of-freedom loop does not describe it).
     """
-    c = config.controller
-    G = depth_tf(config.vehicle)
-    C = ct.tf([c.kd, c.kp, c.ki], [1.0, 0.0])
-    ts = config.scenario.ts
-    Gd = plant_model(config).sys[0, 0]
-    Cd = pid_law_ss(c, ts)[0, 0]
+    m = as_models(design)
+    error_law = m.law.error_law()
+    if error_law is None:
+        raise ConfigError(
+            f"gang_of_four_figure: the design's law must act on the depth error alone "
+            f"(as the PID); got structure {m.structure.name!r}"
+        )
+    C, Cd = error_law
+    G = m.depth_tf
+    ts = m.ts
+    Gd = m.plant_model.sys[0, 0]
     w = np.logspace(-3, math.log10(math.pi / ts) - 1e-9, 600) if omega is None else omega
     fig = Figure(figsize=(9.0, 7.0), layout="constrained")
     axes = fig.subplots(2, 2, sharex=True)
@@ -273,6 +288,35 @@ def gang_of_four_figure(config: Config, omega: np.ndarray | None = None) -> Figu
         axes[1, i].set_xlabel("ω [rad/s]")
     axes[0, 0].legend(fontsize=8)
     fig.suptitle("Gang of four of the depth PID loop")
+    return fig
+
+
+def input_sensitivity_figure(
+    margins: Sequence[LoopMargins], omega: np.ndarray | None = None
+) -> Figure:
+    """``|S| = |1/(1+L)|`` and ``|T| = |L/(1+L)|`` of each loop at the plant input.
+
+    For a state-feedback design, whose loops are broken at the plant input, these
+    take the place of the gang of four (python-control's ``feedback`` and
+    ``frequency_response``). ``omega`` defaults to 10⁻² rad/s up to just below the
+    Nyquist frequency of the discrete loops.
+    """
+    if omega is None:
+        dts = [float(m.system.dt) for m in margins if m.system.isdtime(strict=True)]
+        top = 0.999 * math.pi / min(dts) if dts else 1e3
+        omega = np.logspace(-2, math.log10(top), 800)
+    fig = Figure(figsize=(9, 3.8), layout="constrained")
+    ax_s, ax_t = fig.subplots(1, 2, sharex=True)
+    for m in margins:
+        L = m.system
+        w = omega if L.isctime() else omega[omega < math.pi / L.dt]
+        for ax, sys in ((ax_s, ct.feedback(1, L)), (ax_t, ct.feedback(L, 1))):
+            resp = np.asarray(sys.frequency_response(w).magnitude).reshape(-1)
+            ax.semilogx(w, 20 * np.log10(resp), label=m.name)
+    for ax, title in ((ax_s, "S = 1/(1+L)"), (ax_t, "T = L/(1+L)")):
+        ax.set(xlabel="ω [rad/s]", ylabel="dB", title=title)
+        ax.grid(True, which="both", alpha=0.3)
+    ax_s.legend(fontsize=8)
     return fig
 
 

@@ -8,7 +8,7 @@ as figures.
 
 Examples
 --------
->>> from depth_design import Config
+>>> from depth_design.config import Config
 >>> a = analyse_design(Config(), simulate_run=False, discretization=False)
 >>> sorted(a.loops)
 ['continuous', 'discrete', 'estimator_loop']
@@ -19,22 +19,23 @@ False
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 from matplotlib.figure import Figure
 
-from ..config import Config
+from ..config.config import Config
+from ..core.html import Mark, fmt_number, html_table
+from ..system.loops import LOOP_KEYS, design_loops
+from ..system.models import LoopModels, as_models
+from . import plots
 from .discretization_study import DiscretizationStudy, discretization_study
+from .frequency import frequency_grid
 from .gate import GateResult, GateThresholds, check_margins
 from .limitcycle import LimitCycle, limit_cycle
-from .loops import continuous_loop, discrete_loop, estimator_loop
 from .margins import LoopMargins, loop_margins
 
-__all__ = ["LOOP_KEYS", "DesignAnalysis", "analyse_design"]
-
-#: The loops analysed, in order, by their keys in the JSON output.
-LOOP_KEYS = ("continuous", "discrete", "estimator_loop")
+__all__ = ["LOOP_KEYS", "DesignAnalysis", "analyse_design", "design_margins"]
 
 
 @dataclass(frozen=True)
@@ -57,6 +58,7 @@ class DesignAnalysis:
     loops: dict[str, LoopMargins]
     limit_cycle: LimitCycle | None = None
     discretization: DiscretizationStudy | None = None
+    models: LoopModels | None = field(default=None, compare=False, repr=False)
 
     def gate(self, thresholds: GateThresholds | None = None) -> GateResult:
         """:func:`~.gate.check_margins` on every loop."""
@@ -82,14 +84,43 @@ class DesignAnalysis:
         }
         return out
 
+    def _models(self) -> LoopModels:
+        return self.models if self.models is not None else as_models(self.config)
+
+    def _repr_html_(self) -> str:
+        rows = []
+        for key, m in self.loops.items():
+            rows.append([
+                key, Mark("yes" if m.stable else "NO", m.stable), m.gm_db, m.wpc_rad_s,
+                m.pm_deg, m.wgc_rad_s, m.delay_margin_s, m.disk_margin,
+                m.ms if m.stable else "undefined", m.stability_index,
+            ])  # fmt: skip
+        c = self.config.controller
+        caption = (
+            f"Margins of {self._models().law.summary()}, limit ±{c.u_limit_deg:g}°, "
+            f"feedback {c.feedback} (GM dB, PM °, ω rad/s; pole: largest Re(p) or |p|)"
+        )
+        out = html_table(
+            ["loop", "stable", "GM", "ω_pc", "PM", "ω_gc", "delay s", "disk α", "Ms", "pole"],
+            rows, caption=caption,
+        )  # fmt: skip
+        if self.limit_cycle is not None and self.limit_cycle.predicted:
+            p = self.limit_cycle.prediction
+            out += html_table(
+                ["limit cycle", "amplitude [rad]", "ω [rad/s]", "z [m]", "θ [rad]"],
+                [[p.model, p.amplitude, p.frequency_rad_s, fmt_number(p.amplitudes["z"]),
+                  fmt_number(p.amplitudes["theta"])]],
+            )  # fmt: skip
+        return out
+
+    def plot(self) -> Figure:
+        """The Bode plot of every loop with its margins marked."""
+        return plots.bode_figure(list(self.loops.values()))
+
     def table(self) -> str:
         """A readable table of every loop's margins, then the limit cycle and discretisation."""
         c, sc = self.config.controller, self.config.scenario
-        gains = (
-            f"kp {c.kp:g}, ki {c.ki:g}, kd {c.kd:g}"
-            if c.structure == "pid"
-            else f"structure {c.structure} ([{c.structure}], [reference])"
-        )
+        gains = self._models().law.summary()
         lines = [
             f"design: {gains}, limit ±{c.u_limit_deg:g}°, "
             f"ts {sc.ts:g} s ({sc.discretization}), feedback {c.feedback}",
@@ -193,17 +224,21 @@ class DesignAnalysis:
         return out
 
     def figures(self) -> dict[str, Figure]:
-        """The loop-shaping figures by file stem."""
-        from . import plots
-
+        """The loop-shaping figures by file stem (a state-feedback design has the
+        sensitivities at the plant input, ``input_sensitivity``, for the gang of four)."""
+        m = self._models()
         ms = list(self.loops.values())
+        loops = design_loops(m)
         figs: dict[str, Figure] = {
             "bode": plots.bode_figure(ms),
             "nyquist": plots.nyquist_figure(ms),
-            "root_locus": plots.root_locus_figure(continuous_loop(self.config)),
-            "root_locus_discrete": plots.root_locus_figure(discrete_loop(self.config)),
-            "gang_of_four": plots.gang_of_four_figure(self.config),
+            "root_locus": plots.root_locus_figure(loops["continuous"]),
+            "root_locus_discrete": plots.root_locus_figure(loops["discrete"]),
         }
+        if m.law.error_law() is not None:
+            figs["gang_of_four"] = plots.gang_of_four_figure(m)
+        else:
+            figs["input_sensitivity"] = plots.input_sensitivity_figure(ms)
         if self.limit_cycle is not None and self.limit_cycle.predicted:
             figs["describing_function"] = plots.describing_function_figure(
                 self.limit_cycle.prediction
@@ -233,30 +268,55 @@ def _poles(m: LoopMargins) -> str:
     return ", ".join(seen)
 
 
+def design_margins(
+    design: Config | LoopModels, points_per_decade: float | None = None
+) -> dict[str, LoopMargins]:
+    """The margins of the design's three loops (:data:`LOOP_KEYS`), on the default grid or
+    on ``points_per_decade``.
+
+    Examples
+    --------
+    >>> from depth_design.config import Config
+    >>> sorted(design_margins(Config()))
+    ['continuous', 'discrete', 'estimator_loop']
+    """
+    out = {}
+    for key, L in design_loops(design).items():
+        w = None if points_per_decade is None else frequency_grid(L, int(points_per_decade))
+        out[key] = loop_margins(L, w, name=key)
+    return out
+
+
 def analyse_design(
-    config: Config, *, simulate_run: bool = True, discretization: bool = True
+    design: Config | LoopModels,
+    *,
+    simulate_run: bool = True,
+    discretization: bool = True,
+    limit_cycle_prediction: bool = True,
 ) -> DesignAnalysis:
-    """Analyse ``config``: margins of the three loops, limit cycle, discretisation.
+    """Analyse a design: margins of the three loops, limit cycle, discretisation.
 
     Parameters
     ----------
-    config : Config
+    design : Config or LoopModels
         The design.
     simulate_run : bool
         Simulate the scenario to measure the oscillation (about a second for the
         paper's 80 s run).
     discretization : bool
         Include the Euler/ZOH/Tustin study.
+    limit_cycle_prediction : bool
+        Include the describing-function prediction (and, with ``simulate_run``, the
+        measured oscillation); without it the analysis is the loops' margins alone.
 
     Returns
     -------
     DesignAnalysis
     """
-    loops = {
-        "continuous": loop_margins(continuous_loop(config)),
-        "discrete": loop_margins(discrete_loop(config)),
-        "estimator_loop": loop_margins(estimator_loop(config)),
-    }
-    lc = limit_cycle(config, simulate_run=simulate_run)
-    study = discretization_study(config) if discretization else None
-    return DesignAnalysis(config=config, loops=loops, limit_cycle=lc, discretization=study)
+    m = as_models(design)
+    loops = {key: loop_margins(L) for key, L in design_loops(m).items()}
+    lc = limit_cycle(m, simulate_run=simulate_run) if limit_cycle_prediction else None
+    study = discretization_study(m) if discretization else None
+    return DesignAnalysis(
+        config=m.config, loops=loops, limit_cycle=lc, discretization=study, models=m
+    )

@@ -1,7 +1,7 @@
 """The ``depth-design`` command: a thin shell that parses arguments and delegates.
 
 Each subcommand lives in its own module of this package with ``add_parser`` and
-``run``; errors the user can fix (:class:`~depth_design.errors.ConfigError`, an
+``run``; errors the user can fix (:class:`~depth_design.core.errors.ConfigError`, an
 existing output folder, a bad argument) print one line on stderr and exit 2;
 ``--debug`` shows the traceback instead.
 """
@@ -13,8 +13,8 @@ import sys
 import warnings
 from collections.abc import Sequence
 
-from ..diagnostics import DepthDesignWarning
-from ..errors import ConfigError, OutputExistsError, SimulationDivergedError
+from ..core.errors import ConfigError, OutputExistsError, SimulationDivergedError
+from ..system.warnings import DepthDesignWarning
 from . import compare, margins, montecarlo, report, simulate, tune
 
 __all__ = ["main"]

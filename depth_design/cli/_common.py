@@ -5,11 +5,12 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ..config import Config
-from ..configio import load_config
-from ..diagnostics import design_warnings
+from ..config.config import Config
+from ..config.toml import load_config
+from ..system.models import LoopModels, build_models
+from ..system.warnings import design_warnings
 
-__all__ = ["add_config_argument", "config_from_args"]
+__all__ = ["add_config_argument", "config_from_args", "models_from_args"]
 
 
 def add_config_argument(parser: argparse.ArgumentParser) -> None:
@@ -22,11 +23,17 @@ def add_config_argument(parser: argparse.ArgumentParser) -> None:
 
 
 def config_from_args(args: argparse.Namespace) -> Config:
-    """The configuration named by ``--config``, or the paper's defaults.
+    """The configuration named by ``--config``, or the paper's defaults (no warnings)."""
+    args.design_warnings = []
+    return Config() if args.config is None else load_config(args.config)
 
-    Its stated warnings (:func:`~depth_design.diagnostics.design_warnings`) are
+
+def models_from_args(args: argparse.Namespace) -> LoopModels:
+    """The models of the configuration named by ``--config`` (or the paper's), built once.
+
+    Its stated warnings (:func:`~depth_design.system.warnings.design_warnings`) are
     kept on ``args.design_warnings``; the command prints them on stderr when it ends.
     """
-    config = Config() if args.config is None else load_config(args.config)
-    args.design_warnings = design_warnings(config)
-    return config
+    models = build_models(config_from_args(args))
+    args.design_warnings = design_warnings(models)
+    return models

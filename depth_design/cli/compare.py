@@ -7,11 +7,11 @@ import json
 from pathlib import Path
 from typing import Any
 
-from ..compare import compare_designs, default_designs
-from ..configio import config_to_toml, load_config
-from ..errors import ConfigError
-from ..outputs import check_output_dir, staged_output_dir, write_bytes_atomic, write_text_atomic
-from ..runs import figure_png
+from ..config.toml import config_to_toml, load_config
+from ..core.errors import ConfigError
+from ..core.files import check_output_dir, staged_output_dir, write_bytes_atomic, write_text_atomic
+from ..reporting.outputs import figure_png
+from ..tuning.compare import compare_designs, default_designs
 
 
 def add_parser(sub: Any) -> None:

@@ -16,11 +16,11 @@ from typing import Any
 
 from ..analysis.gate import GateThresholds, junit_error_xml
 from ..analysis.summary import analyse_design
-from ..configio import config_to_toml
-from ..errors import ConfigError
-from ..outputs import check_output_dir, staged_output_dir, write_bytes_atomic, write_text_atomic
-from ..runs import figure_png
-from ._common import add_config_argument, config_from_args
+from ..config.toml import config_to_toml
+from ..core.errors import ConfigError
+from ..core.files import check_output_dir, staged_output_dir, write_bytes_atomic, write_text_atomic
+from ..reporting.outputs import figure_png
+from ._common import add_config_argument, models_from_args
 
 
 def add_parser(sub: Any) -> None:
@@ -88,7 +88,7 @@ def run(args: argparse.Namespace) -> int:
     if args.junit is not None and args.junit.is_dir():
         raise ConfigError(f"--junit must name a file; got the folder {str(args.junit)!r}")
     try:
-        config = config_from_args(args)
+        models = models_from_args(args)
         thresholds = GateThresholds(
             min_gm_db=args.min_gm_db,
             min_pm_deg=args.min_pm_deg,
@@ -101,7 +101,7 @@ def run(args: argparse.Namespace) -> int:
         raise
     if args.plots is not None:
         check_output_dir(args.plots, args.force)  # fail before the analysis, not after it
-    analysis = analyse_design(config, simulate_run=not args.no_simulate)
+    analysis = analyse_design(models, simulate_run=not args.no_simulate)
     gate = analysis.gate(thresholds)
     data = analysis.to_dict()
     if args.check or args.junit is not None:
@@ -124,7 +124,7 @@ def run(args: argparse.Namespace) -> int:
             write_text_atomic(
                 stage / "margins.json", json.dumps(data, indent=2, allow_nan=False) + "\n"
             )
-            write_text_atomic(stage / "config.toml", config_to_toml(config))
+            write_text_atomic(stage / "config.toml", config_to_toml(models.config))
         if not args.json:
             print(f"wrote {args.plots}")
     if args.check and not gate.passed:

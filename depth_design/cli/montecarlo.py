@@ -10,11 +10,13 @@ from typing import Any
 
 import numpy as np
 
-from ..configio import config_to_toml
-from ..montecarlo import ENGINES, MonteCarloResult, run_montecarlo
-from ..outputs import check_output_dir, staged_output_dir, write_bytes_atomic, write_text_atomic
-from ..runs import figure_png
-from ._common import add_config_argument, config_from_args
+from ..campaigns.chunks import ENGINES
+from ..campaigns.montecarlo import run_montecarlo
+from ..campaigns.results import MonteCarloResult
+from ..config.toml import config_to_toml
+from ..core.files import check_output_dir, staged_output_dir, write_bytes_atomic, write_text_atomic
+from ..reporting.outputs import figure_png
+from ._common import add_config_argument, models_from_args
 
 
 def _positive_int(text: str) -> int:
@@ -160,11 +162,11 @@ def write_outputs(result: MonteCarloResult, out: Path, *, force: bool = False) -
 
 
 def run(args: argparse.Namespace) -> int:
-    config = config_from_args(args)
+    models = models_from_args(args)
     if args.out is not None:
         check_output_dir(args.out, args.force)  # fail before the campaign, not after it
     result = run_montecarlo(
-        config,
+        models,
         args.runs,
         vary=args.vary,
         engine=args.engine,

@@ -7,10 +7,10 @@ from pathlib import Path
 from typing import Any
 
 from ..analysis.gate import GateThresholds
-from ..configio import config_to_toml
-from ..outputs import check_output_dir, staged_output_dir, write_text_atomic
-from ..report import design_report
-from ._common import add_config_argument, config_from_args
+from ..config.toml import config_to_toml
+from ..core.files import check_output_dir, staged_output_dir, write_text_atomic
+from ..reporting.design_report import design_report
+from ._common import add_config_argument, models_from_args
 
 REPORT_NAME = "report.html"
 
@@ -56,15 +56,15 @@ def add_parser(sub: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    config = config_from_args(args)
+    models = models_from_args(args)
     thresholds = GateThresholds(
         min_gm_db=args.min_gm_db, min_pm_deg=args.min_pm_deg, min_disk_margin=args.min_disk_margin
     )
     check_output_dir(args.out, args.force)  # fail before the analysis, not after it
-    report = design_report(config, thresholds=thresholds)
+    report = design_report(models, thresholds=thresholds)
     with staged_output_dir(args.out, force=args.force) as stage:
         report.save(stage / REPORT_NAME)
-        write_text_atomic(stage / "config.toml", config_to_toml(config))
+        write_text_atomic(stage / "config.toml", config_to_toml(models.config))
     summary = report.sections[0]
     verdict = (summary.status or "").upper()
     counts = f"{len(report.sections)} sections, {len(report.figures)} figures"

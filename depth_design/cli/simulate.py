@@ -6,10 +6,10 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from ..loop import simulate
-from ..outputs import check_output_dir
-from ..runs import write_simulation
-from ._common import add_config_argument, config_from_args
+from ..core.files import check_output_dir
+from ..reporting.outputs import write_simulation
+from ..simulation.loop import simulate
+from ._common import add_config_argument, models_from_args
 
 
 def add_parser(sub: Any) -> None:
@@ -64,9 +64,9 @@ def summary(metrics: dict[str, Any]) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    config = config_from_args(args)
+    models = models_from_args(args)
     check_output_dir(args.out, args.force)  # fail before the run, not after it
-    result = simulate(config)
+    result = simulate(models)
     metrics = write_simulation(result, args.out, force=args.force)
     print(summary(metrics))
     print(f"wrote {args.out}")

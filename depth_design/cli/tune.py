@@ -13,22 +13,16 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from ..configio import config_to_toml
-from ..diagnostics import design_warnings
-from ..errors import ConfigError, OutputExistsError
-from ..outputs import write_text_atomic
-from ..tuning import (
-    LOOPS,
-    InfeasibleTuningError,
-    TuningResult,
-    pid_from_crossover,
-    tune_cascade,
-    tune_lqi,
-    tune_pid,
-)
+from ..config.toml import config_to_toml
+from ..control.registry import STRUCTURES
+from ..core.errors import ConfigError, OutputExistsError
+from ..core.files import write_text_atomic
+from ..system.warnings import design_warnings
+from ..tuning.analytic import pid_from_crossover
+from ..tuning.requirements import LOOPS, InfeasibleTuningError
+from ..tuning.result import TuningResult
+from ..tuning.search import tune
 from ._common import add_config_argument, config_from_args
-
-TUNERS = {"pid": tune_pid, "cascade": tune_cascade, "lqi": tune_lqi}
 
 
 def add_parser(sub: Any) -> None:
@@ -43,7 +37,7 @@ def add_parser(sub: Any) -> None:
             "crossover analytically instead. Exit 1 when the request is infeasible."
         ),
     )
-    p.add_argument("--structure", choices=sorted(TUNERS), default="pid",
+    p.add_argument("--structure", choices=sorted(STRUCTURES), default="pid",
                    help="control structure to tune (default pid)")  # fmt: skip
     add_config_argument(p)
     p.add_argument("--json", action="store_true", help="print one JSON object")
@@ -152,8 +146,7 @@ def run(args: argparse.Namespace) -> int:
         raise OutputExistsError(
             f"--write-config {str(args.write_config)!r} exists; pass --force to replace it"
         )
-    config = config_from_args(args)
-    args.design_warnings = []  # the input's gains are replaced: its warnings do not apply
+    config = config_from_args(args)  # its gains are replaced: its warnings do not apply
 
     def progress(line: str) -> None:
         if not args.quiet:
@@ -171,14 +164,15 @@ def run(args: argparse.Namespace) -> int:
                 options["maxiter"] = args.maxiter
             if args.popsize is not None:
                 options["popsize"] = args.popsize
-            result = TUNERS[args.structure](
+            result = tune(
                 config, args.min_gm_db, args.min_pm_deg, args.max_ms, args.min_disk_margin,
-                **options,
+                structure=args.structure, **options,
             )  # fmt: skip
     except InfeasibleTuningError as exc:
         sys.stderr.write(f"depth-design tune: infeasible: {exc}\n")
         return 1
-    args.design_warnings = design_warnings(result.config)  # printed when the command ends
+    # printed when the command ends
+    args.design_warnings = design_warnings(result.models or result.config)
     if args.write_config is not None:
         write_text_atomic(args.write_config, _header(args, result) + config_to_toml(result.config))
     if args.json:

@@ -1,0 +1,30 @@
+"""Campaigns: many seeded runs with sampled parameters, locally or on Dask.
+
+* :mod:`.sampling` — what a campaign samples (``--vary``) and the runs' seeds;
+* :mod:`.chunks` — a chunk of runs as plain data, and the pure function that runs it;
+* :mod:`.montecarlo` — :func:`run_montecarlo`: the chunks, merged in order, and their
+  statistics;
+* :mod:`.results` — :class:`MonteCarloResult`;
+* :mod:`.dask` — the chunks on a Dask cluster.
+"""
+
+from .chunks import ENGINES, ChunkResult, ChunkTask, run_chunk
+from .montecarlo import run_local, run_montecarlo
+from .results import MetricSummary, MonteCarloResult
+from .sampling import VARY_FIELDS, VaryItem, parse_vary, run_seeds, sample_parameters
+
+__all__ = [
+    "ENGINES",
+    "VARY_FIELDS",
+    "ChunkResult",
+    "ChunkTask",
+    "MetricSummary",
+    "MonteCarloResult",
+    "VaryItem",
+    "parse_vary",
+    "run_chunk",
+    "run_local",
+    "run_montecarlo",
+    "run_seeds",
+    "sample_parameters",
+]

@@ -1,0 +1,193 @@
+"""What a campaign samples: parameters within ± widths (``--vary``), and the runs' seeds.
+
+Reproducibility. From ``SeedSequence(config.sensor.seed)`` two children are
+spawned: the first spawns one child per run, whose first 64-bit word (shifted
+to 63 bits) is the run's ``sensor.seed`` (:func:`run_seeds`), so run ``i`` is
+exactly ``simulate(config with sensor.seed = seeds[i])``; the second seeds the
+generator of the parameter samples (:func:`sample_parameters`), which draws
+``(n, 9)`` uniforms on ``[−1, 1]`` for all the parameters of :data:`VARY_FIELDS`
+in that order and uses the columns of the varied ones (so varying one more
+parameter does not change the others' samples).
+
+Sampling. ``"u0=±10%,a2=±20%"`` samples each named parameter uniformly within
+± that fraction of its nominal value (``"kd=±0.05"`` without ``%``: within ±
+that amount, in the parameter's unit). Vehicle parameters are those of the
+TRUE plant: the controller and the filter keep the nominal design (a robustness
+study of the design as built). Every sampled value must satisfy the field's
+constraint at both ends of its range (:func:`parse_vary`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import re
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..config.config import Config
+from ..control.registry import STRUCTURES
+from ..control.settings import Controller
+from ..core.errors import ConfigError
+from ..model.stacked import VEHICLE_FIELDS
+from ..model.vehicle import Vehicle
+
+__all__ = [
+    "VARY_FIELDS",
+    "VaryItem",
+    "parse_vary",
+    "run_seeds",
+    "sample_parameters",
+]
+
+#: Parameters ``vary`` can sample, in the order their uniforms are drawn.
+VARY_FIELDS = (*VEHICLE_FIELDS, "kp", "ki", "kd", "u_limit_deg")
+
+#: Confidence level of the interval on each metric's mean.
+CI_LEVEL = 0.95
+
+#: Steps of the depth samples kept for the fan of responses (at most).
+FAN_POINTS = 400
+
+
+# ---------------------------------------------------------------------------
+# parameter sampling
+
+
+@dataclass(frozen=True)
+class VaryItem:
+    """One sampled parameter: uniform within ``± half_width`` (× nominal if relative)."""
+
+    name: str
+    half_width: float
+    relative: bool
+
+    def describe(self) -> str:
+        return (
+            f"{self.name}=±{self.half_width * 100:g}%"
+            if self.relative
+            else (f"{self.name}=±{self.half_width:g}")
+        )
+
+
+_ITEM = re.compile(
+    r"^\s*(?P<name>[a-z_0-9]+)\s*=\s*(?:±|\+-|\+/-)\s*(?P<num>[0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)"
+    r"\s*(?P<pct>%?)\s*$"
+)
+
+
+def _field_constraint(name: str) -> Any:
+    cls = Vehicle if name in VEHICLE_FIELDS else Controller
+    return next(f for f in dataclasses.fields(cls) if f.name == name).metadata["constraint"]
+
+
+def parse_vary(spec: str | None, config: Config | None = None) -> tuple[VaryItem, ...]:
+    """Parse ``"u0=±10%,a2=±20%,kd=±0.05"`` into items (``+-`` may stand for ``±``).
+
+    Parameters
+    ----------
+    spec : str or None
+        Comma-separated ``name=±X%`` (relative) or ``name=±X`` (absolute) items;
+        ``None`` or ``""`` samples nothing.
+    config : Config, optional
+        When given, each parameter's range around its nominal value is checked
+        against the field's constraint (e.g. ``tau_act`` must stay > 0).
+
+    Raises
+    ------
+    ConfigError
+        Naming the item, on an unknown parameter, a malformed item, a
+        duplicate, a zero width, or a range the parameter does not allow.
+
+    Examples
+    --------
+    >>> [i.describe() for i in parse_vary("u0=±10%, a2=+-20%,kd=±0.05")]
+    ['u0=±10%', 'a2=±20%', 'kd=±0.05']
+    >>> parse_vary("a3=±10%")
+    Traceback (most recent call last):
+    ...
+    depth_design.core.errors.ConfigError: --vary item 'a3=±10%' names an unknown parameter ...
+    """
+    if spec is None or not spec.strip():
+        return ()
+    items: list[VaryItem] = []
+    for raw in spec.split(","):
+        m = _ITEM.match(raw)
+        if m is None:
+            raise ConfigError(
+                f"--vary item {raw.strip()!r} must look like 'name=±10%' or 'name=±0.5'"
+            )
+        name, num, pct = m["name"], float(m["num"]), m["pct"] == "%"
+        if name not in VARY_FIELDS:
+            raise ConfigError(
+                f"--vary item {raw.strip()!r} names an unknown parameter {name!r}; "
+                f"allowed: {', '.join(VARY_FIELDS)}"
+            )
+        if any(i.name == name for i in items):
+            raise ConfigError(f"--vary item {raw.strip()!r} repeats the parameter {name!r}")
+        width = num / 100 if pct else num
+        if not (math.isfinite(width) and width > 0):
+            raise ConfigError(f"--vary item {raw.strip()!r} must have a width > 0; got {num!r}")
+        item = VaryItem(name, width, pct)
+        structure = None if config is None else config.controller.structure
+        if (
+            name in ("kp", "ki", "kd")
+            and structure is not None
+            and not STRUCTURES[structure].pid_gains
+        ):
+            others = ", ".join(p for p in VARY_FIELDS if p not in ("kp", "ki", "kd"))
+            raise ConfigError(
+                f"--vary item {raw.strip()!r} varies a PID gain, but controller.structure is "
+                f"{structure!r}; allowed for it: {others}"
+            )
+        if config is not None:
+            lo, hi = _range(item, config)
+            constraint = _field_constraint(name)
+            for end in (lo, hi):
+                if not constraint.contains(end):
+                    raise ConfigError(
+                        f"--vary item {raw.strip()!r} reaches {name} = {end:g}, outside "
+                        f"{constraint.describe()}"
+                    )
+        items.append(item)
+    return tuple(items)
+
+
+def _nominal(name: str, config: Config) -> float:
+    section = config.vehicle if name in VEHICLE_FIELDS else config.controller
+    return float(getattr(section, name))
+
+
+def _range(item: VaryItem, config: Config) -> tuple[float, float]:
+    nominal = _nominal(item.name, config)
+    half = abs(nominal) * item.half_width if item.relative else item.half_width
+    return nominal - half, nominal + half
+
+
+def run_seeds(seed: int, n: int) -> np.ndarray:
+    """The ``n`` runs' seeds derived from ``seed`` (see the module notes).
+
+    Examples
+    --------
+    >>> s = run_seeds(0, 3)
+    >>> s.dtype, bool(np.array_equal(s, run_seeds(0, 3))), len(set(s.tolist()))
+    (dtype('int64'), True, 3)
+    """
+    noise_root = np.random.SeedSequence(seed).spawn(2)[0]
+    words = [child.generate_state(1, np.uint64)[0] for child in noise_root.spawn(n)]
+    return (np.array(words, dtype=np.uint64) >> np.uint64(1)).astype(np.int64)
+
+
+def sample_parameters(config: Config, n: int, items: Sequence[VaryItem]) -> dict[str, np.ndarray]:
+    """The sampled values of the varied parameters, ``name → (n,)`` (see the module notes)."""
+    param_root = np.random.SeedSequence(config.sensor.seed).spawn(2)[1]
+    u = np.random.default_rng(param_root).uniform(-1.0, 1.0, (n, len(VARY_FIELDS)))
+    out: dict[str, np.ndarray] = {}
+    for item in items:
+        lo, hi = _range(item, config)
+        col = u[:, VARY_FIELDS.index(item.name)]
+        out[item.name] = 0.5 * (lo + hi) + 0.5 * (hi - lo) * col
+    return out

@@ -1,0 +1,180 @@
+"""A whole design as parameters: :class:`Config`, one frozen section per TOML table.
+
+The defaults are the paper's values (``depth-control-pid-kalman.md`` §3) with
+the readings of its ``NOTES.md``: ``+b1`` in the pitch-rate equation,
+``b1 = 2.5 s^-2``, ``a2_est = a2``, reference levels 10 m from 2 s and 5 m
+from 40 s with a 0.2 m, 0.05 Hz sine, and a 1.2 m/s vertical velocity added to
+``dz/dt`` for 15 ≤ t < 17 s.
+
+Each section is defined beside what it parametrises — ``[vehicle]`` in
+:mod:`depth_design.model.vehicle`, ``[kalman]`` in
+:mod:`depth_design.estimation.kalman`, ``[controller]`` in
+:mod:`depth_design.control.settings` — and the sections of the control
+structures (``[reference]``, ``[cascade]``, ``[lqi]``) come from the structures
+themselves (:func:`depth_design.control.registry.structure_sections`), so a new
+structure's section is a field of :class:`Config` without an edit here. Each
+field of a section declares its constraint, which validates it at
+construction (:mod:`depth_design.core.validation`). A TOML file maps onto
+these classes one to one (:mod:`.toml`).
+
+Examples
+--------
+>>> from dataclasses import replace
+>>> cfg = Config()
+>>> cfg.controller.kp, cfg.scenario.ts
+(1.2, 0.02)
+>>> replace(cfg.controller, kp=0.5).kp
+0.5
+>>> cfg.n_steps
+4001
+>>> list(SECTIONS)
+['vehicle', 'controller', 'kalman', 'sensor', 'scenario', 'faults', 'reference', 'cascade', 'lqi']
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields, replace
+from typing import Any, TypeVar
+
+from ..control.registry import structure_sections
+from ..control.settings import Controller
+from ..core.errors import ConfigError
+from ..core.validation import suggest
+from ..estimation.kalman import Kalman
+from ..model.faults import Faults
+from ..model.scenario import Scenario
+from ..model.sensors import Sensor
+from ..model.vehicle import Vehicle
+
+__all__ = ["CORE_SECTIONS", "SECTIONS", "Config"]
+
+#: The sections every design has, by their TOML names.
+CORE_SECTIONS: dict[str, type] = {
+    "vehicle": Vehicle,
+    "controller": Controller,
+    "kalman": Kalman,
+    "sensor": Sensor,
+    "scenario": Scenario,
+    "faults": Faults,
+}
+
+#: Every section, in the order of a written file: the core sections, then the structures'.
+SECTIONS: dict[str, type] = {**CORE_SECTIONS, **structure_sections()}
+
+_C = TypeVar("_C", bound=type)
+
+
+def _with_structure_sections(cls: _C) -> _C:
+    """Add a field (defaulting to the section's defaults) for every structure's section."""
+    for name, section in SECTIONS.items():
+        if name not in CORE_SECTIONS:
+            cls.__annotations__[name] = section
+            setattr(cls, name, field(default_factory=section))
+    return cls
+
+
+@dataclass(frozen=True)
+@_with_structure_sections
+class Config:
+    """A whole design: vehicle, controller, filter, sensors, scenario, sensor faults, and
+    the sections of the control structures (``reference``, ``cascade``, ``lqi``).
+
+    Examples
+    --------
+    >>> Config().a2_est
+    1.2
+    >>> Config(kalman=Kalman(a2_est=1.0)).a2_est
+    1.0
+    >>> Config().section("cascade").kz
+    0.05
+    """
+
+    vehicle: Vehicle = field(default_factory=Vehicle)
+    controller: Controller = field(default_factory=Controller)
+    kalman: Kalman = field(default_factory=Kalman)
+    sensor: Sensor = field(default_factory=Sensor)
+    scenario: Scenario = field(default_factory=Scenario)
+    faults: Faults = field(default_factory=Faults)
+    # …and one field per section of the control structures, from the registry
+
+    def __post_init__(self) -> None:
+        for name, cls in SECTIONS.items():
+            value = getattr(self, name)
+            if not isinstance(value, cls):
+                raise ConfigError(
+                    f"Config.{name} must be a {cls.__name__}; got {type(value).__name__}"
+                )
+        self.faults.check_inside(self.scenario.duration)
+
+    def section(self, name: str) -> Any:
+        """The section called ``name`` (``"vehicle"``, …, or a structure's, e.g. ``"lqi"``).
+
+        Raises
+        ------
+        ConfigError
+            On a name that is not a section.
+        """
+        if name not in SECTIONS:
+            raise ConfigError(f"no section [{name}]; sections: {', '.join(SECTIONS)}")
+        return getattr(self, name)
+
+    def sections(self) -> dict[str, Any]:
+        """Every section by name, in the order of :data:`SECTIONS`."""
+        return {name: getattr(self, name) for name in SECTIONS}
+
+    def with_(self, **sections: Any) -> Config:
+        """This configuration with some sections replaced: each keyword names a section
+        and gives either a whole section or a mapping of the keys to change.
+
+        Raises
+        ------
+        ConfigError
+            On an unknown section or key (with a "did you mean"), or a value its field
+            does not allow.
+
+        Examples
+        --------
+        >>> cfg = Config().with_(vehicle={"a2": 1.0}, controller={"kp": 0.5})
+        >>> cfg.vehicle.a2, cfg.controller.kp, cfg.controller.ki
+        (1.0, 0.5, 0.4)
+        >>> Config().with_(vehicle={"tau_ac": 0.4})
+        Traceback (most recent call last):
+        ...
+        depth_design.core.errors.ConfigError: unknown key vehicle.tau_ac; ... vehicle.tau_act?
+        """
+        changes: dict[str, Any] = {}
+        for name, value in sections.items():
+            if name not in SECTIONS:
+                raise ConfigError(
+                    f"unknown section [{name}]; allowed: {', '.join(SECTIONS)}"
+                    + suggest(name, list(SECTIONS), "[{}]")
+                )
+            cls = SECTIONS[name]
+            if isinstance(value, cls):
+                changes[name] = value
+                continue
+            if not isinstance(value, Mapping):
+                raise ConfigError(
+                    f"{name} must be a {cls.__name__} or a mapping of its keys; got "
+                    f"{type(value).__name__}"
+                )
+            keys = [f.name for f in fields(cls)]
+            for key in value:
+                if key not in keys:
+                    raise ConfigError(
+                        f"unknown key {name}.{key}; allowed: {', '.join(keys)}"
+                        + suggest(str(key), keys, f"{name}.{{}}")
+                    )
+            changes[name] = replace(getattr(self, name), **value)
+        return replace(self, **changes)
+
+    @property
+    def a2_est(self) -> float:
+        """``a2`` of the filter's model: ``kalman.a2_est``, or ``vehicle.a2`` when unset."""
+        return self.vehicle.a2 if self.kalman.a2_est is None else self.kalman.a2_est
+
+    @property
+    def n_steps(self) -> int:
+        """Number of samples of the run."""
+        return self.scenario.n_steps

@@ -1,0 +1,154 @@
+"""TOML files ↔ :class:`~depth_design.config.config.Config`, one to one.
+
+Sections are ``[vehicle]``, ``[controller]``, ``[kalman]``, ``[sensor]``,
+``[scenario]`` and ``[faults]`` (among others); their keys are the fields of
+the dataclasses of the same name. Every key is optional; unknown sections and
+keys are errors with a "did you mean" suggestion. Loading parses data only
+(``tomllib``), it never executes code.
+
+Examples
+--------
+>>> cfg = config_from_toml('[controller]\\nkp = 0.5\\n')
+>>> cfg.controller.kp
+0.5
+>>> config_from_toml(config_to_toml(cfg)) == cfg
+True
+>>> config_from_toml('[controler]\\nkp = 0.5\\n')
+Traceback (most recent call last):
+...
+depth_design.core.errors.ConfigError: unknown section [controler]; ... did you mean [controller]?
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import tomli_w
+
+from ..core.errors import ConfigError
+from ..core.files import write_text_atomic
+from ..core.validation import InstanceOf, PathLike, checked, format_value, suggest
+from .config import SECTIONS, Config
+
+__all__ = [
+    "config_from_dict",
+    "config_from_toml",
+    "config_to_dict",
+    "config_to_toml",
+    "load_config",
+    "save_config",
+]
+
+_CONFIG = InstanceOf(Config, "a Config")
+
+
+def _label(name: Any) -> str:
+    """A section or key name for a message: as written when plain, else quoted on one line."""
+    text = str(name)
+    plain = text.isidentifier() and len(text) <= 40
+    return text if plain else format_value(text)
+
+
+@checked(data=InstanceOf(Mapping, "a table (mapping) of sections"))
+def config_from_dict(data: Mapping[str, Any]) -> Config:
+    """Build a :class:`Config` from nested mappings (the parsed TOML).
+
+    Raises
+    ------
+    ConfigError
+        On an unknown section or key, or a value its field does not allow.
+    """
+    sections: dict[str, Any] = {}
+    allowed_sections = list(SECTIONS)
+    for name, body in data.items():
+        if name not in SECTIONS:
+            raise ConfigError(
+                f"unknown section [{_label(name)}]; allowed: {', '.join(allowed_sections)}"
+                + suggest(str(name), allowed_sections, "[{}]")
+            )
+        cls = SECTIONS[name]
+        if not isinstance(body, Mapping):
+            raise ConfigError(f"[{name}] must be a table of keys; got {format_value(body)}")
+        keys = [f.name for f in dataclasses.fields(cls)]
+        for key in body:
+            if key not in keys:
+                raise ConfigError(
+                    f"unknown key {name}.{_label(key)}; allowed: {', '.join(keys)}"
+                    + suggest(str(key), keys, f"{name}.{{}}")
+                )
+        sections[name] = cls(**body)
+    return Config(**sections)
+
+
+@checked(text=InstanceOf(str, "a str (TOML text)"))
+def config_from_toml(text: str) -> Config:
+    """Parse TOML text into a :class:`Config`."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"the configuration is not valid TOML: {exc}") from None
+    except RecursionError:  # tomllib recurses once per nesting level of arrays and tables
+        raise ConfigError(
+            "the configuration is not valid TOML: arrays or tables nested too deeply"
+        ) from None
+    return config_from_dict(data)
+
+
+@checked(path=PathLike())
+def load_config(path: str | Path) -> Config:
+    """Read a TOML file into a :class:`Config`.
+
+    Raises
+    ------
+    ConfigError
+        When the file cannot be read, is not TOML, or holds a value that is not allowed.
+    """
+    p = Path(path)
+    try:
+        raw = p.read_bytes()
+    except OSError as exc:
+        raise ConfigError(f"cannot read config file {str(p)!r}: {exc.strerror}") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError:
+        raise ConfigError(f"config file {str(p)!r} is not UTF-8 text") from None
+    return config_from_toml(text)
+
+
+@checked(config=_CONFIG)
+def config_to_dict(config: Config) -> dict[str, dict[str, Any]]:
+    """Every field of every section as plain TOML-able values (unset ``a2_est`` omitted)."""
+    out: dict[str, dict[str, Any]] = {}
+    for name in SECTIONS:
+        section = getattr(config, name)
+        body: dict[str, Any] = {}
+        for f in dataclasses.fields(section):
+            value = getattr(section, f.name)
+            if value is None:
+                continue
+            if isinstance(value, tuple):
+                value = [list(v) if isinstance(v, tuple) else v for v in value]
+            body[f.name] = value
+        out[name] = body
+    return out
+
+
+@checked(config=_CONFIG)
+def config_to_toml(config: Config) -> str:
+    """The whole configuration as TOML text that :func:`config_from_toml` reads back equal."""
+    header = "# depth_design configuration (every key; SI units, radians unless _deg)\n"
+    if config.kalman.a2_est is None:
+        header += (
+            f"# kalman.a2_est unset: the filter's model uses vehicle.a2 = {config.vehicle.a2!r}\n"
+        )
+    return header + tomli_w.dumps(config_to_dict(config))
+
+
+@checked(config=_CONFIG, path=PathLike())
+def save_config(config: Config, path: str | Path) -> None:
+    """Write :func:`config_to_toml` to ``path`` whole (temporary file, then rename)."""
+    write_text_atomic(Path(path), config_to_toml(config))

@@ -1,0 +1,349 @@
+"""What every control structure provides, and the blocks they share.
+
+A control structure — the paper's PID, the cascade, the LQI — is one module of
+:mod:`depth_design.control` holding a :class:`ControlStructure`, listed in
+:mod:`.registry`. The structure provides everything about itself:
+
+* its parameters: the config sections it owns (:attr:`ControlStructure.sections`,
+  frozen dataclasses validated at construction, one TOML section each);
+* its **law**, built once per design from those parameters and the design's
+  models (:meth:`ControlStructure.build` → :class:`ControlLaw`): the saturated
+  controller as a python-control block for the reference loop, its linear part
+  as a state space for the loop analysis, and the continuous law it samples;
+* its **vectorised step** for the batch engine (:meth:`ControlStructure.batch_law`
+  → :class:`BatchLaw`), the same arithmetic over B runs side by side;
+* its **tuner search space** (:meth:`ControlStructure.search_space`) and how a
+  searched vector is written into a design (:meth:`ControlStructure.apply`).
+
+Adding a structure is one new module with a subclass of :class:`ControlStructure`
+and one line in :mod:`.registry`; the configuration, both engines, the loop
+analysis, the tuner and the report find it there.
+
+Every law's linear part takes :data:`CONTROL_LAW_INPUTS` (or
+:data:`STATE_LAW_INPUTS` when it also feeds back the actuator angle, which no
+sensor measures) and gives the command ``u`` before saturation.
+
+Examples
+--------
+>>> sat = saturation_block(0.3, 0.1)
+>>> float(sat.output(0.0, [], [1.0])[0]), float(sat.output(0.0, [], [-0.1])[0])
+(0.3, -0.1)
+>>> space = SearchSpace("pid", ("log10:controller.kp",), (-3.0,), (0.0,))
+>>> space.values([-1.0])
+{'controller.kp': 0.1}
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import control as ct
+import numpy as np
+
+from ..core.validation import InstanceOf, Interval, checked
+from ..model.discretization import DiscreteModel
+from ..model.vehicle import Vehicle
+
+__all__ = [
+    "CONTROL_LAW_INPUTS",
+    "FEEDBACKS",
+    "STATE_LAW_INPUTS",
+    "BatchLaw",
+    "ControlLaw",
+    "ControlStructure",
+    "LawContext",
+    "SearchSpace",
+    "initial_state",
+    "laws_of",
+    "relabel",
+    "saturation_block",
+]
+
+#: Inputs of every control law's linear part: the reference and the fed-back signals.
+CONTROL_LAW_INPUTS = ["z_ref", "z", "theta", "q"]
+#: Inputs of a law that also feeds back the actuator angle (the LQI): the filter's estimate.
+STATE_LAW_INPUTS = [*CONTROL_LAW_INPUTS, "delta_act"]
+#: What the law is fed (``[controller] feedback``).
+FEEDBACKS = ("estimate", "measurement", "truth")
+
+_POSITIVE = Interval(0.0, None, "neither")
+
+
+@checked(u_limit=_POSITIVE, ts=_POSITIVE, name=InstanceOf(str, "a str"))
+def saturation_block(u_limit: float, ts: float, name: str = "saturation") -> ct.NonlinearIOSystem:
+    """Static saturation ``clip(u, −u_limit, u_limit)`` as a discrete nonlinear I/O system."""
+
+    def out(t: float, x: Any, u: Any, params: dict[str, Any]) -> np.ndarray:
+        return np.clip(u, -u_limit, u_limit)
+
+    return ct.nlsys(None, out, inputs=["u"], outputs=["delta_cmd"], dt=ts, name=name)
+
+
+@checked(controller=InstanceOf(ct.InputOutputSystem, "a control.InputOutputSystem"))
+def initial_state(controller: ct.InputOutputSystem) -> np.ndarray:
+    """A controller's state at k = 0: all zero (for the PID: ``I_{−1} = 0``, not yet primed)."""
+    return np.zeros(controller.nstates)
+
+
+def relabel(
+    sys: ct.StateSpace,
+    *,
+    inputs: list[str],
+    outputs: list[str],
+    states: list[str] | None = None,
+    name: str,
+    dt: float | None = None,
+) -> ct.StateSpace:
+    """``sys``'s matrices as a new state space with these signal names (python-control's
+    ``interconnect`` and ``series`` name their results' signals after the blocks)."""
+    return ct.ss(
+        sys.A, sys.B, sys.C, sys.D, dt=sys.dt if dt is None else dt, inputs=inputs,
+        outputs=outputs, states=list(sys.state_labels) if states is None else states, name=name,
+    )  # fmt: skip
+
+
+@dataclass(frozen=True)
+class LawContext:
+    """What a design's control law is built from (by :func:`depth_design.system.build_models`).
+
+    Attributes
+    ----------
+    ts : float
+        Sampling time [s].
+    u_limit : float
+        The rudder command's limit [rad].
+    vehicle : Vehicle
+        The design's vehicle coefficients (the reference model's speed).
+    filter_model : DiscreteModel
+        The filter's discrete model: the model-based laws are designed on it and
+        the shaped reference flies a copy of it.
+    sections : mapping of str to parameter section
+        The design's parameter sections by name (``"controller"``, and the
+        structure's own, e.g. ``"cascade"``, ``"reference"``).
+    previous : ControlLaw or None
+        The law of a design built just before (a tuner's other candidate): a
+        structure may take from it the parts whose inputs are the same, instead of
+        computing them again.
+    """
+
+    ts: float
+    u_limit: float
+    vehicle: Vehicle
+    filter_model: DiscreteModel
+    sections: Mapping[str, Any]
+    previous: ControlLaw | None = None
+
+
+class ControlLaw(ABC):
+    """One design's control law, built once (:meth:`ControlStructure.build`).
+
+    Attributes
+    ----------
+    structure : str
+        The structure's name.
+    inputs : list of str
+        Inputs of :meth:`law_ss`: :data:`CONTROL_LAW_INPUTS` or :data:`STATE_LAW_INPUTS`.
+    ts : float
+        Sampling time [s].
+    u_limit : float
+        The command limit [rad].
+    """
+
+    structure: str
+    inputs: list[str]
+    ts: float
+    u_limit: float
+
+    @abstractmethod
+    def controller(self) -> ct.InputOutputSystem:
+        """The saturated controller as the reference loop runs it: inputs among
+        :data:`STATE_LAW_INPUTS`, outputs ``delta_cmd`` (saturated) and ``u`` (before),
+        all states zero at k = 0."""
+
+    @abstractmethod
+    def law_ss(self) -> ct.StateSpace:
+        """The linear part (no limit active) as a discrete state space from :attr:`inputs`
+        to ``u``."""
+
+    @abstractmethod
+    def continuous_loop(self, plant: ct.StateSpace, depth: ct.TransferFunction) -> ct.LTI:
+        """The continuous loop ``L(s)`` of the law the discrete one samples, on the
+        continuous ``plant`` (:func:`~depth_design.model.vehicle.vehicle_ss`) or its depth
+        transfer function ``depth`` (:func:`~depth_design.model.vehicle.depth_tf`)."""
+
+    def validate(self) -> None:  # noqa: B027 - an optional hook: most laws always run
+        """Raise :class:`~depth_design.core.errors.ConfigError` when the law cannot run as
+        the reference loop runs it (checked before a candidate is analysed or flown)."""
+
+    def error_law(self) -> tuple[ct.TransferFunction, ct.StateSpace] | None:
+        """For a law on the depth error alone: ``C(s)`` as a transfer function and ``C(z)``
+        (from ``z_ref`` to ``u``) as it runs; ``None`` for any other law."""
+        return None
+
+    def held_integral_ss(self) -> ct.StateSpace | None:
+        """The linear part with the integral held, the loop the saturation sees in a limit
+        cycle under conditional integration (the describing-function analysis); ``None``
+        when the law has no such form (its linear part is then taken as it is)."""
+        return None
+
+    @abstractmethod
+    def summary(self) -> str:
+        """One line naming the design's parameters, for tables and warnings."""
+
+    @abstractmethod
+    def sentence(self) -> str:
+        """The parameters as a warning states them."""
+
+    @abstractmethod
+    def heading(self) -> str:
+        """The design in a few words, as a report's subtitle shows it."""
+
+    @abstractmethod
+    def parameters(self) -> dict[str, Any]:
+        """The design's parameters by name (what ``tune --json`` prints under ``gains``)."""
+
+
+class BatchLaw(ABC):
+    """The laws of B runs stepped side by side (runs on the last axis)."""
+
+    @abstractmethod
+    def step(
+        self, z_ref: float, fb: np.ndarray, u: np.ndarray, d: np.ndarray, sat: np.ndarray
+    ) -> None:
+        """Step k: ``fb`` ``(4, B)`` the fed-back ``[z, θ, q, δ_act]``; writes the command
+        before saturation ``u``, the saturated command ``d`` and whether it clipped ``sat``
+        (each ``(B,)``), and advances the laws' states."""
+
+
+@dataclass(frozen=True)
+class SearchSpace:
+    """The parameters a tuner searches, and their bounds.
+
+    Attributes
+    ----------
+    structure : str
+        The structure's name.
+    names : tuple of str
+        ``section.key`` of each parameter (``log10:`` prefixed when searched on a log
+        scale; ``key[i]`` for an element of a vector).
+    lower, upper : tuple of float
+        Bounds in the search coordinates (log10 for the log-scaled ones).
+    """
+
+    structure: str
+    names: tuple[str, ...]
+    lower: tuple[float, ...]
+    upper: tuple[float, ...]
+
+    @classmethod
+    def of(cls, structure: str, rows: Sequence[tuple[str, float, float]]) -> SearchSpace:
+        """A space from ``(name, lower, upper)`` rows."""
+        return cls(
+            structure=structure,
+            names=tuple(r[0] for r in rows),
+            lower=tuple(r[1] for r in rows),
+            upper=tuple(r[2] for r in rows),
+        )
+
+    @property
+    def bounds(self) -> list[tuple[float, float]]:
+        return list(zip(self.lower, self.upper, strict=True))
+
+    def values(self, x: Sequence[float] | np.ndarray) -> dict[str, float]:
+        """``section.key → value`` of a search vector (log-scaled ones exponentiated)."""
+        out = {}
+        for name, v in zip(self.names, x, strict=True):
+            if name.startswith("log10:"):
+                out[name[6:]] = float(10.0 ** float(v))
+            else:
+                out[name] = float(v)
+        return out
+
+
+class ControlStructure(ABC):
+    """A control structure: its parameters, its law, its vectorised step, its search space.
+
+    Attributes
+    ----------
+    name : str
+        Its name in ``[controller] structure``.
+    title : str
+        A few words for tables and reports.
+    sections : dict of str to type
+        The config sections it owns, by name, with their dataclasses (the PID's gains
+        are in ``[controller]``, which every structure shares).
+    feeds_back_actuator : bool
+        Whether its law feeds back the actuator angle (which no sensor measures: it
+        needs ``feedback`` ``"estimate"`` or ``"truth"``).
+    error_feedback : bool
+        Whether its law acts on the depth error alone, a one-degree-of-freedom loop
+        ``C(s)·G(s)`` (its law's :meth:`ControlLaw.error_law`): then the gang of four
+        describes it and its continuous loop has closed-loop poles of its own.
+    pid_gains : bool
+        Whether its gains are ``[controller] kp, ki, kd`` (the paper's PID): a campaign
+        may sample them per run, and the vectorised margins of
+        :mod:`depth_design.analysis.batch_margins` are those of its loop.
+    """
+
+    name: ClassVar[str]
+    title: ClassVar[str]
+    sections: ClassVar[dict[str, type]] = {}
+    feeds_back_actuator: ClassVar[bool] = False
+    error_feedback: ClassVar[bool] = False
+    pid_gains: ClassVar[bool] = False
+
+    @property
+    def feedbacks(self) -> tuple[str, ...]:
+        """The ``[controller] feedback`` values the structure can run with."""
+        if self.feeds_back_actuator:
+            return tuple(f for f in FEEDBACKS if f != "measurement")
+        return FEEDBACKS
+
+    @abstractmethod
+    def build(self, ctx: LawContext) -> ControlLaw:
+        """The design's law from its parameters and models."""
+
+    @abstractmethod
+    def batch_law(
+        self,
+        laws: Sequence[ControlLaw],
+        gains: np.ndarray,
+        A: np.ndarray,
+        B: np.ndarray,
+    ) -> BatchLaw:
+        """The laws of B runs, vectorised.
+
+        Parameters
+        ----------
+        laws : sequence of ControlLaw
+            Each run's law (built by :meth:`build`).
+        gains : ndarray, shape (B, 4)
+            Each run's ``[kp, ki, kd, u_limit]`` (the limit in radians; the PID's gains
+            may be sampled per run, a campaign's ``--vary``).
+        A, B : ndarray
+            The runs' filter models, ``(4, 4)`` and ``(4,)`` shared or ``(4, 4, B)``
+            and ``(4, B)`` per run (the shaped reference flies them).
+        """
+
+    @abstractmethod
+    def search_space(self) -> SearchSpace:
+        """The parameters the tuner searches for this structure."""
+
+    @abstractmethod
+    def apply(self, config: Any, values: Mapping[str, float]) -> Any:
+        """``config`` with this structure selected and the searched ``values``
+        (``section.key → value``, :meth:`SearchSpace.values`) written in."""
+
+    def __repr__(self) -> str:
+        return f"<control structure {self.name!r}: {self.title}>"
+
+
+def laws_of(laws: Sequence[ControlLaw], cls: type[Any]) -> list[Any]:
+    """``laws``, checked to be of one structure's law class ``cls`` (for its batch law)."""
+    for law in laws:
+        if not isinstance(law, cls):
+            raise TypeError(f"a batch of one structure needs {cls.__name__} laws; got {law!r}")
+    return list(laws)

@@ -1,0 +1,147 @@
+"""What a batch of runs gives back: per-run metrics, ensemble NEES/NIS, optional trajectories.
+
+:class:`BatchResult` is the result of
+:func:`~depth_design.simulation.batch.simulate_batch`; :class:`BatchTrajectories`
+holds every sample of every run when they were kept.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from ..core.errors import ConfigError
+from ..core.html import html_table
+from ..model.scenario import ScenarioSignals
+from .spec import BatchSpec
+
+__all__ = ["BatchResult", "BatchTrajectories"]
+
+
+@dataclass(frozen=True)
+class BatchTrajectories:
+    """Every sample of every run, leading axis the run, named as in ``SimulationResult``.
+
+    Attributes
+    ----------
+    x, x_hat, P_diag : ndarray, shape (B, n, 4)
+    y, innovation : ndarray, shape (B, n, 3)
+    nis, nees, delta_cmd, u_unsat : ndarray, shape (B, n)
+    saturated : ndarray of bool, shape (B, n)
+    status : ndarray of int8, shape (B, n)
+        The filter's status at each step (:data:`~depth_design.model.faults.UPDATED`,
+        ``MISSING`` or ``REJECTED``), as in ``SimulationResult.fault_log.status``.
+    """
+
+    x: np.ndarray
+    y: np.ndarray
+    x_hat: np.ndarray
+    P_diag: np.ndarray
+    innovation: np.ndarray
+    nis: np.ndarray
+    nees: np.ndarray
+    delta_cmd: np.ndarray
+    u_unsat: np.ndarray
+    saturated: np.ndarray
+    status: np.ndarray
+
+
+@dataclass(frozen=True)
+class BatchResult:
+    """B closed-loop runs: their metrics, ensemble NEES/NIS per step, and optional trajectories.
+
+    Attributes
+    ----------
+    spec : BatchSpec
+        What was run.
+    signals : ScenarioSignals
+        The shared time grid, reference and disturbance.
+    metrics : dict of str to ndarray, shape (B,)
+        Per-run metrics by the dotted names of :func:`metric_names` (NaN where
+        ``metrics.json`` has ``null``).
+    nees_step_sum, nis_step_sum : ndarray, shape (n,)
+        Sum over the runs of each step's NEES ``eᵀP⁻¹e`` (``e = x − x̂``,
+        posterior) and NIS ``rᵀS⁻¹r``.
+    tail_max_error : ndarray, shape (B,)
+        Largest ``|z_ref − z|`` over the last quarter of the run [m].
+    depth_samples : ndarray, shape (B, m) or None
+        True depth every ``sample_every`` steps (for fans of responses).
+    sample_index : ndarray of int, shape (m,)
+        The steps of ``depth_samples``.
+    filter_settled_step : int
+        First step after the filter's start-up transient
+        (:meth:`~depth_design.estimation.gains.FilterGains.settled_step`).
+    trajectories : BatchTrajectories or None
+        With ``keep="trajectories"``.
+    diverged : ndarray of bool, shape (B,)
+        Runs whose state left the floating-point range (their metrics are NaN or
+        inf; the reference loop raises ``SimulationDivergedError`` for them).
+    """
+
+    spec: BatchSpec
+    signals: ScenarioSignals
+    metrics: dict[str, np.ndarray]
+    nees_step_sum: np.ndarray
+    nis_step_sum: np.ndarray
+    tail_max_error: np.ndarray
+    depth_samples: np.ndarray | None = None
+    sample_index: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    filter_settled_step: int = 0
+    trajectories: BatchTrajectories | None = None
+    diverged: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+
+    def __len__(self) -> int:
+        return len(self.spec)
+
+    def run_metrics(self, i: int) -> dict[str, float]:
+        """Run ``i``'s metrics, dotted name → float."""
+        return {k: float(v[i]) for k, v in self.metrics.items()}
+
+    def to_dict(self) -> dict[str, Any]:
+        """Per-run metrics as lists (NaN as None), with the runs' seeds."""
+        return {
+            "n_runs": len(self),
+            "seeds": [int(s) for s in self.spec.seeds],
+            "metrics": {
+                k: [None if not math.isfinite(x) else float(x) for x in v]
+                for k, v in self.metrics.items()
+            },
+        }
+
+    def _repr_html_(self) -> str:
+        names = ("tracking.z.rmse", "tracking.z.max_abs", "estimation.z.rmse",
+                 "control.saturated_fraction", "filter.mean_nees", "filter.mean_nis")  # fmt: skip
+        rows = []
+        for name in names:
+            v = self.metrics[name]
+            rows.append([name, float(np.nanmean(v)), float(np.nanmin(v)), float(np.nanmax(v))])
+        return html_table(
+            ["metric", "mean", "min", "max"], rows,
+            caption=f"{len(self)} runs ({int(self.diverged.sum())} diverged)",
+        )  # fmt: skip
+
+    def plot(self) -> Figure:
+        """The depth of every run against the reference (needs trajectories or samples)."""
+        fig = Figure(figsize=(9, 3.6), layout="constrained")
+        ax = fig.subplots()
+        t = self.signals.t
+        if self.trajectories is not None:
+            tz, z = t, self.trajectories.x[:, :, 0]
+        elif self.depth_samples is not None:
+            tz, z = t[self.sample_index], self.depth_samples
+        else:
+            raise ConfigError(
+                "plot needs trajectories or depth samples; run with keep= or sample_every="
+            )
+        for row in z:
+            ax.plot(tz, row, color="C0", lw=0.5, alpha=max(0.05, 1.0 / math.sqrt(len(z))))
+        ax.plot(t, self.signals.z_ref, "k--", lw=1.0, label="z reference")
+        ax.set(xlabel="time [s]", ylabel="z [m]", title=f"Depth of {len(z)} runs")
+        ax.invert_yaxis()
+        ax.legend(loc="best", fontsize="small")
+        ax.grid(True, alpha=0.3)
+        return fig

@@ -1,0 +1,172 @@
+"""The paper's seven figures of a run, as matplotlib figures.
+
+Each function takes a :class:`~depth_design.simulation.result.SimulationResult` and returns
+a :class:`matplotlib.figure.Figure` (titled, axes labelled with units); they
+draw on figures created with :class:`matplotlib.figure.Figure` directly, so no
+pyplot state or GUI backend is involved.
+
+Examples
+--------
+>>> from dataclasses import replace
+>>> from depth_design.config import Config
+>>> from depth_design.simulation.loop import simulate
+>>> cfg = Config()
+>>> short = replace(cfg.scenario, duration=2.0, steps=((0.5, 1.0),), disturbance=())
+>>> r = simulate(replace(cfg, scenario=short))
+>>> sorted(paper_figures(r))[:3]
+['fig1_depth', 'fig2_pitch', 'fig3_pitch_rate']
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from ..core.validation import HasAttributes, checked
+from .metrics import estimation_errors, result_fault_spans, running_stats, tracking_errors
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .result import SimulationResult
+
+__all__ = ["PAPER_FIGURES", "paper_figures"]
+
+
+def _figure(nrows: int = 1, height: float = 3.6) -> tuple[Figure, np.ndarray]:
+    fig = Figure(figsize=(9, height * nrows), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(nrows, 1, sharex=True, squeeze=False)[:, 0])
+    return fig, axes
+
+
+#: Shading of the sensor-fault spans (:func:`~depth_design.model.faults.fault_spans`).
+FAULT_STYLE = {
+    "missing": {"color": "C1", "label": "measurement missing"},
+    "stuck": {"color": "C4", "label": "sensor stuck"},
+    "rejected": {"color": "C2", "label": "rejected by NIS gate"},
+}
+
+
+def _mark_faults(ax: Any, r: SimulationResult) -> None:
+    """Shade the spans in which the sensors failed or the gate rejected a measurement."""
+    for kind, spans in result_fault_spans(r).items():
+        style = FAULT_STYLE[kind]
+        for i, (t0, t1) in enumerate(spans):
+            label = style["label"] if i == 0 else None
+            ax.axvspan(t0, t1, color=style["color"], alpha=0.15, lw=0, label=label)
+
+
+def _state_figure(
+    r: SimulationResult, idx: int, name: str, unit: str, title: str, ref: np.ndarray | None
+) -> Figure:
+    fig, (ax,) = _figure()
+    ax.plot(r.t, r.y[:, idx], color="0.7", lw=0.6, label=f"{name} measured")
+    if ref is not None:
+        ax.plot(r.t, ref, "k--", lw=1.0, label=f"{name} reference")
+    else:
+        ax.axhline(0.0, color="k", ls="--", lw=1.0, label=f"{name} reference = 0")
+    ax.plot(r.t, r.x[:, idx], color="C0", lw=1.2, label=f"{name} true")
+    ax.plot(r.t, r.x_hat[:, idx], color="C3", lw=0.9, ls=":", label=f"{name} estimated")
+    _mark_faults(ax, r)
+    ax.set(xlabel="time [s]", ylabel=f"{name} [{unit}]", title=title)
+    ax.legend(loc="best", fontsize="small")
+    ax.grid(True, alpha=0.3)
+    return fig
+
+
+def fig_depth(r: SimulationResult) -> Figure:
+    """Fig. 1: reference, true, measured and estimated depth."""
+    return _state_figure(r, 0, "z", "m", "Fig. 1 — depth response", r.z_ref)
+
+
+def fig_pitch(r: SimulationResult) -> Figure:
+    """Fig. 2: true, measured and estimated pitch against θ_ref = 0."""
+    return _state_figure(r, 1, "θ", "rad", "Fig. 2 — pitch angle response", None)
+
+
+def fig_pitch_rate(r: SimulationResult) -> Figure:
+    """Fig. 3: true, measured and estimated pitch rate against q_ref = 0."""
+    return _state_figure(r, 2, "q", "rad/s", "Fig. 3 — pitch rate response", None)
+
+
+def fig_command(r: SimulationResult) -> Figure:
+    """Fig. 4: the rudder command with its limits and the saturated samples."""
+    fig, (ax,) = _figure()
+    lim = r.config.controller.u_limit
+    ax.plot(r.t, r.delta_cmd, color="C0", lw=1.0, label="δ_cmd")
+    ax.plot(r.t, r.u_unsat, color="C1", lw=0.6, alpha=0.6, label="PID output before saturation")
+    for sign in (1, -1):
+        ax.axhline(sign * lim, color="k", ls="--", lw=0.8)
+    ax.fill_between(
+        r.t, -lim, lim, where=r.saturated, color="C3", alpha=0.12, step="mid", label="saturated"
+    )
+    ax.set_ylim(-2.5 * lim, 2.5 * lim)
+    ax.set(xlabel="time [s]", ylabel="δ_cmd [rad]",
+           title=f"Fig. 4 — control signal (limit ±{r.config.controller.u_limit_deg:g}°, "
+           f"saturated {100 * np.mean(r.saturated):.0f} % of the run)")  # fmt: skip
+    ax.legend(loc="upper right", fontsize="small")
+    ax.grid(True, alpha=0.3)
+    return fig
+
+
+def fig_normalized_errors(r: SimulationResult) -> Figure:
+    """Fig. 5: tracking errors of z, θ, q, each divided by its maximum |·|."""
+    fig, (ax,) = _figure()
+    units = {"z": "m", "theta": "rad", "q": "rad/s"}
+    for name, e in tracking_errors(r).items():
+        peak = float(np.max(np.abs(e))) or 1.0
+        ax.plot(r.t, e / peak, lw=0.9, label=f"e_{name} / {peak:.3g} {units[name]}")
+    ax.set(xlabel="time [s]", ylabel="normalised error [–]",
+           title="Fig. 5 — normalised tracking errors (divided by their maxima)")  # fmt: skip
+    ax.legend(loc="best", fontsize="small")
+    ax.grid(True, alpha=0.3)
+    return fig
+
+
+def fig_running_indices(r: SimulationResult) -> Figure:
+    """Fig. 6: running MAE, RMSE, bias and STD of the tracking errors."""
+    fig, axes = _figure(3, 2.6)
+    units = {"z": "m", "theta": "rad", "q": "rad/s"}
+    for ax, (name, e) in zip(axes, tracking_errors(r).items(), strict=True):
+        for index, curve in running_stats(e).items():
+            ax.plot(r.t, curve, lw=1.0, label=index.upper())
+        ax.set(ylabel=f"e_{name} [{units[name]}]")
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="upper right", fontsize="small", ncols=4)
+    axes[0].set_title("Fig. 6 — running error indices over [0, t]")
+    axes[-1].set_xlabel("time [s]")
+    return fig
+
+
+def fig_estimation_errors(r: SimulationResult) -> Figure:
+    """Fig. 7: estimation errors ``x − x̂`` of z, θ, q."""
+    fig, axes = _figure(3, 2.4)
+    units = {"z": "m", "theta": "rad", "q": "rad/s"}
+    for ax, (name, e) in zip(axes, estimation_errors(r).items(), strict=True):
+        ax.plot(r.t, e, lw=0.7)
+        _mark_faults(ax, r)
+        ax.set(ylabel=f"{name} − {name}̂ [{units[name]}]")
+        ax.grid(True, alpha=0.3)
+    axes[0].set_title("Fig. 7 — estimation errors (true − estimated)")
+    if any(result_fault_spans(r).values()):
+        axes[0].legend(loc="upper right", fontsize="small")
+    axes[-1].set_xlabel("time [s]")
+    return fig
+
+
+PAPER_FIGURES: dict[str, Callable[[SimulationResult], Figure]] = {
+    "fig1_depth": fig_depth,
+    "fig2_pitch": fig_pitch,
+    "fig3_pitch_rate": fig_pitch_rate,
+    "fig4_command": fig_command,
+    "fig5_normalized_errors": fig_normalized_errors,
+    "fig6_error_indices": fig_running_indices,
+    "fig7_estimation_errors": fig_estimation_errors,
+}
+
+
+@checked(result=HasAttributes(("config", "signals", "x", "x_hat", "y"), "a SimulationResult"))
+def paper_figures(result: SimulationResult) -> dict[str, Figure]:
+    """All seven figures, by file stem."""
+    return {name: make(result) for name, make in PAPER_FIGURES.items()}

@@ -1,0 +1,201 @@
+"""Designs side by side: margins of every loop, the 10 m step and the paper scenario.
+
+:func:`compare_designs` measures each design with
+:func:`~depth_design.tuning.evaluate_design` (the analysis layer's margins, the
+reference loop's runs) and returns a :class:`Comparison` that renders a table,
+a JSON object and one figure of the depth responses on the scenario.
+:func:`default_designs` is what ``depth-design compare`` compares: the paper's
+gains and the tuned designs committed in ``examples/``.
+
+Examples
+--------
+>>> from depth_design import Config, Controller
+>>> cmp = compare_designs({"slow PID": Config(controller=Controller(kp=0.015, ki=0.001,
+...                                                              kd=0.03))})
+>>> list(cmp.results), "rmse_z_30_40" in cmp.to_dict()["designs"]["slow PID"]["scenario"]
+(['slow PID'], True)
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from matplotlib.figure import Figure
+
+from ..config.config import Config
+from ..config.toml import load_config
+from ..core.errors import ConfigError
+from ..core.html import Mark, html_table
+from .requirements import LOOPS, MarginRequirements
+from .result import TuningResult, evaluate_design
+
+__all__ = ["EXAMPLE_DESIGNS", "Comparison", "compare_designs", "default_designs"]
+
+#: The designs ``depth-design compare`` reads from ``examples/`` by default.
+EXAMPLE_DESIGNS = {"tuned PID": "tuned_pid.toml", "cascade": "cascade.toml", "LQI": "lqi.toml"}
+
+
+def _num(x: float | None, digits: int = 2) -> str:
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "-"
+    if math.isinf(x):
+        return "inf" if x > 0 else "-inf"
+    return f"{x:.{digits}f}"
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """Measured designs, by name.
+
+    Attributes
+    ----------
+    results : dict of str to TuningResult
+        Each design measured by :func:`~depth_design.tuning.evaluate_design`.
+    requirements : MarginRequirements
+        The margins each loop is checked against in the table.
+    """
+
+    results: dict[str, TuningResult]
+    requirements: MarginRequirements
+
+    def to_dict(self) -> dict[str, Any]:
+        """``{"requirements": …, "designs": {name: {gains, margins, step, scenario, meets}}}``."""
+        designs = {}
+        for name, r in self.results.items():
+            designs[name] = {
+                "gains": r.gains(),
+                "margins": {k: m.to_dict() for k, m in r.margins.items()},
+                "meets_requirements": not self.requirements.shortfalls(r.margins),
+                "step": r.step.to_dict(),
+                "scenario": r.scenario,
+                "cost": r.cost,
+            }
+        return {"requirements": self.requirements.to_dict(), "designs": designs}
+
+    def _repr_html_(self) -> str:
+        rows: list[list[Any]] = []
+        for name, r in self.results.items():
+            est = r.margins["estimator_loop"]
+            ok = not self.requirements.shortfalls(r.margins)
+            settle = r.step.settling_time_s
+            rows.append([
+                name, Mark("yes" if ok else "no", ok), est.gm_db, est.pm_deg,
+                "never" if settle is None else f"{settle:.3g} s", r.step.overshoot_pct,
+                r.scenario["rmse_z_30_40"],
+            ])  # fmt: skip
+        return html_table(
+            ["design", "meets margins", "GM dB (estimator loop)", "PM °", "10 m step settles",
+             "overshoot %", "rmse_z_30_40 m"], rows,
+            caption=f"margins required: {self.requirements.describe()}",
+        )  # fmt: skip
+
+    def table(self) -> str:
+        """Two markdown tables: the margins of every loop, then the step and scenario figures."""
+        lines = [
+            "| design | loop | stable | GM up dB | GM down dB | PM deg | disk α | Ms |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
+        for name, r in self.results.items():
+            for key in LOOPS:
+                m = r.margins[key]
+                lines.append(
+                    f"| {name} | {key} | {'yes' if m.stable else 'NO'} | "
+                    f"{_num(m.gm_upper_db)} | {_num(m.gm_lower_db)} | {_num(m.pm_deg)} | "
+                    f"{_num(m.disk_margin, 3)} | {_num(m.ms, 3)} |"
+                )
+        lines += [
+            "",
+            "| design | meets margins | 10 m step: settling s (±0.2 m) | overshoot % | "
+            "saturated % | scenario: rmse_z_30_40 m | depth RMSE m | max abs e_z m | sat. % |",
+            "|---|---|---|---|---|---|---|---|---|",
+        ]
+        for name, r in self.results.items():
+            sc = r.scenario
+            ok = "yes" if not self.requirements.shortfalls(r.margins) else "no"
+            settle = r.step.settling_time_s
+            lines.append(
+                f"| {name} | {ok} | {'never' if settle is None else _num(settle)} | "
+                f"{_num(r.step.overshoot_pct, 1)} | {_num(100 * r.step.saturation_fraction, 1)} | "
+                f"{_num(sc['rmse_z_30_40'], 4)} | {_num(sc['tracking']['z']['rmse'], 3)} | "
+                f"{_num(sc['tracking']['z']['max_abs'], 2)} | "
+                f"{_num(100 * sc['control']['saturated_fraction'], 1)} |"
+            )
+        lines.append("")
+        lines.append(f"margins required: {self.requirements.describe()}")
+        return "\n".join(lines)
+
+    def plot(self) -> Figure:
+        """One figure: each design's depth on the scenario, whole run and 25–40 s."""
+        fig = Figure(figsize=(10, 7), layout="constrained")
+        ax_all, ax_zoom = fig.subplots(2, 1)
+        first = next(iter(self.results.values()), None)
+        if first is not None and first.scenario_run is not None:
+            r0 = first.scenario_run
+            for ax in (ax_all, ax_zoom):
+                ax.plot(r0.t, r0.z_ref, "k--", lw=1.2, label="z_ref")
+        for name, r in self.results.items():
+            if r.scenario_run is None:
+                continue
+            run = r.scenario_run
+            for ax in (ax_all, ax_zoom):
+                ax.plot(run.t, run.x[:, 0], lw=1.1, label=name)
+        ax_all.set(xlabel="t [s]", ylabel="depth z [m]",
+                   title="Depth on the paper scenario (true depth)")  # fmt: skip
+        ax_zoom.set(xlabel="t [s]", ylabel="depth z [m]", xlim=(25.0, 40.0), ylim=(9.0, 11.0),
+                    title="25–40 s: the 0.2 m sine after the disturbance")  # fmt: skip
+        for ax in (ax_all, ax_zoom):
+            ax.grid(True, alpha=0.3)
+            ax.legend(loc="lower right", fontsize=8)
+        return fig
+
+
+def compare_designs(
+    designs: Mapping[str, Config], requirements: MarginRequirements | None = None
+) -> Comparison:
+    """Measure every design (margins, 10 m step, scenario) for a side-by-side comparison.
+
+    Raises
+    ------
+    ConfigError
+        When ``designs`` is empty or holds something that is not a Config.
+    """
+    if not designs:
+        raise ConfigError("designs must name at least one design; got none")
+    req = requirements or MarginRequirements()
+    results = {}
+    for name, cfg in designs.items():
+        if not isinstance(cfg, Config):
+            raise ConfigError(f"designs[{name!r}] must be a Config; got {type(cfg).__name__}")
+        results[name] = evaluate_design(cfg, req)
+    return Comparison(results=results, requirements=req)
+
+
+def default_designs(examples: Path | None = None) -> dict[str, Config]:
+    """The paper's gains and the tuned designs of ``examples/`` (:data:`EXAMPLE_DESIGNS`).
+
+    ``examples`` defaults to the ``examples`` folder of the source tree this
+    package was installed from, else ``./examples``.
+
+    Raises
+    ------
+    ConfigError
+        When a tuned design's file is missing.
+    """
+    if examples is None:
+        # depth_design/tuning/compare.py → the source tree's root, beside the package
+        here = Path(__file__).resolve().parents[2] / "examples"
+        examples = here if here.is_dir() else Path("examples")
+    out = {"paper gains": Config()}
+    for name, filename in EXAMPLE_DESIGNS.items():
+        path = Path(examples) / filename
+        if not path.is_file():
+            raise ConfigError(
+                f"the {name} design {str(path)!r} is missing; write it with "
+                f"'depth-design tune --write-config' or pass --design NAME=FILE"
+            )
+        out[name] = load_config(path)
+    return out

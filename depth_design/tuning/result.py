@@ -1,0 +1,264 @@
+"""A tuned design, measured: :class:`TuningResult`, and :func:`evaluate_design`.
+
+Every design the tuners return — and any design :func:`evaluate_design` is
+given — is measured the same way: the margins of its three loops on the
+analysis layer's default grid, its 10 m step, its scenario and its hold run
+through the reference loop, and its cost ``J`` recomputed from those runs.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from ..analysis.margins import LoopMargins
+from ..analysis.summary import design_margins
+from ..config.config import Config
+from ..core.html import html_table
+from ..core.validation import InstanceOf, Optional, checked
+from ..simulation.loop import simulate
+from ..simulation.result import SimulationResult
+from ..system.loops import controller_ss
+from ..system.models import LoopModels, as_models, build_models
+from .cost import COST_RUNS, reference_cost
+from .evaluation import StepReport, hold_report, scenario_report, step_report
+from .requirements import MarginRequirements
+
+__all__ = ["TuningResult", "controller_ss_dict", "design_gains", "evaluate_design", "finish"]
+
+
+@dataclass(frozen=True)
+class TuningResult:
+    """A tuned design, measured.
+
+    Attributes
+    ----------
+    structure : str
+        ``"pid"``, ``"cascade"`` or ``"lqi"``.
+    method : str
+        ``"differential_evolution"`` or ``"analytic"``.
+    config : Config
+        The design (a complete configuration: ``--write-config`` writes it).
+    requirements : MarginRequirements
+        The constraints.
+    margins : dict of str to LoopMargins
+        Every loop's margins, recomputed on the final design (default grid).
+    step : StepReport
+        The 10 m step run through the reference loop.
+    scenario : dict
+        :func:`~depth_design.tuning.evaluation.scenario_report` of the design's scenario
+        through the reference loop.
+    hold : dict
+        :func:`~depth_design.tuning.evaluation.hold_report` of the hold run (the persistent
+        offset).
+    cost : float
+        ``J`` of the final design from the reference loop.
+    cost_terms : dict
+        Its ITAE and saturated-time terms, by run.
+    cost_fast : float or None
+        ``J`` the search computed with the batch loop (None for the analytic mode).
+    n_candidates : int
+        Parameter vectors evaluated (every one had its margins computed).
+    n_simulated : int
+        Of those, the feasible ones whose cost was simulated.
+    n_generations : int
+        Generations of the evolution (0 for the analytic mode).
+    seed : int or None
+        Seed of the search.
+    wall_time_s : float
+        Time the whole tuning took [s].
+    settings : dict
+        The search's bounds and options.
+    """
+
+    structure: str
+    method: str
+    config: Config
+    requirements: MarginRequirements
+    margins: dict[str, LoopMargins]
+    step: StepReport
+    scenario: dict[str, Any]
+    hold: dict[str, float]
+    cost: float
+    cost_terms: dict[str, float]
+    cost_fast: float | None
+    n_candidates: int
+    n_simulated: int
+    n_generations: int
+    seed: int | None
+    wall_time_s: float
+    settings: dict[str, Any] = field(default_factory=dict)
+    step_run: SimulationResult | None = field(default=None, compare=False, repr=False)
+    scenario_run: SimulationResult | None = field(default=None, compare=False, repr=False)
+    models: LoopModels | None = field(default=None, compare=False, repr=False)
+
+    def gains(self) -> dict[str, Any]:
+        """The design's parameters (and, for the LQI, the ``dlqr`` gain)."""
+        return design_gains(self._models())
+
+    def controller_ss(self) -> dict[str, Any]:
+        """The linear controller from ``[z_ref, z_meas, theta_meas, q_meas]`` to ``delta_cmd``
+        before saturation (:func:`~depth_design.system.loops.controller_ss`), as plain lists."""
+        return controller_ss_dict(self._models())
+
+    def _models(self) -> LoopModels:
+        return self.models if self.models is not None else build_models(self.config)
+
+    def _repr_html_(self) -> str:
+        rows: list[list[Any]] = [[k, v] for k, v in self.gains().items() if k != "structure"
+                                 and not isinstance(v, dict | list)]  # fmt: skip
+        rows += [
+            [f"{key}: GM / PM", f"{m.gm_db:.3g} dB / {m.pm_deg:.3g}°"]
+            for key, m in self.margins.items()
+        ]
+        st = self.step
+        settle = "never" if st.settling_time_s is None else f"{st.settling_time_s:.3g} s"
+        rows += [
+            ["10 m step: settling, overshoot", f"{settle}, {st.overshoot_pct:.3g} %"],
+            ["cost J (reference loop)", self.cost],
+            ["candidates evaluated / simulated", f"{self.n_candidates} / {self.n_simulated}"],
+            ["wall time", f"{self.wall_time_s:.1f} s"],
+        ]
+        return html_table(
+            ["", "value"], rows,
+            caption=f"{self.structure} by {self.method} ({self.requirements.describe()})",
+        )  # fmt: skip
+
+    def to_dict(self) -> dict[str, Any]:
+        """Everything ``depth-design tune --json`` prints."""
+        return {
+            "structure": self.structure,
+            "method": self.method,
+            "gains": self.gains(),
+            "requirements": self.requirements.to_dict(),
+            "margins": {k: m.to_dict() for k, m in self.margins.items()},
+            "step": self.step.to_dict(),
+            "scenario": self.scenario,
+            "hold": self.hold,
+            "cost": self.cost,
+            "cost_terms": self.cost_terms,
+            "cost_check": {"fast": self.cost_fast, "reference": self.cost},
+            "candidates_evaluated": self.n_candidates,
+            "candidates_simulated": self.n_simulated,
+            "generations": self.n_generations,
+            "seed": self.seed,
+            "wall_time_s": self.wall_time_s,
+            "settings": self.settings,
+            "controller_ss": self.controller_ss(),
+        }
+
+    def plot(self) -> Figure:
+        """The 10 m step and the scenario's depth, reference and band."""
+        fig = Figure(figsize=(9, 6), layout="constrained")
+        ax1, ax2 = fig.subplots(2, 1)
+        if self.step_run is not None:
+            r = self.step_run
+            ax1.plot(r.t, r.z_ref, "k--", lw=1, label="z_ref")
+            ax1.plot(r.t, r.x[:, 0], label="z")
+            lvl = r.signals.z_base[-1]
+            ax1.axhspan(lvl - self.step.band_m, lvl + self.step.band_m, color="C2", alpha=0.2,
+                        label="±0.2 m")  # fmt: skip
+        ax1.set(xlabel="t [s]", ylabel="depth [m]", title=f"{self.structure}: 10 m step")
+        if self.scenario_run is not None:
+            r = self.scenario_run
+            ax2.plot(r.t, r.z_ref, "k--", lw=1, label="z_ref")
+            ax2.plot(r.t, r.x[:, 0], label="z")
+        ax2.set(xlabel="t [s]", ylabel="depth [m]", title="paper scenario")
+        for ax in (ax1, ax2):
+            ax.grid(True, alpha=0.3)
+            ax.legend(loc="lower right")
+        return fig
+
+
+def design_gains(design: Config | LoopModels) -> dict[str, Any]:
+    """The parameters of the design's structure, by name (LQI: weights and ``dlqr`` gain;
+    :meth:`~depth_design.control.base.ControlLaw.parameters`).
+
+    Examples
+    --------
+    >>> from depth_design.config import Config
+    >>> design_gains(Config())
+    {'structure': 'pid', 'kp': 1.2, 'ki': 0.4, 'kd': 0.35, 'u_limit_deg': 20.0}
+    """
+    return as_models(design).law.parameters()
+
+
+def controller_ss_dict(design: Config | LoopModels) -> dict[str, Any]:
+    """:func:`~depth_design.system.loops.controller_ss` as ``{"A", "B", "C", "D", "dt", …}``
+    lists.
+
+    Its output ``u`` is the command before saturation (``delta_cmd`` when no limit is active).
+    """
+    K = controller_ss(design)
+    return {
+        "A": np.asarray(K.A).tolist(), "B": np.asarray(K.B).tolist(),
+        "C": np.asarray(K.C).tolist(), "D": np.asarray(K.D).tolist(),
+        "dt": float(K.dt), "inputs": list(K.input_labels),
+        "outputs": ["delta_cmd (before saturation)"], "states": list(K.state_labels),
+    }  # fmt: skip
+
+
+@checked(
+    design=InstanceOf((Config, LoopModels), "a Config or LoopModels"),
+    requirements=Optional(InstanceOf(MarginRequirements, "a MarginRequirements")),
+    structure=Optional(InstanceOf(str, "a str")),
+    method=InstanceOf(str, "a str"),
+)
+def evaluate_design(
+    design: Config | LoopModels,
+    requirements: MarginRequirements | None = None,
+    *,
+    structure: str | None = None,
+    method: str = "given",
+) -> TuningResult:
+    """Measure a design as the tuners do: margins, the 10 m step and the scenario, reference loop.
+
+    Examples
+    --------
+    >>> from depth_design.config import Config, Controller
+    >>> res = evaluate_design(Config(controller=Controller(kp=0.015, ki=0.001, kd=0.03)))
+    >>> res.margins["continuous"].stable, res.step.size_m
+    (True, 10.0)
+    """
+    t0 = time.perf_counter()
+    req = requirements or MarginRequirements()
+    return finish(design, req, method, None, 0, 0, 0, None, t0, {})
+
+
+def finish(
+    design: Config | LoopModels, req: MarginRequirements, method: str, cost_fast: float | None,
+    n_candidates: int, n_simulated: int, n_generations: int, seed: int | None, t0: float,
+    settings: dict[str, Any],
+) -> TuningResult:  # fmt: skip
+    """A :class:`TuningResult` of the design: its margins and its cost runs, reference loop."""
+    m = as_models(design)
+    config = m.config
+    margins = design_margins(m)
+    runs = {name: simulate(m.with_config(make(config))) for name, make in COST_RUNS.items()}
+    cost = reference_cost(config, runs)
+    return TuningResult(
+        structure=config.controller.structure,
+        method=method,
+        config=config,
+        requirements=req,
+        margins=margins,
+        step=step_report(runs["step"]),
+        scenario=scenario_report(runs["scenario"]),
+        hold=hold_report(runs["hold"]),
+        cost=cost["J"],
+        cost_terms=cost,
+        cost_fast=cost_fast,
+        n_candidates=n_candidates,
+        n_simulated=n_simulated,
+        n_generations=n_generations,
+        seed=seed,
+        wall_time_s=time.perf_counter() - t0,
+        settings=settings,
+        step_run=runs["step"],
+        scenario_run=runs["scenario"],
+        models=m,
+    )
