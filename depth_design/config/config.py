@@ -35,7 +35,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
 from ..control.registry import structure_sections
 from ..control.settings import Controller
@@ -46,6 +46,11 @@ from ..model.faults import Faults
 from ..model.scenario import Scenario
 from ..model.sensors import Sensor
 from ..model.vehicle import Vehicle
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..control.cascade import Cascade
+    from ..control.lqi import Lqi
+    from ..control.reference import ReferenceModel
 
 __all__ = ["CORE_SECTIONS", "SECTIONS", "Config"]
 
@@ -96,7 +101,11 @@ class Config:
     sensor: Sensor = field(default_factory=Sensor)
     scenario: Scenario = field(default_factory=Scenario)
     faults: Faults = field(default_factory=Faults)
-    # …and one field per section of the control structures, from the registry
+    # …and one field per section of the control structures, added from the registry
+    if TYPE_CHECKING:  # what type checkers see of the built-in structures' sections
+        reference: ReferenceModel = field(default_factory=ReferenceModel)
+        cascade: Cascade = field(default_factory=Cascade)
+        lqi: Lqi = field(default_factory=Lqi)
 
     def __post_init__(self) -> None:
         for name, cls in SECTIONS.items():
