@@ -192,7 +192,7 @@ def loop_polynomials(
     Parameters
     ----------
     vehicles : ndarray, shape (N, 5)
-        Rows ``[u0, a1, a2, b1, tau_act]`` (:data:`~depth_design.stacked.VEHICLE_FIELDS`).
+        Rows ``[u0, a1, a2, b1, tau_act]`` (:data:`~depth_design.model.stacked.VEHICLE_FIELDS`).
     gains : ndarray, shape (N, 3)
         Rows ``[kp, ki, kd]``.
     loop : {"continuous", "euler", "zoh"}
@@ -480,7 +480,7 @@ def reference_margins(
     ``control.ss2tf(control.c2d(vehicle_ss(...)))``, the PID a transfer function;
     closed-loop stability from ``control.feedback(L, 1).poles()`` (for the
     discrete loops, of the state-space series of ``c2d`` and
-    :func:`~depth_design.controller.pid_law_ss`). Used to check
+    :func:`~depth_design.control.pid.pid_law_ss`). Used to check
     :func:`batch_margins` and as the benchmark's reference. ``method`` is passed
     to ``stability_margins``.
     """

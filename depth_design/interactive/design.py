@@ -133,7 +133,7 @@ class Design:
         out = self.with_(controller={"structure": structure})
         return out.with_gains(**gains) if gains else out
 
-    def _gain_sections(self) -> list[str]:
+    def gain_sections(self) -> list[str]:
         """Where the structure's gains are: ``[controller]`` for the PID, else its sections."""
         s = self.models.structure
         own = [name for name in s.sections if name != "reference"]
@@ -152,7 +152,7 @@ class Design:
             On a name that is not one of the structure's gains.
         """
         changes: dict[str, dict[str, Any]] = {}
-        sections = self._gain_sections()
+        sections = self.gain_sections()
         allowed: dict[str, str] = {"u_limit_deg": "controller"}
         for name in sections:
             for f in fields(self.config.section(name)):

@@ -135,7 +135,7 @@ class SliderTuner:
     def _bounds(self, ranges: dict[str, tuple[float, float]]) -> dict[str, tuple[float, float]]:
         """log10 bounds of each scalar gain of the structure's search space (or ``ranges``)."""
         space = self.design.models.structure.search_space()
-        own = set(self.design._gain_sections())
+        own = set(self.design.gain_sections())
         out: dict[str, tuple[float, float]] = {}
         for name, lo, hi in zip(space.names, space.lower, space.upper, strict=True):
             if not name.startswith("log10:"):
@@ -159,7 +159,7 @@ class SliderTuner:
         the slider; the middle of the slider when it is not positive."""
         key, _, index = name.partition("[")
         value = None
-        for section in self.design._gain_sections():
+        for section in self.design.gain_sections():
             sec = self.design.config.section(section)
             if hasattr(sec, key):
                 value = getattr(sec, key)
@@ -181,7 +181,7 @@ class SliderTuner:
                 out[key] = float(value)
         for key, items in vectors.items():
             base = None
-            for section in self.design._gain_sections():
+            for section in self.design.gain_sections():
                 sec = self.design.config.section(section)
                 if hasattr(sec, key):
                     base = list(getattr(sec, key))

@@ -43,7 +43,7 @@ def metric_names(signals: ScenarioSignals) -> list[str]:
     ``filter.mean_nees``, ``filter.nees_dof``, the windowed NIS test
     ``filter.{window_s,confidence,windows,above_fraction,below_fraction,
     longest_above_s,diverging}``, the fault counts ``faults.*`` of
-    :data:`~depth_design.faults.FAULT_COUNTS`, and ``steps.{i}.*`` for each
+    :data:`~depth_design.model.faults.FAULT_COUNTS`, and ``steps.{i}.*`` for each
     reference step with a response window.
     """
     names = [f"{g}.{s}" for g in (*_ERROR_NAMES, *_ESTIMATE_NAMES) for s in _STAT_NAMES]
