@@ -8,6 +8,7 @@ is written to ``test-artifacts/notebook_times.json``.
 
 from __future__ import annotations
 
+import ast
 import json
 from pathlib import Path
 
@@ -34,6 +35,30 @@ SOURCES = notebook_sources(ROOT)
 def test_exactly_the_six_notebooks_are_executed() -> None:
     # The parametrised test below runs over SOURCES, the same glob of notebooks/*.py.
     assert [p.stem for p in SOURCES] == list(EXPECTED)
+
+
+def _own_definitions(text: str) -> list[str]:
+    """Functions and classes a notebook defines for itself (its cells parsed as Python)."""
+    kinds = (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)
+    return [
+        f"{type(n).__name__} {n.name} (line {n.lineno})"
+        for n in ast.walk(ast.parse(text))
+        if isinstance(n, kinds)
+    ]
+
+
+def test_the_helper_check_finds_a_definition() -> None:
+    text = "import depth_design as dd\n\ndef evaluate(d):\n    return d.margins()\n"
+    assert _own_definitions(text) == ["FunctionDef evaluate (line 3)"]
+
+
+@pytest.mark.parametrize("source", SOURCES, ids=[p.stem for p in SOURCES])
+def test_notebook_defines_no_helper_of_its_own(source: Path) -> None:
+    # The notebooks are written on ``Design``: an evaluation helper or a result class
+    # defined in a notebook is something the library should provide.
+    text = source.read_text(encoding="utf-8")
+    assert _own_definitions(text) == []
+    assert "dd.Design" in text
 
 
 def _record_time(name: str, seconds: float, cpu_seconds: float) -> None:
