@@ -7,12 +7,9 @@ from pathlib import Path
 from typing import Any
 
 from ..analysis.gate import GateThresholds
-from ..config.toml import config_to_toml
-from ..core.files import check_output_dir, staged_output_dir, write_text_atomic
-from ..reporting.design_report import design_report
+from ..core.files import check_output_dir
+from ..reporting.design_report import design_report, write_design_report
 from ._common import add_config_argument, models_from_args
-
-REPORT_NAME = "report.html"
 
 
 def add_parser(sub: Any) -> None:
@@ -62,12 +59,10 @@ def run(args: argparse.Namespace) -> int:
     )
     check_output_dir(args.out, args.force)  # fail before the analysis, not after it
     report = design_report(models, thresholds=thresholds)
-    with staged_output_dir(args.out, force=args.force) as stage:
-        report.save(stage / REPORT_NAME)
-        write_text_atomic(stage / "config.toml", config_to_toml(models.config))
+    written = write_design_report(report, models.config, args.out, force=args.force)
     summary = report.sections[0]
     verdict = (summary.status or "").upper()
     counts = f"{len(report.sections)} sections, {len(report.figures)} figures"
     print(f"{summary.title}: {verdict}; {counts}")
-    print(f"wrote {args.out / REPORT_NAME}")
+    print(f"wrote {written}")
     return 0

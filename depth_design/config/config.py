@@ -33,14 +33,14 @@ Examples
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field, fields, replace
 from typing import TYPE_CHECKING, Any, TypeVar
 
 from ..control.registry import structure_sections
 from ..control.settings import Controller
 from ..core.errors import ConfigError
-from ..core.validation import suggest
+from ..core.validation import format_value, suggest
 from ..estimation.kalman import Kalman
 from ..model.faults import Faults
 from ..model.scenario import Scenario
@@ -52,7 +52,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from ..control.lqi import Lqi
     from ..control.reference import ReferenceModel
 
-__all__ = ["CORE_SECTIONS", "SECTIONS", "Config"]
+__all__ = ["CORE_SECTIONS", "SECTIONS", "Config", "check_keys", "section_class"]
 
 #: The sections every design has, by their TOML names.
 CORE_SECTIONS: dict[str, type] = {
@@ -68,6 +68,42 @@ CORE_SECTIONS: dict[str, type] = {
 SECTIONS: dict[str, type] = {**CORE_SECTIONS, **structure_sections()}
 
 _C = TypeVar("_C", bound=type)
+
+
+def _label(name: Any) -> str:
+    """A section or key name for a message: as written when plain, else quoted on one line."""
+    text = str(name)
+    plain = text.isidentifier() and len(text) <= 40
+    return text if plain else format_value(text)
+
+
+def section_class(name: Any) -> type:
+    """The dataclass of the section called ``name``.
+
+    Raises
+    ------
+    ConfigError
+        On a name that is not a section (with a "did you mean").
+    """
+    if name not in SECTIONS:
+        allowed = list(SECTIONS)
+        raise ConfigError(
+            f"unknown section [{_label(name)}]; allowed: {', '.join(allowed)}"
+            + suggest(str(name), allowed, "[{}]")
+        )
+    return SECTIONS[name]
+
+
+def check_keys(name: str, keys: Iterable[Any]) -> None:
+    """Raise :class:`ConfigError` on the first of ``keys`` that is not a field of section
+    ``name`` (with a "did you mean")."""
+    allowed = [f.name for f in fields(SECTIONS[name])]
+    for key in keys:
+        if key not in allowed:
+            raise ConfigError(
+                f"unknown key {name}.{_label(key)}; allowed: {', '.join(allowed)}"
+                + suggest(str(key), allowed, f"{name}.{{}}")
+            )
 
 
 def _with_structure_sections(cls: _C) -> _C:
@@ -124,8 +160,7 @@ class Config:
         ConfigError
             On a name that is not a section.
         """
-        if name not in SECTIONS:
-            raise ConfigError(f"no section [{name}]; sections: {', '.join(SECTIONS)}")
+        section_class(name)
         return getattr(self, name)
 
     def sections(self) -> dict[str, Any]:
@@ -154,12 +189,7 @@ class Config:
         """
         changes: dict[str, Any] = {}
         for name, value in sections.items():
-            if name not in SECTIONS:
-                raise ConfigError(
-                    f"unknown section [{name}]; allowed: {', '.join(SECTIONS)}"
-                    + suggest(name, list(SECTIONS), "[{}]")
-                )
-            cls = SECTIONS[name]
+            cls = section_class(name)
             if isinstance(value, cls):
                 changes[name] = value
                 continue
@@ -168,13 +198,7 @@ class Config:
                     f"{name} must be a {cls.__name__} or a mapping of its keys; got "
                     f"{type(value).__name__}"
                 )
-            keys = [f.name for f in fields(cls)]
-            for key in value:
-                if key not in keys:
-                    raise ConfigError(
-                        f"unknown key {name}.{key}; allowed: {', '.join(keys)}"
-                        + suggest(str(key), keys, f"{name}.{{}}")
-                    )
+            check_keys(name, value)
             changes[name] = replace(getattr(self, name), **value)
         return replace(self, **changes)
 

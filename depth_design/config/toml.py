@@ -31,8 +31,8 @@ import tomli_w
 
 from ..core.errors import ConfigError
 from ..core.files import write_text_atomic
-from ..core.validation import InstanceOf, PathLike, checked, format_value, suggest
-from .config import SECTIONS, Config
+from ..core.validation import InstanceOf, PathLike, checked, format_value
+from .config import SECTIONS, Config, check_keys, section_class
 
 __all__ = [
     "config_from_dict",
@@ -46,13 +46,6 @@ __all__ = [
 _CONFIG = InstanceOf(Config, "a Config")
 
 
-def _label(name: Any) -> str:
-    """A section or key name for a message: as written when plain, else quoted on one line."""
-    text = str(name)
-    plain = text.isidentifier() and len(text) <= 40
-    return text if plain else format_value(text)
-
-
 @checked(data=InstanceOf(Mapping, "a table (mapping) of sections"))
 def config_from_dict(data: Mapping[str, Any]) -> Config:
     """Build a :class:`Config` from nested mappings (the parsed TOML).
@@ -63,23 +56,11 @@ def config_from_dict(data: Mapping[str, Any]) -> Config:
         On an unknown section or key, or a value its field does not allow.
     """
     sections: dict[str, Any] = {}
-    allowed_sections = list(SECTIONS)
     for name, body in data.items():
-        if name not in SECTIONS:
-            raise ConfigError(
-                f"unknown section [{_label(name)}]; allowed: {', '.join(allowed_sections)}"
-                + suggest(str(name), allowed_sections, "[{}]")
-            )
-        cls = SECTIONS[name]
+        cls = section_class(name)
         if not isinstance(body, Mapping):
             raise ConfigError(f"[{name}] must be a table of keys; got {format_value(body)}")
-        keys = [f.name for f in dataclasses.fields(cls)]
-        for key in body:
-            if key not in keys:
-                raise ConfigError(
-                    f"unknown key {name}.{_label(key)}; allowed: {', '.join(keys)}"
-                    + suggest(str(key), keys, f"{name}.{{}}")
-                )
+        check_keys(name, body)
         sections[name] = cls(**body)
     return Config(**sections)
 

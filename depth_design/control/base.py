@@ -231,21 +231,29 @@ class SearchSpace:
         scale; ``key[i]`` for an element of a vector).
     lower, upper : tuple of float
         Bounds in the search coordinates (log10 for the log-scaled ones).
+    popsize : int
+        The population size the tuner uses unless told otherwise
+        (:func:`scipy.optimize.differential_evolution`'s ``popsize``, a multiple of
+        the number of parameters).
     """
 
     structure: str
     names: tuple[str, ...]
     lower: tuple[float, ...]
     upper: tuple[float, ...]
+    popsize: int = 8
 
     @classmethod
-    def of(cls, structure: str, rows: Sequence[tuple[str, float, float]]) -> SearchSpace:
+    def of(
+        cls, structure: str, rows: Sequence[tuple[str, float, float]], popsize: int = 8
+    ) -> SearchSpace:
         """A space from ``(name, lower, upper)`` rows."""
         return cls(
             structure=structure,
             names=tuple(r[0] for r in rows),
             lower=tuple(r[1] for r in rows),
             upper=tuple(r[2] for r in rows),
+            popsize=popsize,
         )
 
     @property

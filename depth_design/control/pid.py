@@ -278,7 +278,7 @@ class Pid(ControlStructure):
 
     def search_space(self) -> SearchSpace:
         """``kp``, ``ki``, ``kd`` on log scales."""
-        return SearchSpace.of(self.name, _SPACE)
+        return SearchSpace.of(self.name, _SPACE, popsize=10)
 
     def apply(self, config: Any, values: Mapping[str, float]) -> Any:
         c = replace(config.controller, structure=self.name)

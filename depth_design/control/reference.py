@@ -349,11 +349,14 @@ class ModelFollowingBatchLaw(BatchLaw):
         self.ts = refs[0].ts
         self.lim = np.asarray(u_limit, dtype=float)
 
+    @abstractmethod
     def _command(self, u_m: np.ndarray, xm: np.ndarray, fb: np.ndarray) -> np.ndarray:
-        raise NotImplementedError
+        """The law's command ``u`` before saturation, from the model's command and state and
+        the fed-back signals."""
 
+    @abstractmethod
     def _integrate(self, xm: np.ndarray, fb: np.ndarray, sat: np.ndarray) -> None:
-        raise NotImplementedError
+        """Advance the law's integral, held where the command clipped (``sat``)."""
 
     def step(
         self, z_ref: float, fb: np.ndarray, u: np.ndarray, d: np.ndarray, sat: np.ndarray

@@ -33,19 +33,20 @@ STRUCTURES: dict[str, ControlStructure] = {
 }
 
 
-def structure(name: str) -> ControlStructure:
+def structure(name: str, field: str = "controller.structure") -> ControlStructure:
     """The structure called ``name``.
 
     Raises
     ------
     ConfigError
-        On a name the registry does not list.
+        On a name the registry does not list (the message names ``field``, where the
+        name came from).
     """
     try:
         return STRUCTURES[name]
     except (KeyError, TypeError):
         raise ConfigError(
-            f"controller.structure must be one of {', '.join(map(repr, STRUCTURES))}; got {name!r}"
+            f"{field} must be one of {', '.join(map(repr, STRUCTURES))}; got {name!r}"
         ) from None
 
 

@@ -38,12 +38,12 @@ from ..analysis.summary import DesignAnalysis, analyse_design
 from ..campaigns.montecarlo import run_montecarlo
 from ..campaigns.results import MonteCarloResult
 from ..config.config import Config
-from ..config.toml import config_to_toml, load_config, save_config
+from ..config.toml import load_config, save_config
 from ..core.errors import ConfigError
-from ..core.files import staged_output_dir, write_text_atomic
+from ..core.files import check_output_dir
 from ..core.html import html_table
 from ..core.validation import suggest
-from ..reporting.design_report import design_report
+from ..reporting.design_report import design_report, write_design_report
 from ..reporting.report import Report
 from ..simulation.loop import simulate
 from ..simulation.result import SimulationResult
@@ -256,11 +256,11 @@ class Design:
     ) -> Report:
         """The loop-shaping report; with ``path``, written there as ``report.html`` beside the
         resolved ``config.toml`` (the folder whole or not at all, as ``depth-design report``)."""
+        if path is not None:
+            check_output_dir(Path(path), force)  # fail before the analysis, not after it
         report = design_report(self.models, thresholds=thresholds)
         if path is not None:
-            with staged_output_dir(Path(path), force=force) as stage:
-                report.save(stage / "report.html")
-                write_text_atomic(stage / "config.toml", config_to_toml(self.config))
+            write_design_report(report, self.config, Path(path), force=force)
         return report
 
     # ------------------------------------------------------------------ display

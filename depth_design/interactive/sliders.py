@@ -154,15 +154,21 @@ class SliderTuner:
             out[name] = (float(lo), float(hi))
         return out
 
-    def _start(self, name: str, lo: float, hi: float) -> float:
-        """The design's own value of a gain (an element ``key[i]`` of a vector), clipped to
-        the slider; the middle of the slider when it is not positive."""
-        key, _, index = name.partition("[")
+    def _gain(self, key: str) -> Any:
+        """The design's value of the gain ``key`` (from the structure's gain sections), or
+        None."""
         value = None
         for section in self.design.gain_sections():
             sec = self.design.config.section(section)
             if hasattr(sec, key):
                 value = getattr(sec, key)
+        return value
+
+    def _start(self, name: str, lo: float, hi: float) -> float:
+        """The design's own value of a gain (an element ``key[i]`` of a vector), clipped to
+        the slider; the middle of the slider when it is not positive."""
+        key, _, index = name.partition("[")
+        value = self._gain(key)
         if index and value is not None:
             value = value[int(index.rstrip("]"))]
         if not isinstance(value, int | float) or value <= 0:
@@ -180,12 +186,7 @@ class SliderTuner:
             else:
                 out[key] = float(value)
         for key, items in vectors.items():
-            base = None
-            for section in self.design.gain_sections():
-                sec = self.design.config.section(section)
-                if hasattr(sec, key):
-                    base = list(getattr(sec, key))
-            assert base is not None
+            base = list(self._gain(key))
             for i, v in items.items():
                 base[i] = v
             out[key] = tuple(base)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from pathlib import Path
 from typing import Any
 
 import control as ct
@@ -32,6 +33,8 @@ from ..analysis.plots import (
 from ..campaigns.montecarlo import run_montecarlo
 from ..config.config import Config
 from ..config.toml import config_to_toml
+from ..core.files import staged_output_dir, write_text_atomic
+from ..core.validation import Flag, InstanceOf, PathLike, checked
 from ..estimation.nis import FilterHealth
 from ..simulation.figures import fig_command, fig_depth, fig_estimation_errors, fig_pitch
 from ..simulation.loop import simulate
@@ -42,7 +45,17 @@ from ..system.models import LoopModels, as_models
 from ..system.warnings import DepthDesignWarning, design_warnings
 from .report import Cell, Report
 
-__all__ = ["CONSISTENCY_RUNS", "DESIGN_SECTIONS", "LOOP_TITLES", "design_report"]
+__all__ = [
+    "CONSISTENCY_RUNS",
+    "DESIGN_SECTIONS",
+    "LOOP_TITLES",
+    "REPORT_NAME",
+    "design_report",
+    "write_design_report",
+]
+
+#: The report's file name in its output folder.
+REPORT_NAME = "report.html"
 
 #: Monte Carlo runs of the filter's NEES/NIS consistency test.
 CONSISTENCY_RUNS = 50
@@ -199,6 +212,26 @@ def design_report(
     if unstable:
         _limit_cycle_section(report, models, result, unstable)
     return report
+
+
+@checked(report=InstanceOf(Report, "a Report"), config=InstanceOf(Config, "a Config"),
+         out=PathLike(), force=Flag())  # fmt: skip
+def write_design_report(report: Report, config: Config, out: Path, *, force: bool = False) -> Path:
+    """Write ``report`` as :data:`REPORT_NAME` beside the resolved ``config.toml`` into the
+    folder ``out``, whole or not at all (staged, then renamed into place).
+
+    Returns the path of the report.
+
+    Raises
+    ------
+    OutputExistsError
+        ``out`` is not empty and ``force`` is false.
+    """
+    out = Path(out)
+    with staged_output_dir(out, force=force) as stage:
+        report.save(stage / REPORT_NAME)
+        write_text_atomic(stage / "config.toml", config_to_toml(config))
+    return out / REPORT_NAME
 
 
 def _summary_section(

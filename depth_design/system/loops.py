@@ -215,7 +215,16 @@ def _filter_block(m: LoopModels, with_actuator: bool = False) -> ct.StateSpace:
 
     State ``x̂⁻`` (the prior), ``x̂ = (I − MC) x̂⁻ + M y``, ``x̂⁻⁺ = A x̂ + B δ_cmd``;
     ``with_actuator`` adds the output ``delta_act_hat`` (for a law that feeds it back).
+    Built on first use and kept with the models (the loop analysis and both limit-cycle
+    predictions of a design use the same one).
     """
+    key = f"filter_block:{with_actuator}"
+    if key not in m.cache:
+        m.cache[key] = _build_filter_block(m, with_actuator)
+    return m.cache[key]
+
+
+def _build_filter_block(m: LoopModels, with_actuator: bool) -> ct.StateSpace:
     model = m.filter_model
     A, B, C = model.A, model.B, model.C
     M, _ = steady_state_kalman_gain(m.config.kalman, model)

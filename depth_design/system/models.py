@@ -276,16 +276,17 @@ def as_models(design: Config | LoopModels) -> LoopModels:
     return design if isinstance(design, LoopModels) else build_models(design)
 
 
+# The two below build the one model they return, not a design's whole LoopModels (its
+# law, its scenario's signals): a caller that holds the models reads them from there.
 @checked(config=_CONFIG, method=Optional(OneOf(tuple(METHODS))))
 def plant_model(config: Config, method: str | None = None) -> DiscreteModel:
     """The true plant of ``config``, discretised with the scenario's method (or ``method``)."""
-    return build_models(config).discrete_plant(method)
+    sys = vehicle_ss(config.vehicle, name="plant")
+    return discretize(sys, config.scenario.ts, method or config.scenario.discretization)
 
 
 @checked(config=_CONFIG, method=Optional(OneOf(tuple(METHODS))))
 def filter_model(config: Config, method: str | None = None) -> DiscreteModel:
     """The Kalman filter's model: the vehicle with ``a2 = a2_est``, discretised."""
-    if method is None or method == config.scenario.discretization:
-        return build_models(config).filter_model
     sys = vehicle_ss(config.vehicle, a2=config.a2_est, name="filter_model")
-    return discretize(sys, config.scenario.ts, method)
+    return discretize(sys, config.scenario.ts, method or config.scenario.discretization)

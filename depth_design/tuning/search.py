@@ -45,7 +45,14 @@ from ..config.config import Config
 from ..control.base import ControlStructure, SearchSpace
 from ..control.registry import STRUCTURES, structure
 from ..core.errors import ConfigError
-from ..core.validation import InstanceOf, Interval, IntInterval, OptionalInterval, checked
+from ..core.validation import (
+    InstanceOf,
+    Interval,
+    IntInterval,
+    Optional,
+    OptionalInterval,
+    checked,
+)
 from ..model.faults import Faults
 from ..system.models import LoopModels, build_models
 from .cost import design_cost
@@ -81,11 +88,7 @@ def search_space(name: str) -> SearchSpace:
     >>> search_space("pid").names
     ('log10:controller.kp', 'log10:controller.ki', 'log10:controller.kd')
     """
-    if name not in STRUCTURES:
-        raise ConfigError(
-            f"structure must be one of {', '.join(map(repr, STRUCTURES))}; got {name!r}"
-        )
-    return structure(name).search_space()
+    return structure(name, field="structure").search_space()
 
 
 class _Problem:
@@ -151,8 +154,8 @@ def _tune(
     t0 = time.perf_counter()
     base = build_models(replace(config, faults=Faults()))
     struct = STRUCTURES[structure]
-    space = struct.search_space()
     problem = _Problem(base, struct, req)
+    space = problem.space
     con = NonlinearConstraint(problem.constraint, -np.inf, 0.0)
     generations = 0
 
@@ -306,7 +309,9 @@ def tune_lqi(
     return _tune(config, "lqi", req, seed, maxiter, popsize, progress)
 
 
-@checked(**_TUNE_CHECKS, structure=InstanceOf(str, "a str"))
+@checked(
+    **_TUNE_CHECKS, structure=InstanceOf(str, "a str"), popsize=Optional(IntInterval(2, 1000))
+)
 def tune(
     config: Config,
     min_gm_db: float = 6.0,
@@ -322,13 +327,12 @@ def tune(
 ) -> TuningResult:
     """Tune the design's structure ``structure`` (any structure of the registry).
 
-    ``popsize`` defaults to 10 for the PID and 8 for the others, as
-    :func:`tune_pid`, :func:`tune_cascade` and :func:`tune_lqi` do. See
-    :func:`tune_pid` for the parameters, the result and the errors.
+    ``popsize`` defaults to the structure's own (:attr:`SearchSpace.popsize
+    <depth_design.control.base.SearchSpace.popsize>`: 10 for the PID, 8 for the
+    others, as :func:`tune_pid`, :func:`tune_cascade` and :func:`tune_lqi` take).
+    See :func:`tune_pid` for the parameters, the result and the errors.
     """
-    search_space(structure)  # a one-line error for a name the registry does not list
-    pop = popsize if popsize is not None else (10 if structure == "pid" else 8)
-    if not isinstance(pop, int) or isinstance(pop, bool) or not 2 <= pop <= 1000:
-        raise ConfigError(f"tune: popsize must be an integer in the range [2, 1000]; got {pop!r}")
+    space = search_space(structure)  # a one-line error for a name the registry does not list
+    pop = space.popsize if popsize is None else popsize
     req = MarginRequirements(min_gm_db, min_pm_deg, max_ms, min_disk_margin)
     return _tune(config, structure, req, seed, maxiter, pop, progress)
