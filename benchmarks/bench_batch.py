@@ -1,20 +1,25 @@
 """Benchmark of the batch engine, the vectorised margins and the Monte Carlo memory.
 
-Prints each figure with its reference beside it, all measured in this run:
+Prints each figure with its reference beside it, all measured in this run, each
+timing repeated (best, median and largest of the repeats: the machine is shared):
 
 1. the reference loop (:func:`depth_design.simulate`, python-control + filterpy):
    seconds per paper-scenario run, from a few runs;
-2. :func:`depth_design.simulation.batch.simulate_batch` on 1,000 paper-scenario runs
-   (4,001 steps, filter + PID + saturation, streamed metrics): seconds, and the
-   ratio of the reference's time for as many runs to it (target ≤ 1 s, ≥ 300×);
-3. :func:`depth_design.analysis.batch_margins.batch_margins` on 10,000 sampled loops
+2. :func:`depth_design.simulation.batch.simulate_batch` (the compiled loop) on
+   1,000 paper-scenario runs (4,001 steps, filter + PID + saturation, streamed
+   metrics, the noise drawn from each run's seed): seconds, and the ratio of the
+   reference's time for as many runs to it (target ≤ 0.3 s); the same with
+   sensor faults (``FAULTS``: dropouts, outliers, the NIS gate, a stuck window),
+   where every run keeps its own covariance (target ≤ 1 s);
+3. ``depth-design montecarlo -n 1000 --json``: its ``elapsed_s`` (target ≤ 0.4 s);
+4. :func:`depth_design.analysis.batch_margins.batch_margins` on 10,000 sampled loops
    against :func:`control.stability_margins` one loop at a time (timed on a
    sample and scaled to 10,000, as printed), with their largest disagreement;
-   the same with sensor faults (``FAULTS``: dropouts, outliers, the NIS gate, a
-   stuck window), where every run keeps its own covariance, against the
-   reference loop on the same faults;
-4. the peak resident memory of a process that runs a 10,000-run Monte Carlo
-   campaign of the paper's scenario with streamed metrics (target < 1 GB).
+5. the peak resident memory and the wall time of a fresh process running a
+   10,000-run and a 100,000-run Monte Carlo campaign of the paper's scenario
+   (targets: 100,000 runs ≤ 60 s, the peak not growing with N);
+6. the compile: the first ``depth-design montecarlo`` of a process with an empty
+   cache of compiled code (target ≤ 30 s), and the same command again once cached.
 
 Usage::
 
@@ -29,6 +34,7 @@ import json
 import os
 import subprocess
 import sys
+import tempfile
 import textwrap
 import time
 import warnings
@@ -67,16 +73,38 @@ def reference_seconds_per_run(cfg: Config, runs: int) -> float:
         return (time.perf_counter() - t0) / runs
 
 
-def batch_seconds(cfg: Config, runs: int, repeats: int) -> tuple[float, float]:
-    """Best wall time and its CPU time of ``simulate_batch`` on ``runs`` seeds [s]."""
-    simulate_batch(BatchSpec.from_config(cfg, seeds=[0, 1]))  # filter gains cached, imports
+def spread(times: list[float]) -> str:
+    """``best / median / largest`` of repeated timings."""
+    return (f"{min(times):.3f} / {float(np.median(times)):.3f} / {max(times):.3f} s "
+            f"(best / median / largest of {len(times)})")  # fmt: skip
+
+
+def batch_seconds(cfg: Config, runs: int, repeats: int) -> list[float]:
+    """Wall times of ``simulate_batch`` on ``runs`` seeds, noise draw included [s]."""
+    simulate_batch(BatchSpec.from_config(cfg, seeds=[0, 1]))  # compiled, filter gains cached
     spec = BatchSpec.from_config(cfg, seeds=np.arange(runs))
-    best = (np.inf, np.inf)
+    out = []
     for _ in range(repeats):
-        t0, c0 = time.perf_counter(), time.process_time()
+        t0 = time.perf_counter()
         simulate_batch(spec)
-        best = min(best, (time.perf_counter() - t0, time.process_time() - c0))
-    return best
+        out.append(time.perf_counter() - t0)
+    return out
+
+
+def cli_montecarlo(runs: int, repeats: int, env: dict[str, str] | None = None) -> list[dict]:
+    """``depth-design montecarlo -n runs --json`` in fresh processes: their JSON, and the
+    wall time of each process (``wall_s``)."""
+    out = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        res = subprocess.run(
+            [sys.executable, "-m", "depth_design", "montecarlo", "-n", str(runs), "--json"],
+            check=True, capture_output=True, text=True, env={**os.environ, **(env or {})},
+        )  # fmt: skip
+        summary = json.loads(res.stdout)
+        summary["wall_s"] = time.perf_counter() - t0
+        out.append(summary)
+    return out
 
 
 def margins_figures(n: int, n_ref: int) -> dict[str, float]:
@@ -166,27 +194,33 @@ def main(argv: list[str] | None = None) -> int:
     cfg = _scenario(quick)
     n_ref_runs = 1 if quick else 3
     n_batch = 50 if quick else 1000
+    repeats = 2 if quick else 5
     n_margins, n_margins_ref = (200, 20) if quick else (10_000, 200)
-    n_memory = 200 if quick else 10_000
+    n_memory = (200, 2000) if quick else (10_000, 100_000)
 
     print(f"scenario: {cfg.n_steps} steps of {cfg.scenario.ts:g} s"
           f"{' (quick)' if quick else ' (the paper)'}; {os.cpu_count()} CPUs")  # fmt: skip
     ref = reference_seconds_per_run(cfg, n_ref_runs)
     print(f"reference loop (simulate): {ref:.3f} s per run (mean of {n_ref_runs} runs)")
-    wall, cpu = batch_seconds(cfg, n_batch, repeats=1 if quick else 3)
-    ratio = ref * n_batch / wall
+    walls = batch_seconds(cfg, n_batch, repeats)
     print(
-        f"batch engine: {n_batch} runs in {wall:.3f} s wall ({cpu:.3f} s CPU), best of "
-        f"{1 if quick else 3}; reference for {n_batch} runs: {ref * n_batch:.1f} s; "
-        f"ratio {ratio:.0f}x (target: 1000 runs <= 1 s, >= 300x)"
+        f"batch engine: {n_batch} runs in {spread(walls)} wall, noise draw included; "
+        f"reference for {n_batch} runs: {ref * n_batch:.1f} s; ratio "
+        f"{ref * n_batch / min(walls):.0f}x (target: 1000 runs <= 0.3 s)"
     )
     faulty = replace(cfg, faults=FAULTS)
     ref_f = reference_seconds_per_run(faulty, n_ref_runs)
-    wall_f, cpu_f = batch_seconds(faulty, n_batch, repeats=1 if quick else 3)
+    walls_f = batch_seconds(faulty, n_batch, max(2, repeats - 2))
     print(
         f"batch engine with sensor faults (per-run covariance): {n_batch} runs in "
-        f"{wall_f:.3f} s wall ({cpu_f:.3f} s CPU); reference with the faults {ref_f:.3f} s per "
-        f"run; ratio {ref_f * n_batch / wall_f:.0f}x; {wall_f / wall:.1f}x the fault-free batch"
+        f"{spread(walls_f)} wall; reference with the faults {ref_f:.3f} s per run; ratio "
+        f"{ref_f * n_batch / min(walls_f):.0f}x (target: 1000 runs <= 1 s)"
+    )
+    mc = cli_montecarlo(n_batch, 1 if quick else 3)
+    print(
+        f"depth-design montecarlo -n {n_batch} --json: elapsed_s "
+        f"{spread([m['elapsed_s'] for m in mc])}; the process "
+        f"{spread([m['wall_s'] for m in mc])} (target: elapsed_s <= 0.4 s)"
     )
     m = margins_figures(n_margins, n_margins_ref)
     print(
@@ -196,12 +230,21 @@ def main(argv: list[str] | None = None) -> int:
         f"(target <= 2 s); largest relative difference on the sample {m['max_rel_diff']:.1e}, "
         f"stability agrees on {100 * m['stable_agree']:.0f} %"
     )
-    mem = memory_figures(n_memory, quick)
+    for n_mem in n_memory:
+        mem = memory_figures(n_mem, quick)
+        print(
+            f"memory: {n_mem}-run Monte Carlo campaign, streamed metrics: peak RSS "
+            f"{mem['peak_kb'] / 1024:.0f} MB (the process before the campaign: "
+            f"{mem['before_kb'] / 1024:.0f} MB); simulation {mem['elapsed_s']:.2f} s, "
+            f"campaign {mem['wall_s']:.2f} s (targets: 100000 runs <= 60 s, the peak flat in N)"
+        )
+    with tempfile.TemporaryDirectory() as cache:
+        cold = cli_montecarlo(20, 1, {"NUMBA_CACHE_DIR": cache})[0]["wall_s"]
+        warm = [m["wall_s"] for m in cli_montecarlo(20, 1 if quick else 3,
+                                                    {"NUMBA_CACHE_DIR": cache})]  # fmt: skip
     print(
-        f"memory: {n_memory}-run Monte Carlo campaign, streamed metrics: peak RSS "
-        f"{mem['peak_kb'] / 1024:.0f} MB (the process before the campaign: "
-        f"{mem['before_kb'] / 1024:.0f} MB; target < 1024 MB); simulation "
-        f"{mem['elapsed_s']:.2f} s, campaign {mem['wall_s']:.2f} s"
+        f"compile: first depth-design montecarlo -n 20 with an empty cache {cold:.1f} s; "
+        f"cached {spread(warm)} (target: the first command <= 30 s)"
     )
     return 0
 

@@ -27,27 +27,32 @@ Examples
 False
 """
 
-from .config import (
-    Cascade,
-    Config,
-    Controller,
-    Faults,
-    Kalman,
-    Lqi,
-    ReferenceModel,
-    Scenario,
-    Sensor,
-    Vehicle,
-    config_from_toml,
-    config_to_toml,
-    load_config,
-    save_config,
-)
-from .core.errors import ConfigError, OutputExistsError, SimulationDivergedError
+from typing import TYPE_CHECKING
+
+from .core.lazy import lazy_exports
 from .core.version import __version__
-from .interactive import Design
-from .simulation import SimulationResult, simulate, simulate_batch
-from .system import LoopModels, build_models
+
+if TYPE_CHECKING:
+    from .config import (
+        Cascade,
+        Config,
+        Controller,
+        Faults,
+        Kalman,
+        Lqi,
+        ReferenceModel,
+        Scenario,
+        Sensor,
+        Vehicle,
+        config_from_toml,
+        config_to_toml,
+        load_config,
+        save_config,
+    )
+    from .core.errors import ConfigError, OutputExistsError, SimulationDivergedError
+    from .interactive import Design
+    from .simulation import SimulationResult, simulate, simulate_batch
+    from .system import LoopModels, build_models
 
 __all__ = [
     "Cascade",
@@ -75,3 +80,22 @@ __all__ = [
     "simulate",
     "simulate_batch",
 ]
+
+__getattr__, __dir__ = lazy_exports(
+    __name__,
+    {
+        ".config": (
+            "Cascade", "Config", "Controller", "Faults", "Kalman", "Lqi", "ReferenceModel",
+            "Scenario", "Sensor", "Vehicle", "config_from_toml", "config_to_toml",
+            "load_config", "save_config",
+        ),
+        ".core.errors": ("ConfigError", "OutputExistsError", "SimulationDivergedError"),
+        ".interactive": ("Design",),
+        ".simulation": ("SimulationResult", "simulate", "simulate_batch"),
+        ".system": ("LoopModels", "build_models"),
+    },
+    submodules=(
+        "analysis", "campaigns", "cli", "config", "control", "core", "estimation",
+        "interactive", "model", "reporting", "simulation", "system", "tuning",
+    ),
+)  # fmt: skip

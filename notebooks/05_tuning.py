@@ -19,8 +19,9 @@
 # Jupyter to use them; the rendered page shows what the tuner shows for the starting point
 # and for a second point set programmatically, as the test suite runs it headless). Then the
 # automatic tuners of `depth_design.tuning`: the closed-form crossover placement and the
-# differential-evolution search under margin constraints (on a small budget here; the
-# committed `examples/tuned_pid.toml` is the full search's result). Finally the tuned PID,
+# differential-evolution search under margin and time-domain constraints, run here with its
+# default options (the committed `examples/tuned_pid.toml` is that search's result). Finally
+# the tuned PID,
 # the cascade and the LQI designs of `examples/` compared side by side with the paper's gains
 # (`depth_design.tuning.compare`).
 
@@ -76,18 +77,22 @@ print(f"kp {c0.kp:g} → {moved.design.config.controller.kp:.4g}: continuous PM 
 #
 # `pid_from_crossover` places the gain crossover at `W` with phase margin `P` in closed form
 # from the plant's frequency response there (integral zero a decade below `W`).
-# `Design.tune` minimises a time-domain cost of the nonlinear loop (ITAE of a 10 m step and
-# of the scenario, plus the saturated time) under hard margin constraints on every loop, with
-# `scipy.optimize.differential_evolution`; here on a deliberately small budget. Each result
-# shows its gains, the margins of every loop, its step and what the search cost;
-# `dd.Design(result.config)` is the tuned design.
+# `Design.tune` minimises a time-domain cost of the nonlinear loop (the ITAE of noise-free
+# steps from 0.2 m to 30 m, of the hold run with a persistent offset and of the scenario,
+# plus the saturated time) under hard constraints: the margins of every loop, and the
+# structure's time-domain requirements (for the PID, a hold run that ends within 0.03 m:
+# real integral action), with `scipy.optimize.differential_evolution`. It runs here with its
+# default options, the search of `depth-design tune`; each candidate's margins are computed
+# with the whole population's at once and its runs go through the compiled batch engine.
+# Each result shows its gains, the margins of every loop, its steps and what the search
+# cost; `dd.Design(result.config)` is the tuned design.
 
 # %%
 paper = dd.Design.paper()
 analytic = pid_from_crossover(paper.config, crossover_rad_s=0.3, target_pm_deg=60.0)
-small = paper.tune(structure="pid", seed=0, maxiter=1, popsize=3)  # a demonstration budget
+searched = paper.tune(structure="pid", seed=0)  # the default options of `depth-design tune`
 tuned_file = dd.Design.from_toml(EXAMPLES / "tuned_pid.toml")
-display(analytic, small, tuned_file)
+display(analytic, searched, tuned_file)
 
 # %% [markdown]
 # ## PID, cascade and LQI compared
@@ -115,8 +120,9 @@ print(f"Closed-form PID for W = 0.3 rad/s, PM 60°: kp {analytic.gains()['kp']:.
       f"{analytic.gains()['ki']:.4g}, kd {analytic.gains()['kd']:.4g}; measured PM "
       f"{ma.pm_deg:.2f}° at {ma.wgc_rad_s:.4f} rad/s.")  # fmt: skip
 print(
-    f"Differential evolution on a small budget: {small.n_candidates} candidates "
-    f"({small.n_simulated} simulated) in {small.wall_time_s:.1f} s, cost {small.cost:.1f}."
+    f"Differential evolution with its default options: {searched.n_candidates} candidates "
+    f"({searched.n_simulated} simulated) in {searched.wall_time_s:.1f} s, cost "
+    f"{searched.cost:.1f}; the hold run ends {searched.hold['end_error_m']:.4f} m off."
 )
 for name, r in comparison.results.items():
     est, settle = r.margins["estimator_loop"], r.step.settling_time_s

@@ -2,11 +2,12 @@
 
 Every module of ``depth_design`` is parsed (:mod:`ast`, nothing is imported) and
 every import statement of it is read, those inside functions included and
-``if TYPE_CHECKING:`` blocks left out (they are for type checkers only). An
-import of ``depth_design.x.y`` from ``depth_design.a.b`` must go to the same
-package or to a lower layer of :data:`LAYERS`; and the graph of module imports
-must have no cycle at all (a package's ``__init__`` counts as a module that
-imports what it re-exports).
+``if TYPE_CHECKING:`` blocks left out (they are for type checkers only) but in a
+package's ``__init__``, where they list the names it re-exports (imported on first
+use, :mod:`depth_design.core.lazy`). An import of ``depth_design.x.y`` from
+``depth_design.a.b`` must go to the same package or to a lower layer of
+:data:`LAYERS`; and the graph of module imports must have no cycle at all (a
+package's ``__init__`` counts as a module that imports what it re-exports).
 
 The layers, bottom to top, are written down here and in ``docs/architecture.md``;
 a new package must be placed in :data:`LAYERS` before its modules can import or
@@ -73,7 +74,7 @@ def imports_of(path: Path, name: str | None = None) -> list[tuple[str, int]]:
     name = _module_name(path) if name is None else name
     package = name if path.name == "__init__.py" else name.rpartition(".")[0]
     tree = ast.parse(path.read_text(), str(path))
-    skip = _type_checking_nodes(tree)
+    skip = set() if path.name == "__init__.py" else _type_checking_nodes(tree)
     out: list[tuple[str, int]] = []
     for node in ast.walk(tree):
         if id(node) in skip:

@@ -20,6 +20,7 @@ from matplotlib.figure import Figure
 import depth_design as dd
 from depth_design.analysis import analyse_design, check_margins
 from depth_design.config import load_config
+from depth_design.tuning.requirements import StepRequirements
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
@@ -139,7 +140,7 @@ def test_files(tmp_path: Path) -> None:
 
 def test_tune_and_sliders() -> None:
     d = _short(dd.Design.from_toml(EXAMPLES / "passing_pid.toml"))
-    res = d.tune(maxiter=1, popsize=3)
+    res = d.tune(maxiter=1, popsize=3, time_domain=StepRequirements())
     assert res.structure == "pid" and res._repr_html_().startswith("<table")
     tuner = d.sliders(step_size=5.0, step_duration=20.0)
     assert list(tuner.sliders) == ["kp", "ki", "kd"]

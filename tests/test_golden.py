@@ -5,16 +5,25 @@ flat layout, before the split) by ``tests/data/record_golden.py``, which the
 current code runs again here. For 14 configurations — the paper's design under
 Euler, ZOH and measurement feedback; the passing PID with truth feedback, sensor
 faults, process noise and a mismatched filter; the tuned PID; the cascade and
-the LQI, with faults, measurement or truth feedback and ZOH — it holds every
+the LQI, with faults, measurement or truth feedback and ZOH (the tuned designs as
+they were then, kept in ``tests/data/golden_designs/``: ``examples/`` holds the designs
+tuned since) — it holds every
 metric of ``metrics.json``, the trajectories every 200 steps and the sum and
 sum of squares of every trajectory column over the whole run, and the batch
 engine's metrics for three seeds; ``depth-design margins --json`` of six
 designs; four Monte Carlo summaries (with sampled plants, faults, a cascade and
-an LQI); and two short seeded searches of the tuner (a PID and a cascade).
+an LQI); and two short seeded searches of the tuner (a PID and a cascade), no longer
+compared: the tuner's cost (steps of 0.2–30 m, the hold run) and its constraints (the
+time-domain requirements of each structure) and search bounds changed on purpose since,
+and the tuner is checked by its own tests (``tests/test_tuning.py``).
 
 Tolerance: relative 1e-12 (absolute 1e-300 near zero). On the machine that
 recorded them the values agree exactly; the tolerance only allows a different
-BLAS or CPU to round the last bits of a matrix product differently.
+BLAS or CPU to round the last bits of a matrix product differently. The batch
+engine's metrics (and what is computed from them: the Monte Carlo summaries and
+the limit cycle's measured oscillation in the loop analysis) are compared at
+relative 1e-9, its contract with the reference loop: its loop is compiled and
+sums in its own order.
 
 One recorded result was wrong and is not compared: the Monte Carlo summary's
 stability and margins of a cascade or an LQI design. The flat layout computed
@@ -42,19 +51,23 @@ import record_golden as rg  # noqa: E402
 
 GOLDEN = json.loads((DATA / "golden.json").read_text())
 RTOL = 1e-12
+#: The batch engine's loop is compiled (numba): it sums each step's products in its own
+#: order instead of numpy's, so its metrics round differently in the last bits (seen: 1.5e-12
+#: relative on a mean of cancelling errors); it is held to its contract with the reference.
+BATCH_RTOL = 1e-9
 
 
 def _num(x: Any) -> Any:
     return float(x) if isinstance(x, str) and x in ("nan", "inf", "-inf") else x
 
 
-def _differences(want: Any, got: Any, path: str, out: list[str]) -> None:
+def _differences(want: Any, got: Any, path: str, out: list[str], rtol: float = RTOL) -> None:
     if isinstance(want, dict):
         if set(want) != set(got):
             out.append(f"{path}: keys differ {sorted(set(want) ^ set(got))}")
             return
         for k in want:
-            _differences(want[k], got[k], f"{path}.{k}", out)
+            _differences(want[k], got[k], f"{path}.{k}", out, rtol)
     elif isinstance(want, list):
         if not isinstance(got, list) or len(want) != len(got):
             out.append(
@@ -62,22 +75,22 @@ def _differences(want: Any, got: Any, path: str, out: list[str]) -> None:
             )
             return
         for i, (a, b) in enumerate(zip(want, got, strict=True)):
-            _differences(a, b, f"{path}[{i}]", out)
+            _differences(a, b, f"{path}[{i}]", out, rtol)
     else:
         a, b = _num(want), _num(got)
         if isinstance(a, float) and isinstance(b, float | int) and not isinstance(b, bool):
             b = float(b)
             if math.isnan(a) and math.isnan(b):
                 return
-            if a != b and not abs(a - b) <= RTOL * max(abs(a), abs(b)) + 1e-300:
+            if a != b and not abs(a - b) <= rtol * max(abs(a), abs(b)) + 1e-300:
                 out.append(f"{path}: recorded {a!r}, got {b!r}")
         elif a != b:
             out.append(f"{path}: recorded {a!r}, got {b!r}")
 
 
-def _check(want: Any, got: Any, path: str) -> None:
+def _check(want: Any, got: Any, path: str, rtol: float = RTOL) -> None:
     out: list[str] = []
-    _differences(want, got, path, out)
+    _differences(want, got, path, out, rtol)
     assert not out, f"{len(out)} values differ, the first: " + "; ".join(out[:5])
 
 
@@ -102,7 +115,7 @@ def test_reference_loop_unchanged(name: str) -> None:
 
 @pytest.mark.parametrize("name", sorted(rg.CASES))
 def test_batch_engine_unchanged(name: str) -> None:
-    _check(GOLDEN["batch"][name], rg._jsonable(rg._batch(rg.CASES[name])), name)
+    _check(GOLDEN["batch"][name], rg._jsonable(rg._batch(rg.CASES[name])), name, BATCH_RTOL)
 
 
 @pytest.mark.parametrize("name", rg.ANALYSED)
@@ -110,7 +123,10 @@ def test_loop_analysis_unchanged(name: str) -> None:
     from depth_design.analysis import analyse_design
 
     got = rg._jsonable(analyse_design(rg.CASES[name]).to_dict())
-    _check(GOLDEN["analysis"][name], got, name)
+    want = dict(GOLDEN["analysis"][name])
+    # the limit cycle's measured oscillation now comes from a run of the batch engine
+    _check(want.pop("limit_cycle", None), got.pop("limit_cycle", None), name, BATCH_RTOL)
+    _check(want, got, name)
 
 
 #: Campaigns whose recorded stability and margins came from the unused PID gains (see above).
@@ -129,9 +145,4 @@ def test_montecarlo_summary_unchanged(name: str) -> None:
         for key in FIXED:
             del want[key], got[key]
         assert mc.stable_fraction == 1.0  # the committed designs are stable on these samples
-    _check(want, got, name)
-
-
-def test_tuner_finds_the_same_designs() -> None:
-    got = rg.record_tuning()
-    _check(GOLDEN["tuning"], rg._jsonable(got), "tuning")
+    _check(want, got, name, BATCH_RTOL)

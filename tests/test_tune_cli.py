@@ -14,6 +14,7 @@ import pytest
 
 from depth_design.cli import main
 from depth_design.config.toml import load_config
+from depth_design.tuning.evaluation import STEP_SIZES_M, sweep_batch
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 LOOPS = ("continuous", "discrete", "estimator_loop")
@@ -161,3 +162,59 @@ def test_compare_writes_table_figure_and_configs(
     data = json.loads((out / "comparison.json").read_text())
     assert data["designs"]["lqi"]["meets_requirements"] is True
     assert data["designs"]["paper"]["meets_requirements"] is False
+    # the step sweep (reference loop) and the hold run, printed and written: the sweep
+    # against the batch engine's for the same design (1e-9)
+    assert "| step | paper | lqi |" in text and "| hold run: error at its end |" in text
+    sweep = data["designs"]["lqi"]["sweep"]
+    assert sweep["sizes_m"] == list(STEP_SIZES_M)
+    fast = sweep_batch([load_config(EXAMPLES / "lqi.toml")])
+    assert sweep["overshoot_pct"] == pytest.approx(fast.overshoot_pct[0].tolist(), abs=1e-9)
+    assert sweep["settling_time_s"] == pytest.approx(fast.settling_time_s[0].tolist(), abs=1e-9)
+    row = next(line for line in text.splitlines() if line.startswith("| 10 m |"))
+    j = STEP_SIZES_M.index(10.0)
+    t, o = sweep["settling_time_s"][j], sweep["overshoot_pct"][j]
+    assert row.endswith(f"| {t:.2f} s / {o:.1f} % |")  # the table prints the data
+    assert data["designs"]["lqi"]["hold"]["end_error_m"] > 0
+
+
+def test_compare_markdown_prints_the_readme_tables(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["compare", "--design", f"lqi={EXAMPLES / 'lqi.toml'}", "--markdown"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith("| design | GM dB | PM ° | disk α | 10 m step")
+    assert lines[2].startswith("| lqi | ")
+    assert lines[4] == "| step | lqi |"
+    assert [line.split(" |")[0] for line in lines[6 : 6 + len(STEP_SIZES_M)]] == [
+        f"| {s:g} m" for s in STEP_SIZES_M
+    ]
+    assert lines[6 + len(STEP_SIZES_M)].startswith("| hold run: error at its end | ")
+
+
+@pytest.mark.parametrize("value", ["0", "-5", "nan", "inf"])
+def test_bad_budget_exits_2_with_one_line(value: str, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["tune", "--budget", value, "--maxiter", "1"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1
+    assert "budget_s must be unset or a float in the range (0, inf); got" in err
+
+
+def test_budget_that_is_not_a_number_exits_2_with_one_line(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    with pytest.raises(SystemExit) as info:
+        main(["tune", "--budget", "ten"])
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "argument --budget: invalid float value: 'ten'" in err
+
+
+def test_budget_stops_the_search_and_the_json_says_so(
+    short_toml: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    argv = ["tune", "--config", str(short_toml), "--json", "--seed", "3", "--maxiter", "50",
+            "--popsize", "3", "--budget", "0.001", "--progress"]  # fmt: skip
+    assert main(argv) == 0
+    out, err = capsys.readouterr()
+    tuned = json.loads(out)  # the bar is on stderr: stdout is the JSON object alone
+    assert tuned["settings"]["stopped_by_budget"] is True
+    assert tuned["settings"]["budget_s"] == 0.001 and tuned["generations"] == 1
+    assert "tune pid" in err and "candidates" in err

@@ -3,6 +3,8 @@
 * :mod:`.frequency` — frequency responses and the grids they are evaluated on;
 * :mod:`.margins` — gain, phase, delay and disk margins, peak sensitivity, closed-loop stability;
 * :mod:`.batch_margins` — the same for thousands of sampled PID loops at once;
+* :mod:`.stacked_margins` — stability and margins of a stack of state-space loops of one order
+  (a tuner's population) at once;
 * :mod:`.limitcycle` — describing-function prediction of the saturation limit cycle, and the
   oscillation measured in a simulation;
 * :mod:`.discretization_study` — Euler, ZOH and Tustin side by side, the largest stable Euler ts;
@@ -22,38 +24,43 @@ Examples
 (False, -31.61, -91.25)
 """
 
-from ..estimation.kalman import steady_state_kalman_gain
-from ..system.loops import (
-    LOOP_KEYS,
-    MEASUREMENT_INPUTS,
-    continuous_loop,
-    controller_ss,
-    design_loops,
-    discrete_loop,
-    estimator_loop,
-    open_controller_ss,
-)
-from .discretization_study import (
-    DiscretizationStudy,
-    MethodComparison,
-    StableSampling,
-    closed_loop_spectral_radius,
-    discretization_study,
-    max_stable_ts,
-)
-from .frequency import frequency_grid, frequency_response
-from .gate import CriterionResult, GateResult, GateThresholds, check_margins
-from .limitcycle import (
-    DescribingFunctionPrediction,
-    LimitCycle,
-    Oscillation,
-    limit_cycle,
-    measure_oscillation,
-    predict_limit_cycle,
-    saturation_linear_part,
-)
-from .margins import LoopMargins, loop_margins
-from .summary import DesignAnalysis, analyse_design, design_margins
+from typing import TYPE_CHECKING
+
+from ..core.lazy import lazy_exports
+
+if TYPE_CHECKING:
+    from ..estimation.kalman import steady_state_kalman_gain
+    from ..system.loops import (
+        LOOP_KEYS,
+        MEASUREMENT_INPUTS,
+        continuous_loop,
+        controller_ss,
+        design_loops,
+        discrete_loop,
+        estimator_loop,
+        open_controller_ss,
+    )
+    from .discretization_study import (
+        DiscretizationStudy,
+        MethodComparison,
+        StableSampling,
+        closed_loop_spectral_radius,
+        discretization_study,
+        max_stable_ts,
+    )
+    from .frequency import frequency_grid, frequency_response
+    from .gate import CriterionResult, GateResult, GateThresholds, check_margins
+    from .limitcycle import (
+        DescribingFunctionPrediction,
+        LimitCycle,
+        Oscillation,
+        limit_cycle,
+        measure_oscillation,
+        predict_limit_cycle,
+        saturation_linear_part,
+    )
+    from .margins import LoopMargins, loop_margins
+    from .summary import DesignAnalysis, analyse_design, design_margins
 
 __all__ = [
     "LOOP_KEYS",
@@ -90,3 +97,26 @@ __all__ = [
     "saturation_linear_part",
     "steady_state_kalman_gain",
 ]
+
+__getattr__, __dir__ = lazy_exports(
+    __name__,
+    {
+        "..estimation.kalman": ("steady_state_kalman_gain",),
+        "..system.loops": (
+            "LOOP_KEYS", "MEASUREMENT_INPUTS", "continuous_loop", "controller_ss", "design_loops",
+            "discrete_loop", "estimator_loop", "open_controller_ss",
+        ),
+        ".discretization_study": (
+            "DiscretizationStudy", "MethodComparison", "StableSampling",
+            "closed_loop_spectral_radius", "discretization_study", "max_stable_ts",
+        ),
+        ".frequency": ("frequency_grid", "frequency_response"),
+        ".gate": ("CriterionResult", "GateResult", "GateThresholds", "check_margins"),
+        ".limitcycle": (
+            "DescribingFunctionPrediction", "LimitCycle", "Oscillation", "limit_cycle",
+            "measure_oscillation", "predict_limit_cycle", "saturation_linear_part",
+        ),
+        ".margins": ("LoopMargins", "loop_margins"),
+        ".summary": ("DesignAnalysis", "analyse_design", "design_margins"),
+    },
+)  # fmt: skip

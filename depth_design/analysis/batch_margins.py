@@ -50,6 +50,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -315,34 +316,41 @@ def _crossing_values(
 
 
 def _refine(
-    kind: str,
-    num: np.ndarray,
-    den: np.ndarray,
-    w_lo: np.ndarray,
-    w_hi: np.ndarray,
-    loop: str,
-    ts: float | None,
+    f: Callable[[np.ndarray], np.ndarray], w_lo: np.ndarray, w_hi: np.ndarray
 ) -> np.ndarray:
-    """Roots of the crossing function inside each bracket (Illinois iteration in log ω)."""
+    """Roots of ``f`` inside each bracket ``[w_lo, w_hi]`` (Illinois iteration in log ω).
+
+    ``f`` maps an array of frequencies, one per bracket, to the crossing function's
+    values there; its sign differs at the two ends of every bracket. The iteration
+    stops when every bracket is narrower than ``1e-14`` in log ω, or the secant through
+    its ends falls within that of one of them (that end is the root to rounding, and the
+    other one would only follow it by halvings); the end with the smaller ``|f|`` is
+    returned.
+    """
     a, b = np.log(w_lo), np.log(w_hi)
-    fa = _crossing_values(kind, num, den, w_lo, loop, ts)
-    fb = _crossing_values(kind, num, den, w_hi, loop, ts)
+    fa = f(w_lo)
+    fb = f(w_hi)
     side = np.zeros(a.shape, dtype=int)
+    done = np.zeros(a.shape, dtype=bool)
     for _ in range(_ITERATIONS):
         denom = fb - fa
         with np.errstate(divide="ignore", invalid="ignore"):
             c = np.where(denom != 0, b - fb * (b - a) / denom, 0.5 * (a + b))
+        tol = 1e-14 * np.maximum(1.0, np.abs(b))
+        done |= (np.abs(b - a) < tol) | (np.abs(c - a) < tol) | (np.abs(c - b) < tol)
+        if np.all(done):
+            break
         bad = ~np.isfinite(c) | (c <= np.minimum(a, b)) | (c >= np.maximum(a, b))
         c = np.where(bad, 0.5 * (a + b), c)
-        fc = _crossing_values(kind, num, den, np.exp(c), loop, ts)
+        fc = f(np.exp(c))
         same = np.sign(fc) == np.sign(fb)
         # fc and fb of one sign: the root is in [a, c]; keep a and halve fa if it stays twice
         a_new = np.where(same, a, b)
         fa_new = np.where(same, np.where(side == -1, fa / 2, fa), fb)
         side = np.where(same, -1, 1)
-        a, fa, b, fb = a_new, fa_new, c, fc
-        if np.all(np.abs(b - a) < 1e-14 * np.maximum(1.0, np.abs(b))):
-            break
+        # a bracket already done keeps its ends (its root is found)
+        a, fa = np.where(done, a, a_new), np.where(done, fa, fa_new)
+        b, fb = np.where(done, b, c), np.where(done, fb, fc)
     return np.exp(np.where(np.abs(fa) < np.abs(fb), a, b))
 
 
@@ -372,15 +380,23 @@ def _margins_chunk(
     phase_sign = np.sign(prod.imag)
     # gain crossovers: |L| − 1 changes sign between neighbours
     r_g, c_g = np.nonzero(gain_sign[:, :-1] * gain_sign[:, 1:] < 0)
-    wg = _refine("gain", num[r_g], den[r_g], w[r_g, c_g], w[r_g, c_g + 1], loop, ts)
-    ng, dg = _response(num[r_g], den[r_g], wg, loop, ts)
+    num_g, den_g = num[r_g], den[r_g]
+    wg = _refine(
+        lambda x: _crossing_values("gain", num_g, den_g, x, loop, ts),
+        w[r_g, c_g], w[r_g, c_g + 1],
+    )  # fmt: skip
+    ng, dg = _response(num_g, den_g, wg, loop, ts)
     pm = np.remainder(np.angle(ng / dg, deg=True), 360.0) - 180.0
     pm_loop, wgc = _critical(r_g, np.abs(pm), pm, wg, N, math.inf)
     # phase crossovers: Im L changes sign where Re L < 0
     neg = (prod.real[:, :-1] < 0) | (prod.real[:, 1:] < 0)
     r_p, c_p = np.nonzero((phase_sign[:, :-1] * phase_sign[:, 1:] < 0) & neg)
-    wp = _refine("phase", num[r_p], den[r_p], w[r_p, c_p], w[r_p, c_p + 1], loop, ts)
-    npc, dpc = _response(num[r_p], den[r_p], wp, loop, ts)
+    num_p, den_p = num[r_p], den[r_p]
+    wp = _refine(
+        lambda x: _crossing_values("phase", num_p, den_p, x, loop, ts),
+        w[r_p, c_p], w[r_p, c_p + 1],
+    )  # fmt: skip
+    npc, dpc = _response(num_p, den_p, wp, loop, ts)
     lp = npc / dpc
     keep = lp.real < 0
     r_p, wp, lp = r_p[keep], wp[keep], lp[keep]

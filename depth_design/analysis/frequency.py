@@ -2,7 +2,9 @@
 
 :func:`frequency_response` evaluates ``L(jω)`` or ``L(e^{jω·ts})`` on a grid;
 :func:`frequency_grid` builds a logarithmic grid around a loop's poles and
-zeros (up to the Nyquist frequency of a discrete loop). The margins, the
+zeros (up to the Nyquist frequency of a discrete loop), and
+:func:`frequency_grids` the same grids for many loops at once, from their poles
+and zeros. The margins, the
 figures and the describing-function analysis use them.
 
 Examples
@@ -25,6 +27,7 @@ import numpy as np
 __all__ = [
     "POINTS_PER_DECADE",
     "frequency_grid",
+    "frequency_grids",
     "frequency_response",
     "is_discrete",
     "nyquist_frequency",
@@ -110,3 +113,84 @@ def frequency_grid(
     grid[-1] = hi
     extra = wc[(wc > lo) & (wc < hi)]
     return np.unique(np.concatenate([grid, extra, extra * 0.999, extra * 1.001]).clip(lo, hi))
+
+
+def frequency_grids(
+    roots: np.ndarray,
+    dt: float | None = None,
+    points_per_decade: int = POINTS_PER_DECADE,
+    decades: float = 3.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The grids of :func:`frequency_grid` for many loops at once, from their poles and zeros.
+
+    Row ``i`` is the grid :func:`frequency_grid` builds for a loop whose poles and zeros
+    are ``roots[i]`` (the same break frequencies, span, density and added points, up to
+    rounding: break frequencies within ``1e-12`` of each other count once, as a complex
+    pair computed as two roots gives them); the rows are padded to one length by
+    repeating their last point.
+
+    Parameters
+    ----------
+    roots : ndarray, shape (N, m)
+        Each loop's poles and zeros, NaN where a loop has fewer than ``m``.
+    dt : float, optional
+        Sampling time [s] of discrete loops; ``None``: continuous.
+    points_per_decade, decades : float
+        As :func:`frequency_grid`.
+
+    Returns
+    -------
+    w : ndarray, shape (N, G)
+        The grids [rad/s], increasing along each row.
+    valid : ndarray of bool, shape (N, G)
+        Which points are a row's own (the others repeat its last point).
+
+    Examples
+    --------
+    >>> import control as ct
+    >>> L = ct.tf([1.0], [1.0, 1.0])
+    >>> w, valid = frequency_grids(np.array([[-1.0, np.nan]]), points_per_decade=10)
+    >>> bool(np.allclose(w[0][valid[0]], frequency_grid(L, points_per_decade=10), rtol=1e-13))
+    True
+    """
+    roots = np.asarray(roots, dtype=complex)
+    N = roots.shape[0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        if dt is not None:
+            wc = np.where(np.abs(roots) > 1e-12, np.abs(np.log(roots)) / dt, np.nan)
+        else:
+            wc = np.abs(roots)
+    # a complex pair computed as two roots may differ in the last digits: one frequency
+    wc = np.sort(np.where(np.isfinite(wc), wc, np.nan), axis=1)
+    wc[:, 1:][wc[:, 1:] <= wc[:, :-1] * (1.0 + 1e-12)] = np.nan
+    top = np.max(np.where(np.isnan(wc), -np.inf, wc), axis=1, keepdims=True)
+    # integrators computed as roots (|s| or |ln z|/dt of order 1e-11) are not break frequencies
+    wc = np.where(wc > 1e-7 * top, wc, np.nan)
+    has = ~np.all(np.isnan(wc), axis=1)
+    some = np.where(has[:, None], wc, 1.0)
+    lo = np.where(has, np.nanmin(some, axis=1), 1.0) / 10**decades
+    if dt is not None:
+        hi = np.full(N, nyquist_frequency(float(dt)))
+        lo = np.minimum(lo, hi / 10 ** (2 * decades))
+    else:
+        hi = np.where(has, np.nanmax(some, axis=1), 1.0) * 10**decades
+    count = np.maximum(2, (points_per_decade * np.log10(hi / lo)).astype(int) + 1)
+    # numpy.logspace's arithmetic, row by row, its last point (and the padding) hi itself
+    j = np.arange(int(count.max()))
+    log_lo, log_hi = np.log10(lo)[:, None], np.log10(hi)[:, None]
+    grid = 10.0 ** (j * ((log_hi - log_lo) / (count[:, None] - 1)) + log_lo)
+    grid = np.where(j >= count[:, None] - 1, hi[:, None], grid)
+    extra = np.where((wc > lo[:, None]) & (wc < hi[:, None]), wc, np.nan)
+    extra = np.concatenate([extra, extra * 0.999, extra * 1.001], axis=1)
+    w = np.concatenate([grid, np.where(np.isnan(extra), hi[:, None], extra)], axis=1)
+    w = np.sort(np.clip(w, lo[:, None], hi[:, None]), axis=1)
+    # each row's distinct points first, in order; the others repeat its last point
+    own = np.ones(w.shape, dtype=bool)
+    own[:, 1:] = w[:, 1:] != w[:, :-1]
+    order = np.argsort(~own, axis=1, kind="stable")
+    w = np.take_along_axis(w, order, axis=1)
+    valid = np.take_along_axis(own, order, axis=1)
+    size = int(valid.sum(axis=1).max())
+    w, valid = w[:, :size], valid[:, :size]
+    last = w[np.arange(N), valid.sum(axis=1) - 1]
+    return np.where(valid, w, last[:, None]), valid

@@ -32,13 +32,15 @@ import xml.etree.ElementTree as ET
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ..core.files import write_text_atomic
 from ..core.html import Mark, fmt_number, html_table
 from ..core.params import param
 from ..core.validation import Interval, OptionalInterval, validate_dataclass
-from .margins import LoopMargins
+
+if TYPE_CHECKING:
+    from .margins import LoopMargins
 
 __all__ = ["CriterionResult", "GateResult", "GateThresholds", "check_margins", "junit_error_xml"]
 

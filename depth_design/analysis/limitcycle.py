@@ -51,7 +51,7 @@ from scipy.optimize import brentq
 from ..config.config import Config
 from ..core.errors import ConfigError
 from ..core.html import html_table
-from ..simulation.loop import simulate
+from ..simulation.batch import simulate_batch
 from ..simulation.result import SimulationResult
 from ..system.loops import open_controller_ss, plant_outputs
 from ..system.models import LoopModels, as_models
@@ -523,6 +523,7 @@ def measure_oscillation(result: SimulationResult, tail_fraction: float = 0.4) ->
     --------
     >>> from dataclasses import replace
     >>> from depth_design.config import Config
+    >>> from depth_design.simulation.loop import simulate
     >>> cfg = Config()
     >>> cfg = replace(cfg, scenario=replace(cfg.scenario, duration=40.0, steps=((0.5, 10.0),),
     ...                                        disturbance=(), sine_amplitude=0.0))
@@ -592,7 +593,9 @@ def limit_cycle(
     law : control.StateSpace, optional
         A linear law taken as given (then only one prediction is made).
     simulate_run : bool
-        Simulate the design when no ``result`` is given.
+        Simulate the design when no ``result`` is given (with the batch engine,
+        :func:`~depth_design.simulation.batch.simulate_batch`, which equals
+        :func:`~depth_design.simulation.loop.simulate` to 1e-9).
 
     Returns
     -------
@@ -603,6 +606,7 @@ def limit_cycle(
     held = law is None and m.law.held_integral_ss() is not None
     alternative = predict_limit_cycle(m, anti_windup=False) if held else None
     if result is None and simulate_run:
-        result = simulate(m)
+        # the design's own run, through the compiled engine (equal to simulate to 1e-9)
+        result = simulate_batch([m], keep="trajectories").run(0)
     measured = None if result is None else measure_oscillation(result)
     return LimitCycle(prediction=prediction, alternative=alternative, measured=measured)

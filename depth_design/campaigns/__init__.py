@@ -1,6 +1,7 @@
 """Campaigns: many seeded runs with sampled parameters, locally or on Dask.
 
 * :mod:`.sampling` — what a campaign samples (``--vary``) and the runs' seeds;
+* :mod:`.engines` — the engines a campaign can run on;
 * :mod:`.chunks` — a chunk of runs as plain data, and the pure function that runs it;
 * :mod:`.montecarlo` — :func:`run_montecarlo`: the chunks, merged in order, and their
   statistics;
@@ -8,10 +9,16 @@
 * :mod:`.dask` — the chunks on a Dask cluster.
 """
 
-from .chunks import ENGINES, ChunkResult, ChunkTask, run_chunk
-from .montecarlo import run_local, run_montecarlo
-from .results import MetricSummary, MonteCarloResult
-from .sampling import VARY_FIELDS, VaryItem, parse_vary, run_seeds, sample_parameters
+from typing import TYPE_CHECKING
+
+from ..core.lazy import lazy_exports
+
+if TYPE_CHECKING:
+    from .chunks import ChunkResult, ChunkTask, run_chunk
+    from .engines import ENGINES
+    from .montecarlo import run_local, run_montecarlo
+    from .results import MetricSummary, MonteCarloResult
+    from .sampling import VARY_FIELDS, VaryItem, parse_vary, run_seeds, sample_parameters
 
 __all__ = [
     "ENGINES",
@@ -28,3 +35,14 @@ __all__ = [
     "run_seeds",
     "sample_parameters",
 ]
+
+__getattr__, __dir__ = lazy_exports(
+    __name__,
+    {
+        ".chunks": ("ChunkResult", "ChunkTask", "run_chunk"),
+        ".engines": ("ENGINES",),
+        ".montecarlo": ("run_local", "run_montecarlo"),
+        ".results": ("MetricSummary", "MonteCarloResult"),
+        ".sampling": ("VARY_FIELDS", "VaryItem", "parse_vary", "run_seeds", "sample_parameters"),
+    },
+)

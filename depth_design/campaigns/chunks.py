@@ -28,11 +28,9 @@ from ..simulation.metrics import metrics_dict
 from ..simulation.spec import BatchSpec
 from ..simulation.streamed import flatten_metrics, metric_names
 from ..system.models import LoopModels, build_models, truth_plant
+from .engines import ENGINES
 
 __all__ = ["ENGINES", "ChunkResult", "ChunkTask", "run_chunk"]
-
-#: The engines a campaign can run on.
-ENGINES = ("batch", "reference")
 
 
 @dataclass(frozen=True)

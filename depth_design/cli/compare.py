@@ -10,16 +10,15 @@ from typing import Any
 from ..config.toml import config_to_toml, load_config
 from ..core.errors import ConfigError
 from ..core.files import check_output_dir, staged_output_dir, write_bytes_atomic, write_text_atomic
-from ..reporting.outputs import figure_png
-from ..tuning.compare import compare_designs, default_designs
 
 
 def add_parser(sub: Any) -> None:
     p = sub.add_parser(
         "compare",
-        help="compare designs on the margins, a 10 m step and the paper scenario",
+        help="compare designs on the margins, steps of 0.2–30 m, the hold run and the scenario",
         description=(
-            "Margins of every loop, the 10 m step and the paper scenario of each design: by "
+            "Margins of every loop, the noise-free steps of 0.2–30 m, the hold run and the "
+            "paper scenario of each design: by "
             "default the paper's gains and the tuned PID, cascade and LQI of examples/. "
             "Prints a table; --out also writes comparison.json, comparison.md, "
             "depth_responses.png and each design's config."
@@ -33,11 +32,15 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--out", type=Path, default=None, metavar="DIR", help="output folder")
     p.add_argument("--force", action="store_true", help="replace a non-empty output folder")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--markdown", action="store_true",
+                   help="print the README's tables (summary, step sweep, hold run)")  # fmt: skip
     p.set_defaults(run=run)
 
 
 def _designs(args: argparse.Namespace) -> dict[str, Any]:
     if not args.design:
+        from ..tuning.compare import default_designs
+
         return default_designs(args.examples)
     out = {}
     for item in args.design:
@@ -56,13 +59,17 @@ def run(args: argparse.Namespace) -> int:
     designs = _designs(args)
     if args.out is not None:
         check_output_dir(args.out, args.force)  # fail before the runs, not after them
+    from ..tuning.compare import compare_designs
+
     cmp = compare_designs(designs)
     data = cmp.to_dict()
     if args.json:
         print(json.dumps(data, indent=2, allow_nan=False))
     else:
-        print(cmp.table())
+        print(cmp.markdown() if args.markdown else cmp.table())
     if args.out is not None:
+        from ..reporting.outputs import figure_png
+
         with staged_output_dir(args.out, force=args.force) as stage:
             write_text_atomic(
                 stage / "comparison.json", json.dumps(data, indent=2, allow_nan=False) + "\n"

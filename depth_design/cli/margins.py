@@ -15,11 +15,9 @@ from pathlib import Path
 from typing import Any
 
 from ..analysis.gate import GateThresholds, junit_error_xml
-from ..analysis.summary import analyse_design
 from ..config.toml import config_to_toml
 from ..core.errors import ConfigError
 from ..core.files import check_output_dir, staged_output_dir, write_bytes_atomic, write_text_atomic
-from ..reporting.outputs import figure_png
 from ._common import add_config_argument, models_from_args
 
 
@@ -101,6 +99,8 @@ def run(args: argparse.Namespace) -> int:
         raise
     if args.plots is not None:
         check_output_dir(args.plots, args.force)  # fail before the analysis, not after it
+    from ..analysis.summary import analyse_design
+
     analysis = analyse_design(models, simulate_run=not args.no_simulate)
     gate = analysis.gate(thresholds)
     data = analysis.to_dict()
@@ -118,6 +118,8 @@ def run(args: argparse.Namespace) -> int:
         args.junit.parent.mkdir(parents=True, exist_ok=True)
         gate.write_junit(args.junit)
     if args.plots is not None:
+        from ..reporting.outputs import figure_png
+
         with staged_output_dir(args.plots, force=args.force) as stage:
             for name, fig in analysis.figures().items():
                 write_bytes_atomic(stage / f"{name}.png", figure_png(fig))

@@ -6,17 +6,17 @@ import argparse
 import json
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..campaigns.chunks import ENGINES
-from ..campaigns.montecarlo import run_montecarlo
-from ..campaigns.results import MonteCarloResult
+from ..campaigns.engines import ENGINES
 from ..config.toml import config_to_toml
 from ..core.files import check_output_dir, staged_output_dir, write_bytes_atomic, write_text_atomic
-from ..reporting.outputs import figure_png
 from ._common import add_config_argument, models_from_args
+
+if TYPE_CHECKING:
+    from ..campaigns.results import MonteCarloResult
 
 
 def _positive_int(text: str) -> int:
@@ -152,6 +152,8 @@ def summary(result: MonteCarloResult) -> str:
 
 def write_outputs(result: MonteCarloResult, out: Path, *, force: bool = False) -> None:
     """``montecarlo.json``, ``runs.csv``, the figures as PNG and ``config.toml``, all or none."""
+    from ..reporting.outputs import figure_png
+
     with staged_output_dir(out, force=force) as stage:
         text = json.dumps(result.to_dict(), indent=2, allow_nan=False) + "\n"
         write_text_atomic(stage / "montecarlo.json", text)
@@ -165,6 +167,8 @@ def run(args: argparse.Namespace) -> int:
     models = models_from_args(args)
     if args.out is not None:
         check_output_dir(args.out, args.force)  # fail before the campaign, not after it
+    from ..campaigns.montecarlo import run_montecarlo
+
     result = run_montecarlo(
         models,
         args.runs,

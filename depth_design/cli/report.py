@@ -8,7 +8,6 @@ from typing import Any
 
 from ..analysis.gate import GateThresholds
 from ..core.files import check_output_dir
-from ..reporting.design_report import design_report, write_design_report
 from ._common import add_config_argument, models_from_args
 
 
@@ -58,6 +57,8 @@ def run(args: argparse.Namespace) -> int:
         min_gm_db=args.min_gm_db, min_pm_deg=args.min_pm_deg, min_disk_margin=args.min_disk_margin
     )
     check_output_dir(args.out, args.force)  # fail before the analysis, not after it
+    from ..reporting.design_report import design_report, write_design_report
+
     report = design_report(models, thresholds=thresholds)
     written = write_design_report(report, models.config, args.out, force=args.force)
     summary = report.sections[0]

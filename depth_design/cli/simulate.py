@@ -7,8 +7,6 @@ from pathlib import Path
 from typing import Any
 
 from ..core.files import check_output_dir
-from ..reporting.outputs import write_simulation
-from ..simulation.loop import simulate
 from ._common import add_config_argument, models_from_args
 
 
@@ -66,6 +64,9 @@ def summary(metrics: dict[str, Any]) -> str:
 def run(args: argparse.Namespace) -> int:
     models = models_from_args(args)
     check_output_dir(args.out, args.force)  # fail before the run, not after it
+    from ..reporting.outputs import write_simulation
+    from ..simulation.loop import simulate
+
     result = simulate(models)
     metrics = write_simulation(result, args.out, force=args.force)
     print(summary(metrics))

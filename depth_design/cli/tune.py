@@ -11,18 +11,17 @@ import argparse
 import json
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ..config.toml import config_to_toml
 from ..control.registry import STRUCTURES
 from ..core.errors import ConfigError, OutputExistsError
 from ..core.files import write_text_atomic
 from ..system.warnings import design_warnings
-from ..tuning.analytic import pid_from_crossover
-from ..tuning.requirements import LOOPS, InfeasibleTuningError
-from ..tuning.result import TuningResult
-from ..tuning.search import tune
 from ._common import add_config_argument, config_from_args
+
+if TYPE_CHECKING:
+    from ..tuning.result import TuningResult
 
 
 def add_parser(sub: Any) -> None:
@@ -30,9 +29,12 @@ def add_parser(sub: Any) -> None:
         "tune",
         help="tune a PID, cascade or LQI under margin constraints (or place a PID's crossover)",
         description=(
-            "Search the design that minimises the nonlinear loop's cost (ITAE of a 10 m step "
-            "and of the scenario, plus saturated time) subject to stability, gain and phase "
-            "margins on the continuous, discrete and estimator loops, with scipy's "
+            "Search the design that minimises the nonlinear loop's cost (ITAE of noise-free "
+            "steps of 0.2-30 m, of a hold run with a persistent offset and of the scenario, "
+            "plus saturated time) subject to stability, gain and phase margins on the "
+            "continuous, discrete and estimator loops and the structure's time-domain "
+            "requirements (PID: the hold run ends within 0.03 m; cascade, LQI: every step of "
+            "0.2-20 m settles within 6 s with at most 5 %% overshoot), with scipy's "
             "differential evolution (seeded). --crossover/--target-pm places a PID's gain "
             "crossover analytically instead. Exit 1 when the request is infeasible."
         ),
@@ -61,7 +63,13 @@ def add_parser(sub: Any) -> None:
                    help="analytic PID: gain crossover [rad/s] (with --target-pm)")  # fmt: skip
     p.add_argument("--target-pm", type=float, default=None, metavar="P",
                    help="analytic PID: phase margin at the crossover [deg]")  # fmt: skip
-    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    p.add_argument("--budget", type=float, default=None, metavar="SECONDS",
+                   help="stop the search after SECONDS and keep the best feasible design "
+                        "found so far (default: no limit)")  # fmt: skip
+    p.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
+    p.add_argument("--progress", action="store_true",
+                   help="show the progress bar on stderr even when it is not a terminal or "
+                        "with --json (default: on a terminal, without --json)")  # fmt: skip
     p.set_defaults(run=run)
 
 
@@ -73,6 +81,8 @@ def _f(x: float | None, digits: int = 2) -> str:
 
 def summary(result: TuningResult) -> str:
     """The lines a person reads after a tuning."""
+    from ..tuning.requirements import LOOPS
+
     g = result.gains()
     shown = {k: v for k, v in g.items() if k not in ("reference", "structure")}
     lines = [f"{result.structure} ({result.method}): " + ", ".join(
@@ -126,9 +136,11 @@ def _header(args: argparse.Namespace, result: TuningResult) -> str:
         )
     )
     m = result.margins["estimator_loop"]
+    td = result.step_requirements
     return (
         f"# written by depth-design tune --structure {result.structure} {how}\n"
         f"# requirements: {result.requirements.describe()}\n"
+        f"# time-domain requirements: {'none' if td is None else td.describe()}\n"
         f"# estimator loop: GM up {m.gm_upper_db:.2f} dB, PM {m.pm_deg:.2f}°; "
         f"10 m step settles in {_f(result.step.settling_time_s)} s; cost J {result.cost:.4g}\n"
     )
@@ -147,10 +159,12 @@ def run(args: argparse.Namespace) -> int:
             f"--write-config {str(args.write_config)!r} exists; pass --force to replace it"
         )
     config = config_from_args(args)  # its gains are replaced: its warnings do not apply
+    # the bar: forced by --progress, else on a terminal unless --quiet or --json
+    progress = True if args.progress else (False if args.quiet or args.json else None)
 
-    def progress(line: str) -> None:
-        if not args.quiet:
-            sys.stderr.write(f"tune {args.structure}: {line}\n")
+    from ..tuning.analytic import pid_from_crossover
+    from ..tuning.requirements import InfeasibleTuningError
+    from ..tuning.search import tune
 
     try:
         if analytic:
@@ -159,7 +173,9 @@ def run(args: argparse.Namespace) -> int:
                 max_ms=args.max_ms, min_disk_margin=args.min_disk_margin,
             )  # fmt: skip
         else:
-            options: dict[str, Any] = {"seed": args.seed, "progress": progress}
+            options: dict[str, Any] = {
+                "seed": args.seed, "progress": progress, "budget_s": args.budget,
+            }  # fmt: skip
             if args.maxiter is not None:
                 options["maxiter"] = args.maxiter
             if args.popsize is not None:

@@ -10,8 +10,9 @@ A control structure — the paper's PID, the cascade, the LQI — is one module 
   models (:meth:`ControlStructure.build` → :class:`ControlLaw`): the saturated
   controller as a python-control block for the reference loop, its linear part
   as a state space for the loop analysis, and the continuous law it samples;
-* its **vectorised step** for the batch engine (:meth:`ControlStructure.batch_law`
-  → :class:`BatchLaw`), the same arithmetic over B runs side by side;
+* its **compiled step** for the batch engine (:meth:`ControlStructure.batch_law`
+  → :class:`BatchLaw`, and a step function registered with :func:`compiled_step`),
+  the same arithmetic run by run, compiled with numba by the engine;
 * its **tuner search space** (:meth:`ControlStructure.search_space`) and how a
   searched vector is written into a design (:meth:`ControlStructure.apply`).
 
@@ -36,27 +37,32 @@ Examples
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
-import control as ct
 import numpy as np
 
 from ..core.validation import InstanceOf, Interval, checked
 from ..model.discretization import DiscreteModel
 from ..model.vehicle import Vehicle
 
+if TYPE_CHECKING:
+    import control as ct
+
 __all__ = [
     "CONTROL_LAW_INPUTS",
     "FEEDBACKS",
+    "LAW_STEPS",
     "STATE_LAW_INPUTS",
     "BatchLaw",
     "ControlLaw",
     "ControlStructure",
     "LawContext",
     "SearchSpace",
+    "compiled_step",
     "initial_state",
+    "law_step",
     "laws_of",
     "relabel",
     "saturation_block",
@@ -75,6 +81,7 @@ _POSITIVE = Interval(0.0, None, "neither")
 @checked(u_limit=_POSITIVE, ts=_POSITIVE, name=InstanceOf(str, "a str"))
 def saturation_block(u_limit: float, ts: float, name: str = "saturation") -> ct.NonlinearIOSystem:
     """Static saturation ``clip(u, −u_limit, u_limit)`` as a discrete nonlinear I/O system."""
+    import control as ct
 
     def out(t: float, x: Any, u: Any, params: dict[str, Any]) -> np.ndarray:
         return np.clip(u, -u_limit, u_limit)
@@ -82,7 +89,7 @@ def saturation_block(u_limit: float, ts: float, name: str = "saturation") -> ct.
     return ct.nlsys(None, out, inputs=["u"], outputs=["delta_cmd"], dt=ts, name=name)
 
 
-@checked(controller=InstanceOf(ct.InputOutputSystem, "a control.InputOutputSystem"))
+@checked(controller=InstanceOf("control.InputOutputSystem", "a control.InputOutputSystem"))
 def initial_state(controller: ct.InputOutputSystem) -> np.ndarray:
     """A controller's state at k = 0: all zero (for the PID: ``I_{−1} = 0``, not yet primed)."""
     return np.zeros(controller.nstates)
@@ -99,6 +106,8 @@ def relabel(
 ) -> ct.StateSpace:
     """``sys``'s matrices as a new state space with these signal names (python-control's
     ``interconnect`` and ``series`` name their results' signals after the blocks)."""
+    import control as ct
+
     return ct.ss(
         sys.A, sys.B, sys.C, sys.D, dt=sys.dt if dt is None else dt, inputs=inputs,
         outputs=outputs, states=list(sys.state_labels) if states is None else states, name=name,
@@ -206,16 +215,75 @@ class ControlLaw(ABC):
         """The design's parameters by name (what ``tune --json`` prints under ``gains``)."""
 
 
-class BatchLaw(ABC):
-    """The laws of B runs stepped side by side (runs on the last axis)."""
+@dataclass(frozen=True)
+class BatchLaw:
+    """The laws of B runs as the compiled batch engine steps them.
 
-    @abstractmethod
-    def step(
-        self, z_ref: float, fb: np.ndarray, u: np.ndarray, d: np.ndarray, sat: np.ndarray
-    ) -> None:
-        """Step k: ``fb`` ``(4, B)`` the fed-back ``[z, θ, q, δ_act]``; writes the command
-        before saturation ``u``, the saturated command ``d`` and whether it clipped ``sat``
-        (each ``(B,)``), and advances the laws' states."""
+    The engine (:mod:`depth_design.simulation.kernel`) calls, for run ``b`` at
+    every step, the step function registered for the class of ``params`` with
+    :func:`compiled_step`; it reads ``params`` and reads and writes the run's
+    column of ``state``.
+
+    Attributes
+    ----------
+    params : NamedTuple
+        The runs' parameters: arrays with the runs on the last axis, and floats.
+        Its class must be defined at module level (the compiled code is cached on
+        disk by the types of its arguments).
+    state : ndarray, shape (n_state, B)
+        The laws' state at step 0 (float64; the engine steps a copy of it).
+    """
+
+    params: Any
+    state: np.ndarray
+
+
+#: A compiled law step: ``(params, state, b, z_ref, z, theta, q, delta_act) -> (u, d, sat)``.
+LawStep = Callable[..., tuple[float, float, bool]]
+#: Step function of each law parameter class (:func:`compiled_step`).
+LAW_STEPS: dict[type, LawStep] = {}
+
+
+def law_step(
+    law: Any, S: np.ndarray, b: int, z_ref: float, z: float, theta: float, q: float,
+    delta_act: float,
+) -> tuple[float, float, bool]:  # fmt: skip
+    """The compiled engine's call of a law's step: the step registered for ``type(law)``.
+
+    In compiled code numba resolves the call by the class of ``law``; called from
+    Python it looks the step up in :data:`LAW_STEPS`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from depth_design.control.pid import PidKernelParams
+    >>> P = PidKernelParams(*(np.array([v]) for v in (1.0, 0.0, 0.0, 0.3)), ts=0.1)
+    >>> u, d, sat = law_step(P, np.zeros((3, 1)), 0, 0.1, 0.0, 0.0, 0.0, 0.0)
+    >>> float(u), float(d), bool(sat)
+    (0.1, 0.1, False)
+    """
+    return LAW_STEPS[type(law)](law, S, b, z_ref, z, theta, q, delta_act)
+
+
+def compiled_step(params_class: type) -> Callable[[LawStep], LawStep]:
+    """Register the decorated function as the compiled step of the laws whose parameters
+    are ``params_class`` instances.
+
+    The function, ``step(params, state, b, z_ref, z, theta, q, delta_act) -> (u, d,
+    sat)``, is written in the subset of Python that numba compiles: for run ``b`` it
+    takes the reference and the fed-back signals (``delta_act`` is the estimate's
+    actuator angle, or the true one with ``feedback = "truth"``), advances
+    ``state[:, b]`` and returns the command before saturation ``u``, the saturated
+    command ``d`` and whether it clipped ``sat``. It stays a plain function here (this
+    module does not import numba); the batch engine compiles it when it first runs a
+    batch of that structure.
+    """
+
+    def register(fn: LawStep) -> LawStep:
+        LAW_STEPS[params_class] = fn
+        return fn
+
+    return register
 
 
 @dataclass(frozen=True)
@@ -322,7 +390,7 @@ class ControlStructure(ABC):
         A: np.ndarray,
         B: np.ndarray,
     ) -> BatchLaw:
-        """The laws of B runs, vectorised.
+        """The laws of B runs, for the compiled batch engine.
 
         Parameters
         ----------
@@ -331,9 +399,14 @@ class ControlStructure(ABC):
         gains : ndarray, shape (B, 4)
             Each run's ``[kp, ki, kd, u_limit]`` (the limit in radians; the PID's gains
             may be sampled per run, a campaign's ``--vary``).
-        A, B : ndarray
-            The runs' filter models, ``(4, 4)`` and ``(4,)`` shared or ``(4, 4, B)``
-            and ``(4, B)`` per run (the shaped reference flies them).
+        A, B : ndarray, shapes (4, 4, B) and (4, B)
+            Each run's filter model (the shaped reference flies it).
+
+        Returns
+        -------
+        BatchLaw
+            Parameters of a class with a step registered by :func:`compiled_step`,
+            and the laws' initial state.
         """
 
     @abstractmethod

@@ -23,7 +23,7 @@ blocks:
 
 :meth:`CascadeLaw.law_ss` is its linear part (no limit active) from
 ``[z_ref, z, theta, q]`` to ``u``, the law the analysis closes with the filter;
-:class:`CascadeBatchLaw` the same step for B runs at once.
+:func:`cascade_step` the same step for one run of the compiled batch engine.
 
 Examples
 --------
@@ -48,37 +48,45 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar, NamedTuple
 
-import control as ct
 import numpy as np
 
+from ..core.compiled import clip
 from ..core.params import param
 from ..core.validation import Interval, validate_dataclass
 from .base import (
     CONTROL_LAW_INPUTS,
+    BatchLaw,
     LawContext,
+    compiled_step,
     relabel,
     saturation_block,
 )
 from .reference import (
     REFERENCE_OUTPUTS,
-    ModelFollowingBatchLaw,
+    REFERENCE_STATE_ROWS,
     ModelFollowingLaw,
     ModelFollowingStructure,
     ReferenceModel,
     ShapedReference,
     model_following_parameters,
+    reference_command,
+    reference_update,
 )
+
+if TYPE_CHECKING:
+    import control as ct
 
 __all__ = [
     "CASCADE",
     "CASCADE_THETA_HEADROOM_DEG",
     "Cascade",
-    "CascadeBatchLaw",
+    "CascadeKernelParams",
     "CascadeLaw",
     "CascadeStructure",
     "cascade_block",
+    "cascade_step",
 ]
 
 _NON_NEGATIVE = Interval(0.0, None, "left")
@@ -149,6 +157,8 @@ def cascade_block(gains: Cascade, ts: float) -> ct.NonlinearIOSystem:
     >>> round(float(blk.output(0.0, [0.0], [1.0, 0, 0, 0, 0, 0, 0, 0])[0]), 12)
     0.2
     """
+    import control as ct
+
     g = gains
     theta_lim = math.radians(g.theta_limit_deg)
 
@@ -190,6 +200,8 @@ class CascadeLaw(ModelFollowingLaw):
         Inputs ``z_ref, z, theta, q``; outputs ``delta_cmd`` (saturated) and ``u``
         (before saturation); all states zero at k = 0.
         """
+        import control as ct
+
         ts = self.ts
         blocks = [self.reference.block(), cascade_block(self.gains, ts),
                   saturation_block(self.u_limit, ts)]  # fmt: skip
@@ -201,6 +213,8 @@ class CascadeLaw(ModelFollowingLaw):
 
     def _feedback_ss(self) -> ct.StateSpace:
         """The feedback block's linear part (no limit active); state ``I``."""
+        import control as ct
+
         g, ts = self.gains, self.ts
         gain = g.ktheta * (g.kz + g.kiz * ts)
         B = ts * np.array([[1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0]])
@@ -216,6 +230,8 @@ class CascadeLaw(ModelFollowingLaw):
         ``z_m, theta_m, q_m, delta_m, z_ref_prev`` (the reference model) and ``I``.
         Its poles are the model's Bessel poles, ``z_ref_prev``'s 0 and the integral's 1.
         """
+        import control as ct
+
         ts = self.ts
         ref = self.reference.ss()
         sys = ct.interconnect(
@@ -233,6 +249,8 @@ class CascadeLaw(ModelFollowingLaw):
         ``u = −ktheta·(kz + kiz/s)·z − ktheta·θ − kq·q`` (reference at rest, no limit
         active): the law the discrete cascade samples. State ``I`` (``İ = −z``).
         """
+        import control as ct
+
         g = self.gains
         return ct.ss([[0.0]], [[-1.0, 0.0, 0.0]], [[g.ktheta * g.kiz]],
                      [[-g.ktheta * g.kz, -g.ktheta, -g.kq]], inputs=["z", "theta", "q"],
@@ -241,6 +259,8 @@ class CascadeLaw(ModelFollowingLaw):
     def continuous_loop(self, plant: ct.StateSpace, depth: ct.TransferFunction) -> ct.LTI:
         """``L(s) = −K(s)·P(s)``, broken at the plant input (input ``delta_cmd``, output
         ``u_return``), ``P`` the continuous plant from ``delta_cmd`` to ``[z, θ, q]``."""
+        import control as ct
+
         K = self.continuous_feedback()
         P = ct.ss(plant.A, plant.B[:, :1], plant.C, plant.D[:, :1])
         L = -(K * P)
@@ -255,34 +275,50 @@ class CascadeLaw(ModelFollowingLaw):
         } | model_following_parameters(self.ctx, ref)  # fmt: skip
 
 
-class CascadeBatchLaw(ModelFollowingBatchLaw):
-    """The cascades of B runs (:func:`cascade_block`); fed back ``z, θ, q``."""
+class CascadeKernelParams(NamedTuple):
+    """The cascades of B runs as the compiled engine steps them (:func:`cascade_step`):
+    the shaped reference's fields (:func:`~.reference.reference_arrays`), then the
+    cascade's gains and limits (runs last)."""
 
-    def __init__(
-        self, laws: Sequence[CascadeLaw], u_limit: np.ndarray, A: np.ndarray, B: np.ndarray
-    ) -> None:
-        super().__init__([law.reference for law in laws], u_limit, A, B)
-        g = [law.gains for law in laws]
-        self.kz = np.array([c.kz for c in g])
-        self.kiz = np.array([c.kiz for c in g])
-        self.ktheta = np.array([c.ktheta for c in g])
-        self.kq = np.array([c.kq for c in g])
-        self.theta_lim = np.array([math.radians(c.theta_limit_deg) for c in g])
-        self.integral = np.zeros(len(laws))
-        self._e = np.zeros(len(laws))  # this step's depth error, for the integral
-        self._theta_clipped = np.zeros(len(laws), dtype=bool)
+    K: np.ndarray
+    kzm: np.ndarray
+    thm: np.ndarray
+    ulm: np.ndarray
+    tsu0: np.ndarray
+    Am: np.ndarray
+    Bm: np.ndarray
+    kz: np.ndarray
+    kiz: np.ndarray
+    ktheta: np.ndarray
+    kq: np.ndarray
+    theta_lim: np.ndarray  # rad
+    lim: np.ndarray  # rad
+    ts: float
 
-    def _command(self, u_m: np.ndarray, xm: np.ndarray, fb: np.ndarray) -> np.ndarray:
-        self._e = e = xm[0] - fb[0]
-        raw = xm[1] + self.kz * e + self.kiz * (self.integral + e * self.ts)
-        theta_c = np.clip(raw, -self.theta_lim, self.theta_lim)
-        self._theta_clipped = raw - theta_c != 0.0
-        return u_m + self.ktheta * (theta_c - fb[1]) + self.kq * (xm[2] - fb[2])
 
-    def _integrate(self, xm: np.ndarray, fb: np.ndarray, sat: np.ndarray) -> None:
-        # conditional integration: neither the pitch command nor the rudder clipped
-        grown = self.integral + self._e * self.ts
-        self.integral = np.where(self._theta_clipped | sat, self.integral, grown)
+@compiled_step(CascadeKernelParams)
+def cascade_step(
+    P: CascadeKernelParams, S: np.ndarray, b: int, z_ref: float, z: float, theta: float,
+    q: float, delta_act: float,
+) -> tuple[float, float, bool]:  # fmt: skip
+    """Run ``b``'s cascade step (:func:`cascade_block`), fed back ``z, θ, q``.
+
+    State rows: the reference's (:data:`~.reference.REFERENCE_STATE_ROWS`), then the
+    depth-error integral, grown only when neither the pitch command nor the rudder
+    clipped (conditional integration).
+    """
+    u_m = reference_command(P, S, b, z_ref)
+    e = S[0, b] - z
+    raw = S[1, b] + P.kz[b] * e + P.kiz[b] * (S[6, b] + e * P.ts)
+    theta_c = clip(raw, P.theta_lim[b])
+    theta_clipped = raw - theta_c != 0.0
+    u = u_m + P.ktheta[b] * (theta_c - theta) + P.kq[b] * (S[2, b] - q)
+    d = clip(u, P.lim[b])
+    sat = d != u
+    if not (theta_clipped or sat):
+        S[6, b] = S[6, b] + e * P.ts
+    reference_update(P, S, b, u_m, z_ref)
+    return u, d, sat
 
 
 class CascadeStructure(ModelFollowingStructure):
@@ -297,13 +333,24 @@ class CascadeStructure(ModelFollowingStructure):
     sections: ClassVar[dict[str, type]] = {"reference": ReferenceModel, "cascade": Cascade}
     section = "cascade"
     law_class = CascadeLaw
-    batch_law_class = CascadeBatchLaw
     gain_search = (
         ("log10:cascade.kz", -3.0, 0.0),
         ("log10:cascade.kiz", -5.0, -1.0),
         ("log10:cascade.ktheta", -1.3, 1.3),
         ("log10:cascade.kq", -1.3, 1.3),
     )
+
+    def kernel_law(
+        self, laws: Sequence[Any], reference: dict[str, np.ndarray], u_limit: np.ndarray
+    ) -> BatchLaw:
+        g = [law.gains for law in laws]
+        params = CascadeKernelParams(
+            **reference, kz=np.array([c.kz for c in g]), kiz=np.array([c.kiz for c in g]),
+            ktheta=np.array([c.ktheta for c in g]), kq=np.array([c.kq for c in g]),
+            theta_lim=np.array([math.radians(c.theta_limit_deg) for c in g]),
+            lim=np.asarray(u_limit, dtype=float), ts=float(laws[0].ts),
+        )  # fmt: skip
+        return BatchLaw(params, np.zeros((REFERENCE_STATE_ROWS + 1, len(laws))))
 
     def apply_gains(self, config: Any, values: Mapping[str, float]) -> Cascade:
         return replace(

@@ -20,8 +20,8 @@ the paper's PID).
 The controller the reference loop runs is a python-control
 :class:`~control.InterconnectedSystem` of ``reference``, ``lqi`` and
 ``saturation`` blocks; :meth:`LqiLaw.law_ss` is its linear part from
-``[z_ref, z, theta, q, delta_act]`` to ``u``, and :class:`LqiBatchLaw` the same
-step for B runs at once.
+``[z_ref, z, theta, q, delta_act]`` to ``u``, and :func:`lqi_step` the same
+step for one run of the compiled batch engine.
 
 Examples
 --------
@@ -40,39 +40,47 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar, NamedTuple
 
-import control as ct
 import numpy as np
 
+from ..core.compiled import clip
 from ..core.params import param
 from ..core.validation import Interval, Vector, validate_dataclass
 from ..model.discretization import DiscreteModel
 from .base import (
     STATE_LAW_INPUTS,
+    BatchLaw,
     LawContext,
+    compiled_step,
     relabel,
     saturation_block,
 )
 from .reference import (
     REFERENCE_OUTPUTS,
-    ModelFollowingBatchLaw,
+    REFERENCE_STATE_ROWS,
     ModelFollowingLaw,
     ModelFollowingStructure,
     ReferenceModel,
     ShapedReference,
     model_following_parameters,
+    reference_command,
+    reference_update,
 )
+
+if TYPE_CHECKING:
+    import control as ct
 
 __all__ = [
     "LQI",
     "Lqi",
-    "LqiBatchLaw",
+    "LqiKernelParams",
     "LqiLaw",
     "LqiStructure",
     "augmented_model",
     "lqi_block",
     "lqi_gain",
+    "lqi_step",
 ]
 
 _NON_NEGATIVE = Interval(0.0, None, "left")
@@ -133,6 +141,8 @@ def lqi_gain(model: DiscreteModel, weights: Lqi) -> np.ndarray:
         From :func:`control.dlqr` when the Riccati equation has no stabilising
         solution (never for valid weights on this model).
     """
+    import control as ct
+
     A, B = augmented_model(model)
     K, _, _ = ct.dlqr(A, B, np.diag(weights.q_diag), np.array([[weights.r]]))
     return np.asarray(K, dtype=float).reshape(5)
@@ -154,6 +164,8 @@ def lqi_block(K: np.ndarray, ts: float) -> ct.NonlinearIOSystem:
     >>> bool(np.isclose(blk.output(0.0, [0.0], u)[0], K[0]))
     True
     """
+    import control as ct
+
     Kx, Kxi = K[:4], K[4]
 
     def command(x: Any, u: Any) -> float:
@@ -203,6 +215,8 @@ class LqiLaw(ModelFollowingLaw):
         Inputs ``z_ref, z, theta, q, delta_act``; outputs ``delta_cmd`` (saturated)
         and ``u`` (before saturation); all states zero at k = 0.
         """
+        import control as ct
+
         ts = self.ts
         blocks = [self.reference.block(), lqi_block(self.K, ts),
                   saturation_block(self.u_limit, ts)]  # fmt: skip
@@ -213,6 +227,8 @@ class LqiLaw(ModelFollowingLaw):
 
     def _feedback_ss(self) -> ct.StateSpace:
         """The feedback block's linear part; state ``xi``."""
+        import control as ct
+
         K, ts = self.K, self.ts
         B = ts * np.array([[1.0, 0, 0, 0, 0, -1.0, 0, 0, 0]])
         C = np.array([[-K[4]]])
@@ -226,6 +242,8 @@ class LqiLaw(ModelFollowingLaw):
         Inputs ``z_ref, z, theta, q, delta_act``; output ``u``; states
         ``z_m, theta_m, q_m, delta_m, z_ref_prev`` and ``xi``.
         """
+        import control as ct
+
         ts = self.ts
         ref = self.reference.ss()
         sys = ct.interconnect(
@@ -241,6 +259,8 @@ class LqiLaw(ModelFollowingLaw):
         ``u = −K_x·x − K_ξ·ξ`` with ``ξ̇ = −z`` (reference at rest): the law the
         discrete LQI samples (its ``ξ_k`` is the time integral ``Σ ts·e``).
         """
+        import control as ct
+
         K = self.K
         return ct.ss([[0.0]], [[-1.0, 0.0, 0.0, 0.0]], [[-K[4]]], -K[:4].reshape(1, 4),
                      inputs=["z", "theta", "q", "delta_act"], outputs=["u"], states=["xi"],
@@ -249,6 +269,8 @@ class LqiLaw(ModelFollowingLaw):
     def continuous_loop(self, plant: ct.StateSpace, depth: ct.TransferFunction) -> ct.LTI:
         """``L(s) = −K(s)·P(s)``, broken at the plant input (input ``delta_cmd``, output
         ``u_return``), ``P`` the continuous plant from ``delta_cmd`` to its whole state."""
+        import control as ct
+
         K = self.continuous_feedback()
         P = ct.ss(plant.A, plant.B[:, :1], np.eye(4), np.zeros((4, 1)))
         L = -(K * P)
@@ -263,22 +285,48 @@ class LqiLaw(ModelFollowingLaw):
         } | model_following_parameters(self.ctx, self.reference)  # fmt: skip
 
 
-class LqiBatchLaw(ModelFollowingBatchLaw):
-    """The LQIs of B runs (:func:`lqi_block`); fed back ``z, θ, q, δ_act``."""
+class LqiKernelParams(NamedTuple):
+    """The LQIs of B runs as the compiled engine steps them (:func:`lqi_step`): the shaped
+    reference's fields (:func:`~.reference.reference_arrays`), then the state gain
+    ``Kx`` (4, B), the integral's gain ``Kxi`` (B,) and the limit (runs last)."""
 
-    def __init__(
-        self, laws: Sequence[LqiLaw], u_limit: np.ndarray, A: np.ndarray, B: np.ndarray
-    ) -> None:
-        super().__init__([law.reference for law in laws], u_limit, A, B)
-        K = np.array([law.K for law in laws]).T
-        self.Kx, self.Kxi = K[:4], K[4]  # (4, B), (B,)
-        self.xi = np.zeros(len(laws))
+    K: np.ndarray
+    kzm: np.ndarray
+    thm: np.ndarray
+    ulm: np.ndarray
+    tsu0: np.ndarray
+    Am: np.ndarray
+    Bm: np.ndarray
+    Kx: np.ndarray
+    Kxi: np.ndarray
+    lim: np.ndarray  # rad
+    ts: float
 
-    def _command(self, u_m: np.ndarray, xm: np.ndarray, fb: np.ndarray) -> np.ndarray:
-        return u_m - np.einsum("ib,ib->b", self.Kx, fb[:4] - xm) - self.Kxi * self.xi
 
-    def _integrate(self, xm: np.ndarray, fb: np.ndarray, sat: np.ndarray) -> None:
-        self.xi = np.where(sat, self.xi, self.xi + self.ts * (xm[0] - fb[0]))
+@compiled_step(LqiKernelParams)
+def lqi_step(
+    P: LqiKernelParams, S: np.ndarray, b: int, z_ref: float, z: float, theta: float,
+    q: float, delta_act: float,
+) -> tuple[float, float, bool]:  # fmt: skip
+    """Run ``b``'s LQI step (:func:`lqi_block`), fed back ``z, θ, q, δ_act``.
+
+    ``u = u_m − Kx·(x − x_m) − Kxi·ξ``; state rows: the reference's
+    (:data:`~.reference.REFERENCE_STATE_ROWS`), then ``ξ``, the depth-error integral,
+    held when the rudder clipped.
+    """
+    u_m = reference_command(P, S, b, z_ref)
+    Kx = P.Kx
+    fb = (
+        Kx[0, b] * (z - S[0, b]) + Kx[1, b] * (theta - S[1, b])
+        + Kx[2, b] * (q - S[2, b]) + Kx[3, b] * (delta_act - S[3, b])
+    )  # fmt: skip
+    u = u_m - fb - P.Kxi[b] * S[6, b]
+    d = clip(u, P.lim[b])
+    sat = d != u
+    if not sat:
+        S[6, b] = S[6, b] + P.ts * (S[0, b] - z)
+    reference_update(P, S, b, u_m, z_ref)
+    return u, d, sat
 
 
 class LqiStructure(ModelFollowingStructure):
@@ -294,7 +342,6 @@ class LqiStructure(ModelFollowingStructure):
     feeds_back_actuator = True
     section = "lqi"
     law_class = LqiLaw
-    batch_law_class = LqiBatchLaw
     gain_search = (
         ("log10:lqi.q_diag[0]", -3.0, 3.0),
         ("log10:lqi.q_diag[1]", -3.0, 3.0),
@@ -302,6 +349,16 @@ class LqiStructure(ModelFollowingStructure):
         ("log10:lqi.q_diag[3]", -4.0, 2.0),
         ("log10:lqi.q_diag[4]", -3.0, 3.0),
     )
+
+    def kernel_law(
+        self, laws: Sequence[Any], reference: dict[str, np.ndarray], u_limit: np.ndarray
+    ) -> BatchLaw:
+        K = np.array([law.K for law in laws]).T  # (5, B)
+        params = LqiKernelParams(
+            **reference, Kx=np.ascontiguousarray(K[:4]), Kxi=np.ascontiguousarray(K[4]),
+            lim=np.asarray(u_limit, dtype=float), ts=float(laws[0].ts),
+        )  # fmt: skip
+        return BatchLaw(params, np.zeros((REFERENCE_STATE_ROWS + 1, len(laws))))
 
     def apply_gains(self, config: Any, values: Mapping[str, float]) -> Lqi:
         w = tuple(values[f"lqi.q_diag[{i}]"] for i in range(5))

@@ -18,8 +18,9 @@ The controller the reference loop runs is an :class:`control.InterconnectedSyste
 The saturated command is fed back into the ``pid`` block, whose state update
 implements the paper's anti-windup (NOTES 8): when ``delta_cmd ≠ u`` the step's
 ``e·ts`` is not added to the integral (conditional integration).
-:func:`pid_law_ss` is its linear part, :class:`PidBatchLaw` the same step for B
-runs at once, and :class:`Pid` the structure the registry lists.
+:func:`pid_law_ss` is its linear part, :func:`pid_step` the same step for one run of
+the compiled batch engine (its parameters :class:`PidKernelParams`), and :class:`Pid`
+the structure the registry lists.
 
 Examples
 --------
@@ -37,11 +38,11 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import replace
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar, NamedTuple
 
-import control as ct
 import numpy as np
 
+from ..core.compiled import clip
 from ..core.validation import HasAttributes, Interval, checked
 from .base import (
     CONTROL_LAW_INPUTS,
@@ -50,17 +51,32 @@ from .base import (
     ControlStructure,
     LawContext,
     SearchSpace,
+    compiled_step,
     initial_state,
     saturation_block,
 )
 
-__all__ = ["PID", "Pid", "PidBatchLaw", "PidLaw", "initial_state", "pid_controller", "pid_law_ss"]
+if TYPE_CHECKING:
+    import control as ct
+
+__all__ = [
+    "PID",
+    "Pid",
+    "PidKernelParams",
+    "PidLaw",
+    "initial_state",
+    "pid_controller",
+    "pid_law_ss",
+    "pid_step",
+]
 
 _GAINS = HasAttributes(("kp", "ki", "kd", "u_limit_deg"), "a Controller")
 _POSITIVE = Interval(0.0, None, "neither")
 
 
 def _pid_block(kp: float, ki: float, kd: float, ts: float) -> ct.NonlinearIOSystem:
+    import control as ct
+
     def command(x: Any, e: float) -> float:
         integral, e_prev, primed = x[0], x[1], x[2]
         derivative = primed * (e - e_prev) / ts
@@ -104,6 +120,8 @@ def pid_controller(gains: Any, ts: float) -> ct.InterconnectedSystem:
         saturation); states ``pid_I, pid_e_prev, pid_primed``, all zero at the
         start (:func:`~depth_design.control.base.initial_state`).
     """
+    import control as ct
+
     error = ct.summing_junction(inputs=["z_ref", "-z"], output="e", dt=ts, name="error")
     pid = _pid_block(gains.kp, gains.ki, gains.kd, ts)
     sat = saturation_block(math.radians(gains.u_limit_deg), ts)
@@ -136,6 +154,8 @@ def pid_law_ss(gains: Any, ts: float) -> ct.StateSpace:
     >>> bool(np.isclose(law(z)[0, 0], closed))
     True
     """
+    import control as ct
+
     kp, ki, kd = gains.kp, gains.ki, gains.kd
     A = np.array([[1.0, 0.0], [0.0, 0.0]])
     B = np.array([[ts, -ts, 0.0, 0.0], [1.0, -1.0, 0.0, 0.0]])
@@ -169,12 +189,16 @@ class PidLaw(ControlLaw):
     def continuous_loop(self, plant: ct.StateSpace, depth: ct.TransferFunction) -> ct.LTI:
         """``L(s) = C(s)·G(s)``, the ideal PID ``C(s) = kp + ki/s + kd·s`` on ``G = depth``:
         a transfer function named ``L_continuous``, input ``e`` (the depth error), output ``z``."""
+        import control as ct
+
         pid = ct.tf([self.kd, self.kp, self.ki], [1.0, 0.0])
         L = pid * depth
         return ct.tf(L.num, L.den, name="L_continuous", inputs="e", outputs="z")
 
     def error_law(self) -> tuple[ct.TransferFunction, ct.StateSpace]:
         """``C(s) = kp + ki/s + kd·s`` and ``C(z) = kp + ki·ts·z/(z−1) + kd·(z−1)/(ts·z)``."""
+        import control as ct
+
         return ct.tf([self.kd, self.kp, self.ki], [1.0, 0.0]), self.law_ss()[0, 0]
 
     def held_integral_ss(self) -> ct.StateSpace:
@@ -198,57 +222,51 @@ class PidLaw(ControlLaw):
         }  # fmt: skip
 
 
-class PidBatchLaw(BatchLaw):
-    """The PIDs of B runs, each with its own gains and limit (runs last).
+class PidKernelParams(NamedTuple):
+    """The PIDs of B runs as the compiled engine steps them (:func:`pid_step`)."""
 
-    The same float operations as the ``pid`` block, in place over B-long rows:
+    kp: np.ndarray
+    ki: np.ndarray
+    kd: np.ndarray
+    lim: np.ndarray  # rad
+    ts: float
+
+
+@compiled_step(PidKernelParams)
+def pid_step(
+    P: PidKernelParams, S: np.ndarray, b: int, z_ref: float, z: float, theta: float,
+    q: float, delta_act: float,
+) -> tuple[float, float, bool]:  # fmt: skip
+    """Run ``b``'s PID step: the same float operations as the ``pid`` block.
+
     ``e = z_ref − z``, the candidate integral ``I + e·ts``,
     ``u = kp·e + ki·(I + e·ts) + kd·(e − e_prev)/ts`` (no derivative at k = 0),
-    ``δ = clip(u, ±u_limit)``, and the integral kept when ``δ ≠ u``.
+    ``δ = clip(u, ±u_limit)``, and the integral kept when ``δ ≠ u``. State rows:
+    the integral, the previous error, and whether a step has run.
 
-    Parameters
-    ----------
-    gains : ndarray, shape (B, 4)
-        ``[kp, ki, kd, u_limit]`` of each run (the limit in radians).
-    ts : float
-        Sampling time [s].
+    Examples
+    --------
+    >>> import numpy as np
+    >>> P = PidKernelParams(*(np.array([v]) for v in (1.0, 0.5, 0.0, 0.3)), ts=0.1)
+    >>> S = np.zeros((3, 1))
+    >>> u, d, sat = pid_step(P, S, 0, 1.0, 0.0, 0.0, 0.0, 0.0)  # u = 1 + 0.5·0.1
+    >>> float(u), float(d), bool(sat)  # clipped at the limit
+    (1.05, 0.3, True)
+    >>> float(S[0, 0])  # the integral held
+    0.0
     """
-
-    def __init__(self, gains: np.ndarray, ts: float) -> None:
-        self.kp, self.ki, self.kd, self.lim = (np.ascontiguousarray(gains[:, i]) for i in range(4))
-        self.nlim = -self.lim
-        self.ts = ts
-        B = gains.shape[0]
-        self.integ = np.zeros(B)
-        self.cand = np.empty(B)
-        self.e = np.empty(B)
-        self.e_prev = np.zeros(B)
-        self.tmp = np.empty(B)
-        self.primed = False
-
-    def step(
-        self, z_ref: float, fb: np.ndarray, u: np.ndarray, d: np.ndarray, sat: np.ndarray
-    ) -> None:
-        e, tmp, cand, ts = self.e, self.tmp, self.cand, self.ts
-        np.subtract(z_ref, fb[0], out=e)
-        np.multiply(e, ts, out=tmp)
-        np.add(self.integ, tmp, out=cand)
-        np.multiply(self.kp, e, out=u)
-        np.multiply(self.ki, cand, out=tmp)
-        u += tmp
-        if self.primed:
-            np.subtract(e, self.e_prev, out=tmp)
-            tmp /= ts
-            tmp *= self.kd
-            u += tmp
-        np.maximum(u, self.nlim, out=d)
-        np.minimum(d, self.lim, out=d)
-        np.not_equal(d, u, out=sat)
-        np.copyto(cand, self.integ, where=sat)
-        # the candidate becomes the integral, this step's error the previous one
-        self.integ, self.cand = cand, self.integ
-        self.e, self.e_prev = self.e_prev, e
-        self.primed = True
+    e = z_ref - z
+    cand = S[0, b] + e * P.ts
+    u = P.kp[b] * e + P.ki[b] * cand
+    if S[2, b] != 0.0:
+        u += P.kd[b] * ((e - S[1, b]) / P.ts)
+    d = clip(u, P.lim[b])
+    sat = d != u
+    if not sat:
+        S[0, b] = cand
+    S[1, b] = e
+    S[2, b] = 1.0
+    return u, d, sat
 
 
 _SPACE = (
@@ -272,9 +290,12 @@ class Pid(ControlStructure):
 
     def batch_law(
         self, laws: Sequence[ControlLaw], gains: np.ndarray, A: np.ndarray, B: np.ndarray
-    ) -> PidBatchLaw:
-        ts = laws[0].ts
-        return PidBatchLaw(gains, ts)
+    ) -> BatchLaw:
+        """Each run's ``[kp, ki, kd, u_limit]`` row of ``gains`` (a campaign may vary them)."""
+        g = np.asarray(gains, dtype=float)
+        kp, ki, kd, lim = (np.ascontiguousarray(g[:, i]) for i in range(4))
+        params = PidKernelParams(kp=kp, ki=ki, kd=kd, lim=lim, ts=float(laws[0].ts))
+        return BatchLaw(params, np.zeros((3, g.shape[0])))
 
     def search_space(self) -> SearchSpace:
         """``kp``, ``ki``, ``kd`` on log scales."""

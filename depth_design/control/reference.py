@@ -28,9 +28,10 @@ limit. ``Δz_ref,0 = 0``.
 
 :class:`ReferenceModel` holds the parameters; :class:`ShapedReference` is the
 model built once for a design (its gain, its python-control block and state
-space); :class:`BatchReference` steps the models of B runs side by side. What
-the two model-following designs share besides — their step order in the batch
-engine (:class:`ModelFollowingBatchLaw`) and the part of the tuner's search
+space); :func:`reference_arrays`, :func:`reference_command` and
+:func:`reference_update` are the same model for one run of the compiled batch
+engine. What the two model-following designs share besides — their step order
+in that engine (:meth:`ModelFollowingStructure.kernel_law`) and the part of the tuner's search
 that shapes the reference (:data:`REFERENCE_SEARCH`) — is here too.
 
 Examples
@@ -55,30 +56,41 @@ import math
 from abc import abstractmethod
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
-import control as ct
 import numpy as np
-import scipy.signal
 
+from ..core.compiled import clip, compiled_helper
 from ..core.errors import ConfigError
 from ..core.params import param
 from ..core.validation import Interval, validate_dataclass
 from ..model.discretization import DiscreteModel
-from .base import BatchLaw, ControlLaw, ControlStructure, LawContext, SearchSpace, laws_of
+from .base import (
+    BatchLaw,
+    ControlLaw,
+    ControlStructure,
+    LawContext,
+    SearchSpace,
+    laws_of,
+)
+
+if TYPE_CHECKING:
+    import control as ct
 
 __all__ = [
     "REFERENCE_OUTPUTS",
     "REFERENCE_SEARCH",
-    "BatchReference",
-    "ModelFollowingBatchLaw",
+    "REFERENCE_STATE_ROWS",
     "ModelFollowingLaw",
     "ModelFollowingStructure",
     "ReferenceModel",
     "ShapedReference",
     "apply_reference_search",
     "model_following_parameters",
+    "reference_arrays",
+    "reference_command",
     "reference_poles",
+    "reference_update",
     "shaped_reference",
 ]
 
@@ -133,6 +145,8 @@ def reference_poles(bandwidth_rad_s: float, ts: float) -> np.ndarray:
     >>> bool(np.all(np.abs(p) < 1)), len(p)
     (True, 4)
     """
+    import scipy.signal
+
     _, p, _ = scipy.signal.besselap(4, norm="phase")
     return np.exp(np.asarray(p) * bandwidth_rad_s * ts)
 
@@ -162,6 +176,8 @@ class ShapedReference:
     def __init__(
         self, params: ReferenceModel, model: DiscreteModel, u0: float, u_limit: float
     ) -> None:
+        import control as ct
+
         self.params = params
         self.model = model
         self.ts = model.dt
@@ -199,6 +215,8 @@ class ShapedReference:
         states ``z_m, theta_m, q_m, delta_m, z_ref_prev, primed`` (all zero at k = 0;
         ``primed`` makes ``Δz_ref,0 = 0``).
         """
+        import control as ct
+
         A, B = self.model.A, self.model.B[:, 0]
         ts, u0 = self.ts, self.u0
         K, kz = self.K, self.kz
@@ -228,6 +246,8 @@ class ShapedReference:
         Input ``z_ref``; outputs :data:`REFERENCE_OUTPUTS`; states
         ``z_m, theta_m, q_m, delta_m, z_ref_prev``.
         """
+        import control as ct
+
         A, B = self.model.A, self.model.B
         ts, u0 = self.ts, self.u0
         K = self.K
@@ -248,52 +268,65 @@ class ShapedReference:
         )  # fmt: skip
 
 
-def _matvec(A: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """``A x`` for ``A`` (4, 4) shared or (4, 4, B) per run, ``x`` (4, B)."""
-    return A @ x if A.ndim == 2 else np.einsum("ijb,jb->ib", A, x)
+#: Rows of a model-following law's state (``(n_state, B)``) that its reference uses:
+#: ``x_m`` (4), the previous reference and whether a step has run; the law's own follow.
+REFERENCE_STATE_ROWS = 6
 
 
-class BatchReference:
-    """The shaped references of B runs (:meth:`ShapedReference.block`), side by side.
+def reference_arrays(
+    refs: Sequence[ShapedReference], u_limit: np.ndarray, A: np.ndarray, B: np.ndarray
+) -> dict[str, np.ndarray]:
+    """The shaped references of B runs as arrays for the compiled step (runs last).
 
     Parameters
     ----------
     refs : sequence of ShapedReference
         Each run's reference (one object may serve many runs).
     u_limit : ndarray, shape (B,)
-        Each run's rudder limit [rad]; the model's command limit is
-        ``u_fraction`` of it.
-    A, B : ndarray
-        The filter's model, ``(4, 4)`` and ``(4,)`` shared or ``(4, 4, B)`` and
-        ``(4, B)`` per run.
+        Each run's rudder limit [rad]; the model's command limit is ``u_fraction`` of it.
+    A, B : ndarray, shapes (4, 4, B) and (4, B)
+        Each run's filter model, which its reference flies.
+
+    Returns
+    -------
+    dict of str to ndarray
+        ``K`` (4, B), ``kzm``, ``thm`` (the pitch-command limit), ``ulm`` (the command
+        limit), ``tsu0`` (``ts·u0``), each (B,), and ``Am`` (4, 4, B), ``Bm`` (4, B): the
+        fields :func:`reference_command` and :func:`reference_update` read.
     """
+    return {
+        "K": np.ascontiguousarray(np.array([r.K for r in refs]).T),
+        "kzm": np.array([r.kz for r in refs]),
+        "thm": np.array([r.theta_limit for r in refs]),
+        "ulm": np.array([r.u_fraction for r in refs]) * np.asarray(u_limit, dtype=float),
+        "tsu0": np.array([r.ts * r.u0 for r in refs]),
+        "Am": np.ascontiguousarray(A, dtype=float),
+        "Bm": np.ascontiguousarray(B, dtype=float),
+    }
 
-    def __init__(
-        self, refs: Sequence[ShapedReference], u_limit: np.ndarray, A: np.ndarray, B: np.ndarray
-    ) -> None:
-        self.K = np.array([r.K for r in refs]).T  # (4, B)
-        self.kz = np.array([r.kz for r in refs])
-        self.theta_lim = np.array([r.theta_limit for r in refs])
-        self.u_lim = np.array([r.u_fraction for r in refs]) * u_limit
-        self.ts_u0 = np.array([r.ts * r.u0 for r in refs])
-        self.A, self.B = A, B if B.ndim == 2 else B[:, None]
-        self.x = np.zeros((4, len(refs)))
-        self.u_m = np.zeros(len(refs))
-        self.z_prev, self.primed = 0.0, 0.0
 
-    def command(self, z_ref: float) -> np.ndarray:
-        """``u_m,k`` of every run (the model's limited command)."""
-        x, K = self.x, self.K
-        theta_ff = self.primed * (z_ref - self.z_prev) / self.ts_u0
-        theta_c = np.clip(theta_ff + self.kz * (z_ref - x[0]), -self.theta_lim, self.theta_lim)
-        u = K[1] * (theta_c - x[1]) - K[2] * x[2] - K[3] * x[3]
-        self.u_m = np.clip(u, -self.u_lim, self.u_lim)
-        return self.u_m
+@compiled_helper
+def reference_command(P: Any, S: np.ndarray, b: int, z_ref: float) -> float:
+    """Run ``b``'s model command ``u_m,k`` (:meth:`ShapedReference.block`'s ``command``)
+    from its state ``S[:6, b]`` and the fields of :func:`reference_arrays` in ``P``."""
+    theta_ff = S[5, b] * (z_ref - S[4, b]) / P.tsu0[b]
+    theta_c = clip(theta_ff + P.kzm[b] * (z_ref - S[0, b]), P.thm[b])
+    K = P.K
+    u = K[1, b] * (theta_c - S[1, b]) - K[2, b] * S[2, b] - K[3, b] * S[3, b]
+    return clip(u, P.ulm[b])
 
-    def update(self, z_ref: float) -> None:
-        """``x_m,k+1 = A x_m,k + B u_m,k``."""
-        self.x = _matvec(self.A, self.x) + self.B * self.u_m
-        self.z_prev, self.primed = z_ref, 1.0
+
+@compiled_helper
+def reference_update(P: Any, S: np.ndarray, b: int, u_m: float, z_ref: float) -> None:
+    """``x_m,k+1 = A x_m,k + B u_m,k`` for run ``b``; the reference remembered."""
+    A = P.Am
+    x0, x1, x2, x3 = S[0, b], S[1, b], S[2, b], S[3, b]
+    for i in range(4):
+        S[i, b] = (A[i, 0, b] * x0 + A[i, 1, b] * x1 + A[i, 2, b] * x2 + A[i, 3, b] * x3) + P.Bm[
+            i, b
+        ] * u_m
+    S[4, b] = z_ref
+    S[5, b] = 1.0
 
 
 # --------------------------------------------------------------------------- shared by the
@@ -333,48 +366,14 @@ class ModelFollowingLaw(ControlLaw):
         return f"{self.structure} design"
 
 
-class ModelFollowingBatchLaw(BatchLaw):
-    """What the cascade and the LQI share in the batch engine: the reference, the limit, the
-    step order.
-
-    Step k: the model's command ``u_m``; the law's command ``u`` from the model's
-    state and the fed-back signals (:meth:`_command`); ``δ_cmd = clip(u, ±u_limit)``;
-    the law's integral with its anti-windup (:meth:`_integrate`); the model's update.
-    """
-
-    def __init__(
-        self, refs: Sequence[ShapedReference], u_limit: np.ndarray, A: np.ndarray, B: np.ndarray
-    ) -> None:
-        self.ref = BatchReference(refs, u_limit, A, B)
-        self.ts = refs[0].ts
-        self.lim = np.asarray(u_limit, dtype=float)
-
-    @abstractmethod
-    def _command(self, u_m: np.ndarray, xm: np.ndarray, fb: np.ndarray) -> np.ndarray:
-        """The law's command ``u`` before saturation, from the model's command and state and
-        the fed-back signals."""
-
-    @abstractmethod
-    def _integrate(self, xm: np.ndarray, fb: np.ndarray, sat: np.ndarray) -> None:
-        """Advance the law's integral, held where the command clipped (``sat``)."""
-
-    def step(
-        self, z_ref: float, fb: np.ndarray, u: np.ndarray, d: np.ndarray, sat: np.ndarray
-    ) -> None:
-        u_m = self.ref.command(z_ref)
-        xm = self.ref.x
-        u[:] = self._command(u_m, xm, fb)
-        np.clip(u, -self.lim, self.lim, out=d)
-        np.not_equal(d, u, out=sat)
-        self._integrate(xm, fb, sat)
-        self.ref.update(z_ref)
-
-
 #: The reference model's parameters and the filter's actuator noise, searched by the tuner
-#: for every model-following design (log10 of ``kalman.q_diag[3]``).
+#: for every model-following design (log10 of ``kalman.q_diag[3]``). The pitch limit goes
+#: up to 40°: within 30° no shaped reference settles a 20 m step in the 6 s the tuner asks
+#: (it reaches 6.00 s only at the corner bandwidth ≈ 2.69 rad/s, ``u_fraction`` 0.9), while
+#: 35–40° leave a region (e.g. 2.5 rad/s: 5.3–5.6 s, 1.9 % overshoot over 0.2–20 m).
 REFERENCE_SEARCH = (
     ("reference.bandwidth_rad_s", 1.0, 5.0),
-    ("reference.theta_limit_deg", 5.0, 30.0),
+    ("reference.theta_limit_deg", 5.0, 40.0),
     ("reference.u_fraction", 0.3, 0.9),
     ("log10:kalman.q_diag[3]", -6.0, -1.0),
 )
@@ -429,15 +428,12 @@ class ModelFollowingStructure(ControlStructure):
         The structure's own section (its gains or weights).
     law_class : type
         Its :class:`ModelFollowingLaw`, built as ``law_class(ctx, gains, reference)``.
-    batch_law_class : type
-        Its :class:`ModelFollowingBatchLaw`, built as ``(laws, u_limit, A, B)``.
     gain_search : tuple of (name, lower, upper)
         The search over its own section, before :data:`REFERENCE_SEARCH`.
     """
 
     section: ClassVar[str]
     law_class: ClassVar[type[ModelFollowingLaw]]
-    batch_law_class: ClassVar[type[ModelFollowingBatchLaw]]
     gain_search: ClassVar[tuple[tuple[str, float, float], ...]]
 
     def build(self, ctx: LawContext) -> ModelFollowingLaw:
@@ -445,8 +441,22 @@ class ModelFollowingStructure(ControlStructure):
 
     def batch_law(
         self, laws: Sequence[ControlLaw], gains: np.ndarray, A: np.ndarray, B: np.ndarray
-    ) -> ModelFollowingBatchLaw:
-        return self.batch_law_class(laws_of(laws, self.law_class), gains[:, 3], A, B)
+    ) -> BatchLaw:
+        laws_ = laws_of(laws, self.law_class)
+        u_limit = np.asarray(gains, dtype=float)[:, 3]
+        ref = reference_arrays([law.reference for law in laws_], u_limit, A, B)
+        return self.kernel_law(laws_, ref, u_limit)
+
+    @abstractmethod
+    def kernel_law(
+        self, laws: Sequence[Any], reference: dict[str, np.ndarray], u_limit: np.ndarray
+    ) -> BatchLaw:
+        """The runs' parameters (with the fields of ``reference``, from
+        :func:`reference_arrays`) and initial state (:data:`REFERENCE_STATE_ROWS` rows for
+        the reference, then the law's own) for the structure's compiled step, whose
+        order is: the model's command (:func:`reference_command`), the law's command,
+        ``δ_cmd = clip(u, ±u_limit)``, the law's integral with its anti-windup, the
+        model's update (:func:`reference_update`)."""
 
     def search_space(self) -> SearchSpace:
         """Its own gains' search, then the shaped reference's (:data:`REFERENCE_SEARCH`)."""

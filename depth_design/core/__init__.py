@@ -6,6 +6,9 @@
 * :mod:`.params` — :func:`~.params.param`, the dataclass field every parameter section uses;
 * :mod:`.files` — atomic writes and staged output folders;
 * :mod:`.html` — the small HTML tables result objects show in a notebook;
+* :mod:`.compiled` — the mark on functions the batch engine compiles, and ``clip``;
+* :mod:`.lazy` — the ``__getattr__`` of a package whose re-exported names are imported
+  on first use;
 * :mod:`.version` — the package version.
 
 Nothing here imports from another part of depth_design.

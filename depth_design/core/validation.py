@@ -19,6 +19,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import functools
+import importlib
 import inspect
 import math
 import os
@@ -416,15 +417,40 @@ class Optional(Constraint):
         return [v for v in self.inner.invalid_examples() if v is not None]
 
 
+@functools.cache
+def _class_at(path: str) -> type:
+    """The class named by a dotted path, ``"package.module.Class"`` (its module imported)."""
+    module, _, name = path.rpartition(".")
+    cls = getattr(importlib.import_module(module), name)
+    if not isinstance(cls, type):
+        raise TypeError(f"{path} is not a class")
+    return cls
+
+
 @dataclass(frozen=True)
 class InstanceOf(Constraint):
-    """An instance of one of ``classes``, described as ``label``."""
+    """An instance of one of ``classes``, described as ``label``.
 
-    classes: type | tuple[type, ...]
+    A class may be given by its dotted path (``"control.StateSpace"``): its module is
+    imported when a value is first checked, not when the constraint is declared.
+
+    Examples
+    --------
+    >>> from fractions import Fraction
+    >>> InstanceOf("fractions.Fraction", "a Fraction").check("x", Fraction(1, 3))
+    Fraction(1, 3)
+    >>> InstanceOf(("fractions.Fraction", int), "a Fraction or an int").check("x", 0.5)
+    Traceback (most recent call last):
+    ...
+    depth_design.core.errors.ConfigError: x must be a Fraction or an int; got 0.5
+    """
+
+    classes: type | str | tuple[type | str, ...]
     label: str
 
     def _resolved(self) -> tuple[type, ...]:
-        return self.classes if isinstance(self.classes, tuple) else (self.classes,)
+        classes = self.classes if isinstance(self.classes, tuple) else (self.classes,)
+        return tuple(_class_at(c) if isinstance(c, str) else c for c in classes)
 
     def describe(self) -> str:
         return self.label

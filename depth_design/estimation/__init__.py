@@ -11,9 +11,14 @@
 * :mod:`.covariance` — the covariance recursion of long runs and its health.
 """
 
-from .consistency import ConsistencyTest, chi2_bounds, ensemble_test
-from .kalman import Kalman, kalman_filter, steady_state_kalman_gain, update_filter
-from .nis import FilterHealth, filter_divergence
+from typing import TYPE_CHECKING
+
+from ..core.lazy import lazy_exports
+
+if TYPE_CHECKING:
+    from .consistency import ConsistencyTest, chi2_bounds, ensemble_test
+    from .kalman import Kalman, kalman_filter, steady_state_kalman_gain, update_filter
+    from .nis import FilterHealth, filter_divergence
 
 __all__ = [
     "ConsistencyTest",
@@ -26,3 +31,12 @@ __all__ = [
     "steady_state_kalman_gain",
     "update_filter",
 ]
+
+__getattr__, __dir__ = lazy_exports(
+    __name__,
+    {
+        ".consistency": ("ConsistencyTest", "chi2_bounds", "ensemble_test"),
+        ".kalman": ("Kalman", "kalman_filter", "steady_state_kalman_gain", "update_filter"),
+        ".nis": ("FilterHealth", "filter_divergence"),
+    },
+)

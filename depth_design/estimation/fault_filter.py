@@ -12,13 +12,22 @@ reference loop does. The batch engine
 
 from __future__ import annotations
 
+import math
+from typing import NamedTuple
+
 import numpy as np
 
+from ..core.compiled import compiled_helper
 from ..core.errors import ConfigError
 from ..model.faults import MISSING, REJECTED, UPDATED, Faults, fault_counts, fault_draws
-from .runaxis import inv3
 
-__all__ = ["FaultyFilters"]
+__all__ = [
+    "FaultState",
+    "FaultyFilters",
+    "empty_fault_state",
+    "fault_predict",
+    "fault_update",
+]
 
 
 class FaultyFilters:
@@ -27,10 +36,10 @@ class FaultyFilters:
     The reference's :meth:`~depth_design.model.faults.FaultPlan.measure` and
     :func:`~depth_design.estimation.kalman.update_filter` for B runs: each run's plan
     comes from :func:`~depth_design.model.faults.fault_draws` and its seed, and its
-    covariance, ``(4, 4, B)`` with the runs last, is stepped with filterpy's
-    arithmetic: update in Joseph form when the reading is finite and passes the
-    gate, then predict. ``C = [I 0]`` (eq. 6), and ``Q``, ``R`` are diagonal
-    (the ``[kalman]`` diagonals).
+    covariance, ``(4, 4, B)`` with the runs last, is stepped by the compiled engine
+    with :func:`fault_update` and :func:`fault_predict` (filterpy's arithmetic: update
+    in Joseph form when the reading is finite and passes the gate, then predict).
+    ``C = [I 0]`` (eq. 6), and ``Q``, ``R`` are diagonal (the ``[kalman]`` diagonals).
 
     Parameters
     ----------
@@ -46,8 +55,8 @@ class FaultyFilters:
         ``q_diag``, ``r_diag`` and ``p0_diag`` of each run's filter.
     x0_est : ndarray, shape (B, 4)
         The filters' prior means (the measurement fed back before the first one).
-    F : ndarray, shape (4, 4) or (4, 4, B)
-        The filters' state matrix, shared or per run.
+    F : ndarray, shape (4, 4, B)
+        Each run's filter state matrix.
     H : ndarray, shape (3, 4)
         The measurement matrix (must be ``[I 0]``).
     """
@@ -67,13 +76,13 @@ class FaultyFilters:
             raise ConfigError("the batch engine's fault path needs C = [I 0] (eq. 6)")
         f, B = faults, len(seeds)
         draws = [fault_draws(f, n, ts, int(seed)) for seed in seeds]
-        self.dropout = np.stack([d[0] for d in draws], axis=1)  # (n, B)
-        self.stuck = draws[0][1]  # (n,): the windows are the same for every run
+        self.dropout = np.ascontiguousarray(np.stack([d[0] for d in draws], axis=1), dtype=bool)
+        self.stuck = np.ascontiguousarray(draws[0][1], dtype=bool)  # the same for every run
         size = np.asarray(f.outlier_size, dtype=float)
         self.spiked = np.zeros((n, B), dtype=bool)
         self.signs: np.ndarray | None = None
         if f.outlier_rate > 0 and np.any(size):
-            self.signs = np.stack([d[2] for d in draws], axis=2)  # (n, 3, B) int8
+            self.signs = np.ascontiguousarray(np.stack([d[2] for d in draws], axis=2), np.int8)
             self.spiked = np.any((self.signs != 0) & (size != 0)[None, :, None], axis=1)
         self.size = size[:, None]
         self.gate = f.nis_gate
@@ -84,87 +93,204 @@ class FaultyFilters:
         self.nonfinite = np.zeros((n, B), dtype=bool)
         self.last = np.zeros((3, B))  # last finite measurement delivered
         self.has_last = np.zeros(B, dtype=bool)
-        self.held = x0_est.T[:3].copy()  # fed back before the first measurement
+        self.held = np.array(x0_est.T[:3], dtype=float, order="C")  # fed back before the first
         k = kalman
         self.q = np.ascontiguousarray(k[:, 0:4].T)  # (4, B)
         self.r = np.ascontiguousarray(k[:, 4:7].T)  # (3, B)
         self.P = np.zeros((4, 4, B))
         self.P[range(4), range(4)] = k[:, 7:11].T
-        self.F = F  # (4, 4) shared, or (4, 4, B)
-        self._I_KH = np.zeros((4, 4, B))
-        self._I_KH[3, 3] = 1.0
+        self.F = np.ascontiguousarray(F, dtype=float)  # (4, 4, B)
 
-    def update(
-        self,
-        k: int,
-        y: np.ndarray,
-        prior: np.ndarray,
-        post: np.ndarray,
-        nis_out: np.ndarray,
-        P_out: np.ndarray,
-        y_fed: np.ndarray,
-    ) -> None:
-        """Turn the healthy reading ``y`` (3, B) into step k's measurement, in place, and
-        update the filters from ``prior`` (4, B) into ``post``; NIS and posterior covariance
-        into ``nis_out`` (B,) and ``P_out`` (4, 4, B), the fed-back measurement into
-        ``y_fed`` (3, B: the last finite one while y_k is missing)."""
-        if self.signs is not None:
-            y += self.signs[k] * self.size
-        if self.stuck[k]:
-            np.copyto(y, self.last, where=self.has_last)
-        drop = self.dropout[k]
-        y[:, drop] = np.nan
-        finite = np.isfinite(y).all(axis=0)
-        self.nonfinite[k] = ~finite & ~drop
-        np.copyto(self.last, y, where=finite)
-        self.has_last |= finite
-        np.copyto(self.held, y, where=finite)
-        y_fed[:] = self.held
-        P = self.P
-        S = P[:3, :3].copy()
-        S[range(3), range(3)] += self.r
-        S_inv = inv3(S)
-        r = y - prior[:3]
-        nis = np.einsum("ib,ijb,jb->b", r, S_inv, r)
-        nis[~finite] = np.nan
-        rejected = np.zeros_like(finite)
-        if self.gate is not None:
-            over = finite & ~(nis <= self.gate)
-            if self.max_rejections is not None:  # the gate gives way after so many in a row
-                give_way = over & (self.rejections >= self.max_rejections)
-                self.reacquired[k] = give_way
-                over &= ~give_way
-            rejected = over
-        used = finite & ~rejected
-        self.rejections = np.where(
-            rejected, self.rejections + 1, np.where(used, 0, self.rejections)
-        )
-        K = np.einsum("imb,mjb->ijb", P[:, :3], S_inv)
-        K[:, :, ~used] = 0.0  # prediction only: the Joseph form leaves P as it is
-        np.add(prior, np.einsum("ijb,jb->ib", K, np.where(used, r, 0.0)), out=post)
-        # Joseph form (I − K C) P (I − K C)ᵀ + K R Kᵀ, C = [I 0], R diagonal
-        I_KH = self._I_KH
-        np.subtract(np.eye(4, 3)[:, :, None], K, out=I_KH[:, :3])
-        A = np.einsum("ikb,klb->ilb", I_KH, P)
-        np.einsum("ilb,jlb->ijb", A, I_KH, out=P_out)
-        P_out += np.einsum("imb,mb,jmb->ijb", K, self.r, K)
-        nis_out[:] = nis
-        self.status[k] = np.where(~finite, MISSING, np.where(rejected, REJECTED, UPDATED))
+    def kernel_state(self) -> FaultState:
+        """The plan and the filters' state as the compiled engine reads and writes them
+        (the same arrays: what the engine writes, :meth:`counts` reads; the arrays it
+        writes are also given apart by :meth:`written`)."""
+        gate = math.nan if self.gate is None else float(self.gate)
+        max_rej = -1 if self.max_rejections is None else int(self.max_rejections)
+        signs = self.signs if self.signs is not None else np.zeros((0, 3, 0), dtype=np.int8)
+        return FaultState(
+            dropout=self.dropout, stuck=self.stuck, signs=signs,
+            size=np.ascontiguousarray(self.size[:, 0]), gate=gate, max_rejections=max_rej,
+            rejections=self.rejections, reacquired=self.reacquired, status=self.status,
+            nonfinite=self.nonfinite, last=self.last, has_last=self.has_last, held=self.held,
+            q=self.q, r=self.r, P=self.P, F=self.F,
+        )  # fmt: skip
 
-    def predict(self, P_post: np.ndarray) -> None:
-        """``P⁻ = F P⁺ Fᵀ + Q`` (filterpy's predict), Q diagonal."""
-        F = self.F
-        if F.ndim == 2:  # one model: two BLAS products over all runs at once
-            FP = (F @ P_post.reshape(4, -1)).reshape(P_post.shape)
-            P = np.tensordot(F, FP, axes=([1], [1])).transpose(1, 0, 2)
-        else:
-            P = np.einsum("ilb,jlb->ijb", np.einsum("ikb,klb->ilb", F, P_post), F)
-        P = np.ascontiguousarray(P)
-        P[range(4), range(4)] += self.q
-        self.P = P
+    def written(self) -> tuple[np.ndarray, ...]:
+        """The arrays :func:`fault_update` and :func:`fault_predict` write, in their order:
+        ``rejections``, ``reacquired``, ``status``, ``nonfinite``, ``last``,
+        ``has_last``, ``held``, ``P``."""
+        return (self.rejections, self.reacquired, self.status, self.nonfinite, self.last,
+                self.has_last, self.held, self.P)  # fmt: skip
 
     def counts(self, ts: float) -> dict[str, np.ndarray]:
         """The ``faults.*`` counts of every run."""
         return fault_counts(
             self.dropout, self.stuck, self.spiked, self.status, self.nonfinite, ts, self.reacquired
         )
+
+
+class FaultState(NamedTuple):
+    """The arrays of :class:`FaultyFilters` the compiled engine reads and writes (runs last).
+
+    ``dropout`` (n, B), ``stuck`` (n,), ``signs`` (n, 3, B) int8 (empty without
+    outliers) and ``size`` (3,) are the plan; ``gate`` is NaN without a NIS gate and
+    ``max_rejections`` −1 when the gate never gives way; ``rejections`` (B,),
+    ``last``, ``held`` (3, B), ``has_last`` (B,) and the covariances ``P`` (4, 4, B)
+    are the filters' state; ``reacquired``, ``status`` and ``nonfinite`` (n, B) what
+    happened at each step; ``q`` (4, B), ``r`` (3, B) and ``F`` (4, 4, B) the models.
+    """
+
+    dropout: np.ndarray
+    stuck: np.ndarray
+    signs: np.ndarray
+    size: np.ndarray
+    gate: float
+    max_rejections: int
+    rejections: np.ndarray
+    reacquired: np.ndarray
+    status: np.ndarray
+    nonfinite: np.ndarray
+    last: np.ndarray
+    has_last: np.ndarray
+    held: np.ndarray
+    q: np.ndarray
+    r: np.ndarray
+    P: np.ndarray
+    F: np.ndarray
+
+
+def empty_fault_state() -> FaultState:
+    """A :class:`FaultState` of zero-sized arrays, for runs without faults (the compiled
+    loop's signature is then the same with and without them)."""
+    z2 = np.zeros((0, 0))
+    return FaultState(
+        dropout=np.zeros((0, 0), dtype=bool), stuck=np.zeros(0, dtype=bool),
+        signs=np.zeros((0, 3, 0), dtype=np.int8), size=np.zeros(3), gate=math.nan,
+        max_rejections=-1, rejections=np.zeros(0, dtype=np.int64),
+        reacquired=np.zeros((0, 0), dtype=bool), status=np.zeros((0, 0), dtype=np.int8),
+        nonfinite=np.zeros((0, 0), dtype=bool), last=z2, has_last=np.zeros(0, dtype=bool),
+        held=z2, q=z2, r=z2, P=np.zeros((0, 0, 0)), F=np.zeros((0, 0, 0)),
+    )  # fmt: skip
+
+
+@compiled_helper(inline=False)
+def fault_update(
+    fs: FaultState, rejections: np.ndarray, reacquired: np.ndarray, status: np.ndarray,
+    nonfinite: np.ndarray, last: np.ndarray, has_last: np.ndarray, held: np.ndarray,
+    P: np.ndarray, k: int, j: int, b: int, Y: np.ndarray, XP: np.ndarray, XH: np.ndarray,
+    NIS: np.ndarray, PP: np.ndarray, YF: np.ndarray,
+) -> None:  # fmt: skip
+    """Run ``b``'s measurement and filter update at step ``k`` (row ``j`` of the block).
+
+    The healthy reading ``Y[j, :, b]`` becomes the step's measurement in place
+    (spikes added, a stuck sensor's last reading, NaN for a dropout); the update
+    from the prior ``XP[j, :, b]`` goes to ``XH[j, :, b]``, its NIS to ``NIS[j, b]``,
+    the posterior covariance to ``PP[j, :, :, b]`` and the fed-back measurement (the
+    last finite one while the reading is missing) to ``YF[j, :, b]``. The filters'
+    state it writes (``rejections`` … ``P``, the fields of ``fs`` of those names) is
+    given apart: numba's parallel loop does not store through a tuple's fields.
+    """
+    if fs.signs.shape[0] > 0:
+        for i in range(3):
+            Y[j, i, b] += fs.signs[k, i, b] * fs.size[i]
+    if fs.stuck[k] and has_last[b]:
+        for i in range(3):
+            Y[j, i, b] = last[i, b]
+    drop = fs.dropout[k, b]
+    if drop:
+        for i in range(3):
+            Y[j, i, b] = np.nan
+    y0, y1, y2 = Y[j, 0, b], Y[j, 1, b], Y[j, 2, b]
+    finite = np.isfinite(y0) and np.isfinite(y1) and np.isfinite(y2)
+    nonfinite[k, b] = (not finite) and (not drop)
+    if finite:
+        last[0, b], last[1, b], last[2, b] = y0, y1, y2
+        has_last[b] = True
+        held[0, b], held[1, b], held[2, b] = y0, y1, y2
+    for i in range(3):
+        YF[j, i, b] = held[i, b]
+    # S = C P Cᵀ + R and its inverse by the adjugate, as runaxis.inv3
+    a, bb, c = P[0, 0, b] + fs.r[0, b], P[0, 1, b], P[0, 2, b]
+    d, e, f = P[1, 0, b], P[1, 1, b] + fs.r[1, b], P[1, 2, b]
+    g, h, i_ = P[2, 0, b], P[2, 1, b], P[2, 2, b] + fs.r[2, b]
+    co = np.empty((3, 3))
+    co[0, 0], co[0, 1], co[0, 2] = e * i_ - f * h, c * h - bb * i_, bb * f - c * e
+    co[1, 0], co[1, 1], co[1, 2] = f * g - d * i_, a * i_ - c * g, c * d - a * f
+    co[2, 0], co[2, 1], co[2, 2] = d * h - e * g, bb * g - a * h, a * e - bb * d
+    det = a * co[0, 0] + bb * co[1, 0] + c * co[2, 0]
+    res = np.empty(3)
+    res[0], res[1], res[2] = y0 - XP[j, 0, b], y1 - XP[j, 1, b], y2 - XP[j, 2, b]
+    nis = 0.0
+    for m in range(3):
+        for n in range(3):
+            nis += res[m] * (co[m, n] / det) * res[n]
+    if not finite:
+        nis = np.nan
+    rejected = False
+    if not np.isnan(fs.gate):
+        over = finite and not (nis <= fs.gate)
+        if fs.max_rejections >= 0:  # the gate gives way after so many in a row
+            give_way = over and rejections[b] >= fs.max_rejections
+            reacquired[k, b] = give_way
+            over = over and not give_way
+        rejected = over
+    used = finite and not rejected
+    if rejected:
+        rejections[b] += 1
+    elif used:
+        rejections[b] = 0
+    K = np.zeros((4, 3))
+    if used:
+        for m in range(4):
+            for n in range(3):
+                K[m, n] = (P[m, 0, b] * co[0, n] + P[m, 1, b] * co[1, n]
+                           + P[m, 2, b] * co[2, n]) / det  # fmt: skip
+    for m in range(4):
+        corr = 0.0
+        if used:
+            corr = K[m, 0] * res[0] + K[m, 1] * res[1] + K[m, 2] * res[2]
+        XH[j, m, b] = XP[j, m, b] + corr
+    # Joseph form (I − K C) P (I − K C)ᵀ + K R Kᵀ, C = [I 0], R diagonal
+    I_KH = np.eye(4)
+    for m in range(4):
+        for n in range(3):
+            I_KH[m, n] -= K[m, n]
+    A = np.zeros((4, 4))
+    for m in range(4):
+        for n in range(4):
+            acc = 0.0
+            for t in range(4):
+                acc += I_KH[m, t] * P[t, n, b]
+            A[m, n] = acc
+    for m in range(4):
+        for n in range(4):
+            acc = 0.0
+            for t in range(4):
+                acc += A[m, t] * I_KH[n, t]
+            for t in range(3):
+                acc += K[m, t] * fs.r[t, b] * K[n, t]
+            PP[j, m, n, b] = acc
+    NIS[j, b] = nis
+    status[k, b] = MISSING if not finite else (REJECTED if rejected else UPDATED)
+
+
+@compiled_helper(inline=False)
+def fault_predict(fs: FaultState, P: np.ndarray, j: int, b: int, PP: np.ndarray) -> None:
+    """Run ``b``'s covariance prediction ``P⁻ = F P⁺ Fᵀ + Q`` (filterpy's predict, Q
+    diagonal) from ``PP[j, :, :, b]`` into ``P[:, :, b]`` (``fs.P``, given apart)."""
+    F = fs.F
+    FP = np.empty((4, 4))
+    for m in range(4):
+        for n in range(4):
+            acc = 0.0
+            for t in range(4):
+                acc += F[m, t, b] * PP[j, t, n, b]
+            FP[m, n] = acc
+    for m in range(4):
+        for n in range(4):
+            acc = 0.0
+            for t in range(4):
+                acc += FP[m, t] * F[n, t, b]
+            P[m, n, b] = acc
+        P[m, m, b] += fs.q[m, b]

@@ -139,6 +139,7 @@ class FilterGains:
         self._period = np.zeros(M, dtype=np.int64)  # 0 while a model does not repeat
         self.fixed_step: int | None = None
         self._full: GainBlock | None = None
+        self._kernel: tuple[np.ndarray, ...] | None = None
         if self.M * n * 57 * 8 <= _FILTER_BUDGET_BYTES:
             self._full = self._advance(n)
 
@@ -211,6 +212,17 @@ class FilterGains:
             raise ConfigError(f"filter blocks must be asked for in order; got k0 = {k0}")
         return self._advance(k1 - k0)
 
+    def kernel_block(self, k0: int, k1: int) -> tuple[np.ndarray, ...]:
+        """Steps ``k0 … k1−1`` as the batch engine's compiled loop reads them, models before
+        the matrices: ``[I − K H, K]`` (T, M, 4, 7), ``S⁻¹`` (T, M, 3, 3), ``P⁺⁻¹``
+        (T, M, 4, 4) (for the NEES) and ``diag P⁺`` (T, M, 4). Of a kept sequence they are
+        made once, for every call that reads it."""
+        if self._full is None:
+            return _kernel_layout(self.block(k0, k1))
+        if self._kernel is None:
+            self._kernel = _kernel_layout(self._full)
+        return tuple(a[k0:k1] for a in self._kernel)
+
     def settled_step(self, rtol: float = 1e-2) -> int:
         """First step from which every model's posterior variances stay within ``rtol``
         of their final values (the end of the filter's start-up transient)."""
@@ -221,6 +233,15 @@ class FilterGains:
         off = np.any(np.abs(d - final) > rtol * np.abs(final), axis=(1, 2))
         idx = np.flatnonzero(off)
         return int(idx[-1] + 1) if idx.size else 0
+
+
+def _kernel_layout(g: GainBlock) -> tuple[np.ndarray, ...]:
+    def models_second(a: np.ndarray) -> np.ndarray:
+        return np.ascontiguousarray(np.moveaxis(a, -1, 1))
+
+    return (models_second(g.UK), models_second(g.SI),
+            np.ascontiguousarray(np.linalg.inv(models_second(g.Ppost))),
+            models_second(g.Pdiag))  # fmt: skip
 
 
 _gain_cache: dict[tuple[Any, ...], FilterGains] = {}

@@ -28,10 +28,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-import control as ct
 import numpy as np
-from filterpy.kalman import KalmanFilter
 
 from ..core.params import param
 from ..core.validation import (
@@ -46,6 +45,9 @@ from ..core.validation import (
 )
 from ..model.discretization import DiscreteModel
 from ..model.faults import MISSING, REJECTED, UPDATED
+
+if TYPE_CHECKING:
+    from filterpy.kalman import KalmanFilter
 
 __all__ = ["Kalman", "kalman_filter", "steady_state_kalman_gain", "update_filter"]
 
@@ -111,6 +113,8 @@ def kalman_filter(kalman: Kalman, model: DiscreteModel) -> KalmanFilter:
         With ``dim_x = 4``, ``dim_z = 3``, ``dim_u = 1``; call ``update(y)`` then
         ``predict(u=delta_cmd)`` each step.
     """
+    from filterpy.kalman import KalmanFilter
+
     kf = KalmanFilter(dim_x=4, dim_z=3, dim_u=1)
     kf.F = model.A.copy()
     kf.B = model.B.copy()
@@ -123,7 +127,7 @@ def kalman_filter(kalman: Kalman, model: DiscreteModel) -> KalmanFilter:
 
 
 @checked(
-    kf=InstanceOf(KalmanFilter, "a filterpy KalmanFilter"),
+    kf=InstanceOf("filterpy.kalman.KalmanFilter", "a filterpy KalmanFilter"),
     y=Array((3,), finite=False),
     nis_gate=OptionalInterval(0.0, None, "neither"),
     force=Flag(),
@@ -187,6 +191,8 @@ def steady_state_kalman_gain(
     >>> M.shape, bool(np.allclose(P, P.T))
     ((4, 3), True)
     """
+    import control as ct
+
     A, C = model.A, model.C
     Q = np.diag(kalman.q_diag)
     R = np.diag(kalman.r_diag)

@@ -1,4 +1,5 @@
-"""Small matrix algebra over the run axis: the batch engine's 3×3 inverses, 4×4 NEES, Joseph form.
+"""Small matrix algebra of the batch engine: 3×3 inverses over the run axis, one run's NEES,
+the Joseph form.
 
 The batch engine holds B runs side by side with the runs on the **last** axis
 (``(3, 3, B)``, ``(4, 4, B)``), so that each operation is a handful of numpy
@@ -8,7 +9,7 @@ LAPACK once per small matrix (about 1.1 ms for 1,000 3×3 inverses, most of a
 faulty step); the products written out here over B-long rows take a thirtieth
 of that. :func:`joseph_update` is filterpy's Joseph-form covariance update
 over a stack (matrices on the trailing axes), shared by the gain sequence and
-the covariance runs.
+the covariance runs. :func:`nees_cholesky` is one run's NEES, for the compiled loop.
 
 Examples
 --------
@@ -16,16 +17,17 @@ Examples
 >>> S = np.stack([np.diag([1.0, 2.0, 4.0]), np.eye(3)], axis=-1)  # (3, 3, 2)
 >>> np.round(inv3(S)[..., 0], 12).diagonal().tolist()
 [1.0, 0.5, 0.25]
->>> P = np.stack([np.eye(4), 4 * np.eye(4)], axis=-1)
->>> nees4(P, np.ones((4, 2))).tolist()
-[4.0, 1.0]
+>>> float(nees_cholesky(np.diag([1.0, 4.0, 4.0, 4.0]), 1.0, 2.0, 0.0, 0.0))
+2.0
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["inv3", "joseph_update", "nees4"]
+from ..core.compiled import compiled_helper
+
+__all__ = ["inv3", "joseph_update", "nees_cholesky"]
 
 
 def joseph_update(P: np.ndarray, K: np.ndarray, H: np.ndarray, R: np.ndarray) -> np.ndarray:
@@ -60,21 +62,35 @@ def inv3(S: np.ndarray) -> np.ndarray:
     return co / (a * co[0, 0] + b * co[1, 0] + c * co[2, 0])
 
 
-def nees4(P: np.ndarray, e: np.ndarray) -> np.ndarray:
-    """``eᵀ P⁻¹ e`` for ``P`` ``(..., 4, 4, B)`` and ``e`` ``(..., 4, B)``, by Cholesky.
+@compiled_helper(inline=False)
+def nees_cholesky(P: np.ndarray, e0: float, e1: float, e2: float, e3: float) -> float:
+    """``eᵀ P⁻¹ e`` of one 4×4 covariance ``P`` by Cholesky: ``P = L Lᵀ``, ``L w = e``,
+    ``eᵀ P⁻¹ e = wᵀ w`` (NaN when ``P`` is not positive definite).
 
-    Written out over the leading and run axes for the reason of :func:`inv3`:
-    ``P = L Lᵀ``, ``L w = e``, ``eᵀ P⁻¹ e = wᵀ w``.
+    Examples
+    --------
+    >>> import numpy as np
+    >>> float(nees_cholesky(4 * np.eye(4), 1.0, 1.0, 1.0, 1.0))
+    1.0
     """
-    L = np.zeros_like(P)
+    L = np.zeros((4, 4))
     for j in range(4):
-        d = P[..., j, j, :] - np.sum(L[..., j, :j, :] ** 2, axis=-2)
-        L[..., j, j, :] = np.sqrt(d)
+        d = P[j, j]
+        for t in range(j):
+            d -= L[j, t] * L[j, t]
+        L[j, j] = np.sqrt(d) if d >= 0.0 else np.nan
         for r in range(j + 1, 4):
-            off = np.sum(L[..., r, :j, :] * L[..., j, :j, :], axis=-2)
-            L[..., r, j, :] = (P[..., r, j, :] - off) / L[..., j, j, :]
-    w = np.zeros_like(e)
+            off = P[r, j]
+            for t in range(j):
+                off -= L[r, t] * L[j, t]
+            L[r, j] = off / L[j, j]
+    w = np.zeros(4)
+    e = (e0, e1, e2, e3)
+    out = 0.0
     for r in range(4):
-        off = np.sum(L[..., r, :r, :] * w[..., :r, :], axis=-2)
-        w[..., r, :] = (e[..., r, :] - off) / L[..., r, r, :]
-    return np.sum(w**2, axis=-2)
+        off = e[r]
+        for t in range(r):
+            off -= L[r, t] * w[t]
+        w[r] = off / L[r, r]
+        out += w[r] * w[r]
+    return out

@@ -20,12 +20,15 @@ True
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-import control as ct
 import numpy as np
 
 from ..core.errors import ConfigError
 from ..core.validation import InstanceOf, Interval, OneOf, checked
+
+if TYPE_CHECKING:
+    import control as ct
 
 __all__ = ["METHODS", "DiscreteModel", "discretize"]
 
@@ -74,7 +77,9 @@ class DiscreteModel:
         return float(self.sys.dt)
 
 
-@checked(sys=InstanceOf(ct.StateSpace, "a control.StateSpace"), ts=_POSITIVE, method=_METHOD)
+@checked(
+    sys=InstanceOf("control.StateSpace", "a control.StateSpace"), ts=_POSITIVE, method=_METHOD
+)
 def discretize(sys: ct.StateSpace, ts: float, method: str) -> DiscreteModel:
     """Discretise a continuous vehicle model with :func:`control.c2d`.
 
@@ -92,6 +97,8 @@ def discretize(sys: ct.StateSpace, ts: float, method: str) -> DiscreteModel:
     ConfigError
         On an unknown method, a non-positive ``ts`` or a system that is not continuous.
     """
+    import control as ct
+
     if not ct.isctime(sys, strict=True):
         raise ConfigError(f"discretize: sys must be a continuous-time system; got dt = {sys.dt!r}")
     name = f"{sys.name}_{method}"

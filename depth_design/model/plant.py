@@ -165,6 +165,9 @@ class LinearBatchPlant(BatchPlant):
         A, B = vehicle_matrices(rows)
         Ad, Bd = discretize_stack(A, B, ts, method)
         ABG = np.concatenate([Ad, Bd], axis=2)  # (P, 4, 6)
+        #: ``[A_d B_d G_d]`` of each distinct plant, ``(P, 4, 6)``, and each run's row of it
+        self.matrices = np.ascontiguousarray(ABG)
+        self.index = np.ascontiguousarray(index.reshape(-1), dtype=np.int64)
         self.shared = rows.shape[0] == 1
         #: ``[A_d B_d G_d]``: (4, 6) shared by every run, or (4, 6, B) per run
         self.ABG = (

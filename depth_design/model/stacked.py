@@ -33,7 +33,6 @@ Examples
 from __future__ import annotations
 
 import numpy as np
-import scipy.linalg
 
 from ..core.errors import ConfigError
 from .vehicle import Vehicle
@@ -114,6 +113,8 @@ def discretize_stack(
     if method == "euler":
         return np.eye(n) + ts * A, ts * B
     if method == "zoh":
+        import scipy.linalg
+
         m = B.shape[-1]
         block = np.zeros((*A.shape[:-2], n + m, n + m))
         block[..., :n, :n] = A
@@ -149,6 +150,8 @@ def delta_stack(
     if method == "euler":
         return A.copy(), B.copy()
     if method == "zoh":
+        import scipy.linalg
+
         n = A.shape[-1]
         block = np.zeros((*A.shape[:-2], 2 * n, 2 * n))
         block[..., :n, :n] = A

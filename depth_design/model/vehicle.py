@@ -21,12 +21,15 @@ Examples
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-import control as ct
 import numpy as np
 
 from ..core.params import param
 from ..core.validation import InstanceOf, Interval, OptionalInterval, checked, validate_dataclass
+
+if TYPE_CHECKING:
+    import control as ct
 
 __all__ = [
     "INPUTS",
@@ -103,6 +106,8 @@ def vehicle_ss(
     control.StateSpace
         Inputs ``delta_cmd, w_z``; states ``z, theta, q, delta_act``; outputs ``z, theta, q``.
     """
+    import control as ct
+
     a2_ = vehicle.a2 if a2 is None else a2
     tau = vehicle.tau_act
     A = np.array(
@@ -134,6 +139,8 @@ def depth_tf(vehicle: Vehicle) -> ct.TransferFunction:
     >>> G.num[0][0].tolist(), G.den[0][0].tolist()
     ([50.0], [1.0, 2.8, 2.8, 2.4, 0.0])
     """
+    import control as ct
+
     a2_, tau = vehicle.a2, vehicle.tau_act
     num = [vehicle.u0 * vehicle.b1 / tau]
     den = np.polymul(np.polymul([1.0, 0.0], [1.0, vehicle.a1, a2_]), [1.0, 1.0 / tau])

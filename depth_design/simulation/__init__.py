@@ -10,13 +10,18 @@
   :mod:`.batch_result`.
 """
 
-from .batch import KEEP, simulate_batch
-from .batch_result import BatchResult, BatchTrajectories
-from .loop import simulate
-from .metrics import metrics_dict
-from .result import TRAJECTORY_COLUMNS, SimulationResult
-from .spec import BatchSpec
-from .streamed import flatten_metrics, metric_names
+from typing import TYPE_CHECKING
+
+from ..core.lazy import lazy_exports
+
+if TYPE_CHECKING:
+    from .batch import KEEP, simulate_batch
+    from .batch_result import BatchResult, BatchTrajectories
+    from .loop import simulate
+    from .metrics import metrics_dict
+    from .result import TRAJECTORY_COLUMNS, SimulationResult
+    from .spec import BatchSpec
+    from .streamed import flatten_metrics, metric_names
 
 __all__ = [
     "KEEP",
@@ -31,3 +36,16 @@ __all__ = [
     "simulate",
     "simulate_batch",
 ]
+
+__getattr__, __dir__ = lazy_exports(
+    __name__,
+    {
+        ".batch": ("KEEP", "simulate_batch"),
+        ".batch_result": ("BatchResult", "BatchTrajectories"),
+        ".loop": ("simulate",),
+        ".metrics": ("metrics_dict",),
+        ".result": ("TRAJECTORY_COLUMNS", "SimulationResult"),
+        ".spec": ("BatchSpec",),
+        ".streamed": ("flatten_metrics", "metric_names"),
+    },
+)

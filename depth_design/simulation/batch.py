@@ -1,41 +1,42 @@
-"""The closed loop for a batch of runs at once: numpy over the runs, a loop over time.
+"""The closed loop for a batch of runs at once: a compiled loop over runs and time.
 
 :func:`simulate_batch` runs B closed loops of :mod:`depth_design.simulation.loop`
 side by side, each with its own noise seed, gains, command limit, true plant
 and filter model, in the same step order (measure, filter update, controller
 with anti-windup, plant, filter predict), with the same discretisations,
-feedback choices, controller structures (each structure's vectorised step,
+feedback choices, controller structures (each structure's compiled step,
 :meth:`~depth_design.control.base.ControlStructure.batch_law`) and sensor
 faults. For the same configuration and the same noise arrays its trajectories
 equal :func:`~depth_design.simulation.loop.simulate`'s to 1e-9 (tests, and a
 property test over random valid configurations). It is the one vectorised
 engine of the package: the Monte Carlo campaigns, the report's consistency
 test and the tuner's candidates all run through it. Its parts live beside it:
-the batch's description (:mod:`.spec`), the noise (:mod:`.noise`), the
-streamed metrics (:mod:`.streamed`), the result (:mod:`.batch_result`), the
-filter's gain sequence (:mod:`depth_design.estimation.gains`) and the filters
-under faults (:mod:`depth_design.estimation.fault_filter`).
+the compiled loop (:mod:`.kernel`), the batch's description (:mod:`.spec`),
+the noise (:mod:`.noise`), the streamed metrics (:mod:`.streamed`), the result
+(:mod:`.batch_result`), the filter's gain sequence
+(:mod:`depth_design.estimation.gains`) and the filters under faults
+(:mod:`depth_design.estimation.fault_filter`).
 
 How it is fast:
 
-- the state of all runs is one ``(4, B)`` array, so each step is a handful of
-  numpy calls over B-long rows; the plant step is one matrix product
-  ``[A_d B_d G_d] @ [x; δ_cmd; w_z]`` and the filter step one product
-  ``[I − K_k H, K_k] @ [x̂⁻_k; y_k]``;
+- the step loop, the filter, the law and every streamed metric are one
+  compiled function (numba, :mod:`.kernel`), run in parallel over chunks of
+  runs and cached on disk (the first batch of a structure after install
+  compiles it);
 - a linear Kalman filter's covariance and gain sequence does not depend on
   the measurements: it is computed once per distinct filter model
   (:class:`~depth_design.estimation.gains.FilterGains`, vectorised over the
   models, cached and shared between calls) and stops being recomputed once the
   Riccati recursion reaches its floating-point fixed point;
 - the metrics of :func:`depth_design.simulation.metrics.metrics_dict` (plus NEES) are
-  accumulated block by block of ``block_steps`` steps (running sums, Chan's
-  merge of variances, running maxima, first and last crossings for the step
-  figures), so memory does not grow with the length of the run unless full
-  trajectories are asked for (``keep="trajectories"``). Noise is drawn block
-  by block from each run's generator, in the order the reference draws it;
-- one helper thread draws the next block's noise and takes the last block's
-  metrics while the steps run (numpy releases the GIL in both), in
-  submission order, so the numbers are the same with ``threads=False``.
+  accumulated step by step (running sums, Welford's variances, running maxima,
+  first and last crossings for the step figures), so memory does not grow with
+  the length of the run unless full trajectories are asked for
+  (``keep="trajectories"``). Noise is drawn block by block of ``block_steps``
+  steps from each run's generator, in the order the reference draws it;
+- the calling thread draws the next block's noise while a worker thread runs
+  the compiled loop on the current one (which releases the GIL), so the
+  numbers are the same with ``threads=False``.
 
 A run's noise is that of :func:`~depth_design.model.sensors.draw_noise` for its seed:
 ``default_rng(seed)`` gives the ``(n, 3)`` measurement normals, then the
@@ -86,10 +87,9 @@ import numpy as np
 
 from ..config.config import Config
 from ..core.errors import ConfigError
-from ..estimation.fault_filter import FaultyFilters
-from ..estimation.gains import GainBlock, filter_gains
-from ..estimation.runaxis import nees4
-from ..model.faults import FAULT_COUNTS, MISSING
+from ..estimation.fault_filter import FaultyFilters, empty_fault_state
+from ..estimation.gains import filter_gains
+from ..model.faults import FAULT_COUNTS
 from ..model.plant import LinearBatchPlant
 from ..model.vehicle import measurement_matrix
 from ..system.models import LoopModels
@@ -98,36 +98,21 @@ from .noise import BatchNoise, check_batch_noise
 from .spec import BatchSpec
 from .streamed import StreamedMetrics
 
-__all__ = ["KEEP", "BatchResult", "BatchSpec", "BatchTrajectories", "simulate_batch"]
+__all__ = [
+    "KEEP",
+    "BatchResult",
+    "BatchSpec",
+    "BatchTrajectories",
+    "prepare_batch",
+    "simulate_batch",
+]
 
 #: What :func:`simulate_batch` keeps: streamed metrics only, or every trajectory too.
 KEEP = ("metrics", "trajectories")
 
-
-class _Buffers:
-    """One block of the loop's arrays, runs along the last axis, and each step's views."""
-
-    def __init__(self, T: int, B: int, feedback: str, faulty: bool = False) -> None:
-        self.Xa = np.zeros((T + 1, 6, B))  # x_k, delta_cmd_k, w_z,k
-        self.XY = np.zeros((T + 1, 7, B))  # prior x̂⁻_k, y_k
-        self.XHd = np.zeros((T, 5, B))  # posterior x̂_k, delta_cmd_k
-        self.U = np.zeros((T, B))  # command before saturation
-        self.SAT = np.zeros((T, B), dtype=bool)
-        # with faults: each run's NIS, posterior covariance, and the depth measurement
-        # fed back (the last finite one while y_k is missing)
-        self.NIS = np.zeros((T, B)) if faulty else None
-        self.PP = np.zeros((T, 4, 4, B)) if faulty else None
-        Xa, XY, XHd = self.Xa, self.XY, self.XHd
-        # without faults the measurement fed back is y_k itself
-        self.YF = np.zeros((T, 3, B)) if faulty else XY[:, 4:]
-        # the fed-back signals: z, theta, q (and delta_act for the LQI), runs last
-        fbs = {"estimate": XHd[:, :4], "measurement": self.YF, "truth": Xa[:, :4]}[feedback]
-        # views made once: building them each step costs as much as some of the steps' arithmetic
-        self.views = [
-            (Xa[j], Xa[j, :3], Xa[j, 4], XY[j], XY[j, 4:], XHd[j], XHd[j, :4], fbs[j],
-             Xa[j + 1, :4], XY[j + 1, :4], self.U[j], self.SAT[j])
-            for j in range(T)
-        ]  # fmt: skip
+#: The filter models' gain-sequence blocks when every run keeps its own covariance.
+_NO_GAINS = (np.zeros((0, 0, 4, 7)), np.zeros((0, 0, 3, 3)), np.zeros((0, 0, 4, 4)),
+             np.zeros((0, 0, 4)))  # fmt: skip
 
 
 class _Inline:
@@ -164,7 +149,7 @@ def simulate_batch(
     process_noise: np.ndarray | None = None,
     keep: str = "metrics",
     sample_every: int | None = None,
-    block_steps: int = 128,
+    block_steps: int | None = None,
     max_runs: int = 1000,
     threads: bool = True,
 ) -> BatchResult:
@@ -182,14 +167,16 @@ def simulate_batch(
         Streamed metrics only (bounded memory), or every trajectory too.
     sample_every : int, optional
         Also keep the true depth every this many steps (``depth_samples``).
-    block_steps : int
-        Steps per block of the streamed metrics and of the noise draws.
+    block_steps : int, optional
+        Steps per block of the noise draws (and of the compiled loop's calls); by
+        default as many as keep a block's noise near 2 MB (at least 128).
     max_runs : int
         Runs simulated side by side; larger batches are split into groups of
         this size (memory grows with it).
     threads : bool
-        Draw the noise and take the metrics of a block in a helper thread while
-        the next block's steps run (the numbers are the same either way).
+        Draw the next block's noise while a worker thread runs the compiled loop on
+        this one (the numbers are the same either way; the loop itself runs on
+        numba's threads, :func:`~depth_design.simulation.kernel.threads`).
 
     Returns
     -------
@@ -204,7 +191,11 @@ def simulate_batch(
     spec = batch if isinstance(batch, BatchSpec) else BatchSpec.from_configs(batch)
     if keep not in KEEP:
         raise ConfigError(f"keep must be one of {', '.join(map(repr, KEEP))}; got {keep!r}")
-    for name, value, lo in (("block_steps", block_steps, 1), ("max_runs", max_runs, 1)):
+    if block_steps is not None and (
+        not isinstance(block_steps, int) or isinstance(block_steps, bool) or block_steps < 1
+    ):
+        raise ConfigError(f"block_steps must be an integer ≥ 1 or None; got {block_steps!r}")
+    for name, value, lo in (("max_runs", max_runs, 1),):
         if not isinstance(value, int) or isinstance(value, bool) or value < lo:
             raise ConfigError(f"{name} must be an integer ≥ {lo}; got {value!r}")
     if sample_every is not None and (not isinstance(sample_every, int) or sample_every < 1):
@@ -232,6 +223,15 @@ def simulate_batch(
     if len(parts) == 1:
         return parts[0]
     return _concatenate(spec, parts)
+
+
+def prepare_batch(design: Config | LoopModels) -> None:
+    """Load the compiled loop of the design's structure (compiling it, the first time after
+    install), and the design's filter gains, by running one of its runs.
+
+    What a timed campaign does first, so that its time is that of its runs.
+    """
+    simulate_batch(BatchSpec.from_config(design, seeds=[0]), threads=False)
 
 
 def _concatenate(spec: BatchSpec, parts: list[BatchResult]) -> BatchResult:
@@ -270,16 +270,20 @@ def _simulate_group(
     process_noise: np.ndarray | None,
     keep: str,
     sample_every: int | None,
-    block_steps: int,
+    block_steps: int | None,
     threads: bool,
 ) -> BatchResult:
+    from . import kernel  # numba is imported when a batch first runs
+
     cfg = spec.config
     sc = cfg.scenario
     ts, n, B = sc.ts, cfg.n_steps, len(spec)
     assert spec.models is not None
     signals = spec.models.signals
     H = measurement_matrix()
-    feedback = cfg.controller.feedback
+    if not np.array_equal(H, np.eye(3, 4)):
+        raise ConfigError("the batch engine needs the measurement matrix C = [I 0] (eq. 6)")
+    feedback = kernel.FEEDBACK_CODES[cfg.controller.feedback]
 
     # true plants: [A_d B_d G_d] per distinct plant (model.plant)
     plant = LinearBatchPlant(spec.plant, ts, sc.discretization)
@@ -291,152 +295,83 @@ def _simulate_group(
         np.ascontiguousarray(fmodels[:, :5]), np.ascontiguousarray(fmodels[:, 5:]), ts,
         sc.discretization, n,
     )  # fmt: skip
-    shared_filter = fmodels.shape[0] == 1
-    FB = np.concatenate([gains_seq.F, gains_seq.Bf[:, :, None]], axis=2)  # (M, 4, 5)
-    FB_run = np.ascontiguousarray(np.moveaxis(FB[model_idx], 0, -1)) if not shared_filter else FB
-    FB0 = FB[0]
+    FB = np.ascontiguousarray(
+        np.concatenate([gains_seq.F, gains_seq.Bf[:, :, None]], axis=2)
+    )  # (M, 4, 5)
+    midx = np.ascontiguousarray(model_idx, dtype=np.int64)
+    F_run = np.ascontiguousarray(np.moveaxis(gains_seq.F[model_idx], 0, -1))  # (4, 4, B)
+    Bf_run = np.ascontiguousarray(gains_seq.Bf[model_idx].T)  # (4, B)
 
     noise_src = BatchNoise(spec, n, noise, process_noise)
-    acc = StreamedMetrics(B, n, signals, tail_start=math.floor(0.75 * (n - 1)), ts=ts)
+    nchunks = -(-B // kernel.CHUNK_RUNS)
+    acc = StreamedMetrics(
+        B, n, signals, tail_start=math.floor(0.75 * (n - 1)), ts=ts, n_chunks=nchunks
+    )
     # sensor faults, or non-finite noise given: per-run covariances (see the module's notes)
     faulty = cfg.faults.any or (noise is not None and not np.all(np.isfinite(noise)))
-    F_run = gains_seq.F[0] if shared_filter else np.moveaxis(gains_seq.F[model_idx], 0, -1)
     ff = (
         FaultyFilters(cfg.faults, n, ts, spec.seeds, spec.kalman, spec.x0_est, F_run, H)
         if faulty
         else None
     )
-    # the structure's vectorised law, on each run's filter model
-    Bf_run = gains_seq.Bf[0] if shared_filter else gains_seq.Bf[model_idx].T
+    fs = ff.kernel_state() if ff is not None else empty_fault_state()
+    # the structure's law, on each run's filter model
     law = spec.models.structure.batch_law(spec.laws, spec.gains, F_run, Bf_run)
+    # contiguous arrays: the compiled loop's signature (one compile per structure) says so
+    params = type(law.params)(
+        *(np.ascontiguousarray(f) if isinstance(f, np.ndarray) else f for f in law.params)
+    )
+    S = np.array(law.state, dtype=float, order="C")
+    run_block = kernel.compiled()
 
-    T = min(block_steps, n)
-    # two sets of block buffers: the steps fill one while the other's metrics are taken
-    bufs = [_Buffers(T, B, feedback, faulty), _Buffers(T, B, feedback, faulty)]
-    bufs[0].Xa[0, :4] = np.asarray(sc.x0, dtype=float)[:, None]
-    bufs[0].XY[0, :4] = spec.x0_est.T
-    zref_all, wz_all = signals.z_ref, signals.w_z
-    select_y = np.array_equal(H, np.eye(3, 4))
-
+    # the true states and the filters' priors, stepped in place (copies: the spec is not)
+    x = np.array(np.repeat(np.asarray(sc.x0, dtype=float)[:, None], B, axis=1), order="C")
+    xp = np.array(spec.x0_est.T, dtype=float, order="C")
+    zref_all = np.ascontiguousarray(signals.z_ref, dtype=float)
+    wz_all = np.ascontiguousarray(signals.w_z, dtype=float)
+    scratch = kernel.StepScratch.empty(B)
     keep_traj = keep == "trajectories"
-    tr: dict[str, np.ndarray] = {}
-    if keep_traj:
-        tr = {
-            "x": np.empty((B, n, 4)), "y": np.empty((B, n, 3)), "x_hat": np.empty((B, n, 4)),
-            "P_diag": np.empty((B, n, 4)), "innovation": np.empty((B, n, 3)),
-            "nis": np.empty((B, n)), "nees": np.empty((B, n)), "delta_cmd": np.empty((B, n)),
-            "u_unsat": np.empty((B, n)), "saturated": np.empty((B, n), dtype=bool),
-            "status": np.zeros((B, n), dtype=np.int8),
-        }  # fmt: skip
+    traj = kernel.Trajectories.empty(B if keep_traj else 0, n if keep_traj else 0)
     sample_index = (
         np.arange(0, n, sample_every) if sample_every is not None else np.zeros(0, dtype=int)
     )
-    samples = np.empty((B, sample_index.size)) if sample_every is not None else None
+    sample_slot = np.full(n, -1, dtype=np.int64)
+    sample_slot[sample_index] = np.arange(sample_index.size)
+    samples = np.empty((B, sample_index.size))
 
-    def finish(buf: _Buffers, k0: int, k1: int, g: GainBlock) -> None:
-        """The streamed metrics (and kept trajectories) of steps k0 … k1−1."""
-        with np.errstate(over="ignore", invalid="ignore"):  # a diverging run's inf/NaN
-            _finish(buf, k0, k1, g)
-
-    def _finish(buf: _Buffers, k0: int, k1: int, g: GainBlock) -> None:
-        Tb = k1 - k0
-        X, XH, Y, XP = buf.Xa[:Tb, :4], buf.XHd[:Tb, :4], buf.XY[:Tb, 4:], buf.XY[:Tb, :4]
-        R = Y - np.einsum("ij,tjb->tib", H, XP)
-        Ee = X - XH
-        status = None
-        if ff is not None:
-            assert buf.NIS is not None and buf.PP is not None
-            status = ff.status[k0:k1]
-            R[np.broadcast_to((status == MISSING)[:, None, :], R.shape)] = np.nan
-            nis = buf.NIS[:Tb]
-            nees = nees4(buf.PP[:Tb], Ee)
-            Pd = buf.PP[:Tb, range(4), range(4)]
-        elif shared_filter:
-            nis = (R * np.matmul(g.SI[..., 0], R)).sum(axis=1)
-            nees = (Ee * np.matmul(np.linalg.inv(g.Ppost[..., 0]), Ee)).sum(axis=1)
-            Pd = np.broadcast_to(g.Pdiag[..., 0:1], (Tb, 4, B))
-        else:
-            nis = np.einsum("tib,tijb,tjb->tb", R, g.SI[..., model_idx], R)
-            nees = nees4(g.Ppost[..., model_idx], Ee)
-            Pd = g.Pdiag[..., model_idx]
-        D = buf.XHd[:Tb, 4]
-        acc.add(k0, zref_all[k0:k1], X, XH, D, buf.SAT[:Tb], nis, nees, status)
-        if samples is not None:
-            sel = sample_index[(sample_index >= k0) & (sample_index < k1)]
-            samples[:, np.searchsorted(sample_index, sel)] = X[sel - k0, 0].T
-        if keep_traj:
-            tr["x"][:, k0:k1] = X.transpose(2, 0, 1)
-            tr["y"][:, k0:k1] = Y.transpose(2, 0, 1)
-            tr["x_hat"][:, k0:k1] = XH.transpose(2, 0, 1)
-            tr["P_diag"][:, k0:k1] = Pd.transpose(2, 0, 1)
-            if status is not None:
-                tr["status"][:, k0:k1] = status.T
-            tr["innovation"][:, k0:k1] = R.transpose(2, 0, 1)
-            tr["nis"][:, k0:k1] = nis.T
-            tr["nees"][:, k0:k1] = nees.T
-            tr["delta_cmd"][:, k0:k1] = D.T
-            tr["u_unsat"][:, k0:k1] = buf.U[:Tb].T
-            tr["saturated"][:, k0:k1] = buf.SAT[:Tb].T
-
+    # blocks of ~32 MB of noise (7 doubles per step and run), at least 128 steps
+    T = min(block_steps or max(128, (1 << 22) // (7 * B)), n)
     blocks = [(k0, min(k0 + T, n)) for k0 in range(0, n, T)]
-    # One helper thread draws the next block's noise and takes the last block's
-    # metrics while this thread runs the steps (numpy releases the GIL in both);
-    # its tasks run in submission order, so the numbers do not depend on it.
-    # a diverging run overflows to inf/NaN: expected, reported through `diverged`
-    with _executor(threads) as pool, np.errstate(over="ignore", invalid="ignore"):
-        noise_next = pool.submit(noise_src.block, *blocks[0])
-        finishing: list[Future[None] | None] = [None, None]
-        for b, (k0, k1) in enumerate(blocks):
-            buf = bufs[b % 2]
-            pending = finishing[b % 2]
-            if pending is not None:
-                pending.result()  # this buffer's previous block is done with
-            if b > 0:
-                prev = bufs[(b - 1) % 2]
-                Tp = blocks[b - 1][1] - blocks[b - 1][0]
-                buf.Xa[0, :4] = prev.Xa[Tp, :4]
-                buf.XY[0, :4] = prev.XY[Tp, :4]
-            V, W = noise_next.result()
-            if b + 1 < len(blocks):
-                noise_next = pool.submit(noise_src.block, *blocks[b + 1])
-            g = gains_seq.block(k0, k1)
-            buf.Xa[: k1 - k0, 5] = wz_all[k0:k1, None]  # the disturbance row of [x; δ; w_z]
-            UKb = np.ascontiguousarray(g.UK[..., 0]) if shared_filter else g.UK
-            zref_b = zref_all[k0:k1].tolist()
-            for j, (xa, x3, d, xy, y, xhd, xh4, fbv, nxt, prior_next, u, sat) in enumerate(
-                buf.views[: k1 - k0]
-            ):
-                # 1. measure: y = C x + v
-                if select_y:
-                    np.add(x3, V[j], out=y)
-                else:
-                    np.matmul(H, xa[:4], out=y)
-                    y += V[j]
-                # 2. filter update: x̂ = (I − K H) x̂⁻ + K y
-                if ff is not None:  # through the faults, each run with its covariance
-                    ff.update(k0 + j, y, xy[:4], xh4, buf.NIS[j], buf.PP[j], buf.YF[j])  # type: ignore[index]
-                elif shared_filter:
-                    np.matmul(UKb[j], xy, out=xh4)
-                else:
-                    np.einsum("ijb,jb->ib", UKb[j][:, :, model_idx], xy, out=xh4)
-                # 3. the structure's law on the fed-back signals, with its anti-windup
-                law.step(zref_b[j], fbv, u, d, sat)
-                xhd[4] = d
-                # 4. plant: x⁺ = A_d x + B_d δ + G_d w_z (+ w)
-                plant.step(xa, nxt)
-                if W is not None:
-                    nxt += W[j]
-                # 5. filter predict: x̂⁻ = F x̂ + B_f δ
-                if ff is not None:
-                    ff.predict(buf.PP[j])  # type: ignore[index]
-                if shared_filter:
-                    np.matmul(FB0, xhd, out=prior_next)
-                else:
-                    np.einsum("ijb,jb->ib", FB_run, xhd, out=prior_next)
-            finishing[b % 2] = pool.submit(finish, buf, k0, k1, g)
-        for pending in finishing:
-            if pending is not None:
-                pending.result()
+
+    def step_block(k0: int, k1: int, noise: tuple[np.ndarray, ...]) -> None:
+        kernel.use_threads(B)
+        UK, SI, Pinv, Pdiag = _NO_GAINS if faulty else gains_seq.kernel_block(k0, k1)
+        run_block(
+            k0, k1 - k0, params, S, x, xp, *noise, zref_all[k0:k1], wz_all[k0:k1],
+            plant.matrices, plant.index, UK, SI, Pinv, Pdiag, FB, midx, feedback, faulty, fs,
+            scratch, acc.acc, traj, samples, sample_slot,
+        )  # fmt: skip
+
+    # The calling thread draws the next block's noise while a worker runs the compiled
+    # loop on this one (it releases the GIL; the noise draw holds it between runs, so
+    # that is the thread that draws); the draws are in order, so the numbers do not
+    # depend on it. A diverging run overflows to inf/NaN: expected, reported through
+    # `diverged`.
+    with _executor(threads and len(blocks) > 1) as pool:
+        with np.errstate(over="ignore", invalid="ignore"):
+            drawn = noise_src.block(*blocks[0])
+            for b, (k0, k1) in enumerate(blocks):
+                stepping = pool.submit(step_block, k0, k1, drawn)
+                if b + 1 < len(blocks):
+                    drawn = noise_src.block(*blocks[b + 1])
+                stepping.result()
+    acc.count = n
+    tr: dict[str, np.ndarray] = {}
+    if keep_traj:
+        tr = traj._asdict()
+        tr["status"] = (
+            np.ascontiguousarray(ff.status.T) if ff is not None else np.zeros((B, n), np.int8)
+        )
 
     metrics = acc.result(spec.gains[:, 3], ts)
     if ff is not None:
@@ -454,7 +389,7 @@ def _simulate_group(
         nees_step_sum=acc.nees_step,
         nis_step_sum=acc.nis_step,
         tail_max_error=acc.tail_max,
-        depth_samples=samples,
+        depth_samples=samples if sample_every is not None else None,
         sample_index=sample_index,
         filter_settled_step=gains_seq.settled_step(),
         trajectories=BatchTrajectories(**tr) if keep_traj else None,

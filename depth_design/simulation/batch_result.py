@@ -14,9 +14,10 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
-from ..core.errors import ConfigError
+from ..core.errors import ConfigError, SimulationDivergedError
 from ..core.html import html_table
 from ..model.scenario import ScenarioSignals
+from .result import SimulationResult
 from .spec import BatchSpec
 
 __all__ = ["BatchResult", "BatchTrajectories"]
@@ -96,6 +97,45 @@ class BatchResult:
 
     def __len__(self) -> int:
         return len(self.spec)
+
+    def run(self, i: int = 0) -> SimulationResult:
+        """Run ``i`` as a :class:`~depth_design.simulation.result.SimulationResult` (what
+        :func:`~depth_design.simulation.loop.simulate` returns, without its fault log).
+
+        Needs ``keep="trajectories"``, and a batch of designs (or of one run): a run of
+        a batch of seeds or sampled plants has no configuration of its own.
+
+        Raises
+        ------
+        ConfigError
+            Without trajectories, or for such a run.
+        SimulationDivergedError
+            When the run diverged (as ``simulate`` raises).
+        """
+        if self.trajectories is None:
+            raise ConfigError("run() needs the trajectories: simulate with keep='trajectories'")
+        if not 0 <= i < len(self):
+            raise ConfigError(f"i must be an integer in [0, {len(self)}); got {i!r}")
+        spec = self.spec
+        if spec.designs is None and len(self) > 1:
+            raise ConfigError(
+                "run() needs a batch of designs (or of one run): a run of a batch of seeds "
+                "or sampled plants has no configuration of its own"
+            )
+        if self.diverged[i]:
+            raise SimulationDivergedError(
+                f"run {i}: the simulated state is not finite (the closed loop diverged "
+                "beyond the floating-point range)"
+            )
+        models = spec.designs[i] if spec.designs is not None else spec.models
+        assert models is not None
+        tr = self.trajectories
+        return SimulationResult(
+            config=models.config, signals=self.signals, x=tr.x[i], y=tr.y[i],
+            x_hat=tr.x_hat[i], P_diag=tr.P_diag[i], innovation=tr.innovation[i],
+            nis=tr.nis[i], delta_cmd=tr.delta_cmd[i], u_unsat=tr.u_unsat[i],
+            saturated=tr.saturated[i], models=models,
+        )  # fmt: skip
 
     def run_metrics(self, i: int) -> dict[str, float]:
         """Run ``i``'s metrics, dotted name → float."""

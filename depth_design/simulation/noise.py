@@ -33,8 +33,8 @@ class BatchNoise:
     ) -> None:
         B = len(spec)
         self.B, self.n = B, n
-        self.v_std = spec.noise_std.T.copy()  # (3, B)
-        self.w_std = spec.process_noise_std.T.copy()  # (4, B)
+        self.v_std = np.ascontiguousarray(spec.noise_std.T, dtype=float)  # (3, B)
+        self.w_std = np.ascontiguousarray(spec.process_noise_std.T, dtype=float)  # (4, B)
         self.has_w = process_noise is not None or bool(np.any(self.w_std > 0))
         self.given_v = None if noise is None else check_batch_noise(noise, B, n, 3, "noise")
         self.given_w = (
@@ -42,6 +42,9 @@ class BatchNoise:
             if process_noise is None
             else check_batch_noise(process_noise, B, n, 4, "process_noise")
         )
+        # what the normals are multiplied by: given noise is used as it is
+        self.v_scale = self.v_std if noise is None else np.ones((3, B))
+        self.w_scale = self.w_std if process_noise is None else np.ones((4, B))
         self.gen_v: list[np.random.Generator] = []
         self.gen_w: list[np.random.Generator] = []
         if self.given_v is None:
@@ -56,28 +59,27 @@ class BatchNoise:
                     g.standard_normal(take)
                     left -= take
 
-    def block(self, k0: int, k1: int) -> tuple[np.ndarray, np.ndarray | None]:
-        """``V`` (T, 3, B) and ``W`` (T, 4, B) (None without process noise)."""
+    def block(self, k0: int, k1: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Steps ``k0 … k1−1``: the measurement normals ``(B, T, 3)`` and their scale
+        ``(3, B)``, the process normals ``(B, T, 4)`` (``(B, 0, 4)`` without process noise)
+        and theirs ``(4, B)``; runs first, as each run's generator fills them. The noise of
+        step ``j`` of run ``b`` is ``normals[b, j] · scale[:, b]`` (given noise: scale 1)."""
         T = k1 - k0
         if self.given_v is not None:
-            V = np.ascontiguousarray(self.given_v[:, k0:k1, :].transpose(1, 2, 0))
+            V = np.ascontiguousarray(self.given_v[:, k0:k1, :])
         else:
-            raw = np.empty((self.B, T, 3))
+            V = np.empty((self.B, T, 3))
             for b, g in enumerate(self.gen_v):
-                g.standard_normal(out=raw[b])
-            V = np.empty((T, 3, self.B))
-            np.multiply(raw.transpose(1, 2, 0), self.v_std, out=V)
+                g.standard_normal(out=V[b])
         if not self.has_w:
-            return V, None
-        if self.given_w is not None:
-            W = np.ascontiguousarray(self.given_w[:, k0:k1, :].transpose(1, 2, 0))
+            W = np.empty((self.B, 0, 4))
+        elif self.given_w is not None:
+            W = np.ascontiguousarray(self.given_w[:, k0:k1, :])
         else:
-            raw = np.empty((self.B, T, 4))
+            W = np.empty((self.B, T, 4))
             for b, g in enumerate(self.gen_w):
-                g.standard_normal(out=raw[b])
-            W = np.empty((T, 4, self.B))
-            np.multiply(raw.transpose(1, 2, 0), self.w_std, out=W)
-        return V, W
+                g.standard_normal(out=W[b])
+        return V, self.v_scale, W, self.w_scale
 
 
 def check_batch_noise(arr: Any, B: int, n: int, width: int, name: str) -> np.ndarray:

@@ -111,6 +111,19 @@ def continuous_loop(design: Config | LoopModels) -> ct.TransferFunction | ct.Sta
 
 def _law(m: LoopModels, law: ct.StateSpace | None) -> ct.StateSpace:
     """The control law (default the design's :meth:`~LoopModels.law_ss`), checked."""
+    law = _checked_law(m, law)
+    return relabel(law, dt=m.ts, inputs=list(law.input_labels), outputs=["u"], name="law")
+
+
+def _checked_law(m: LoopModels, law: ct.StateSpace | None = None) -> ct.StateSpace:
+    """The control law (default the design's :meth:`~LoopModels.law_ss`), checked to have
+    the inputs, the single output and the sampling time a loop needs.
+
+    Raises
+    ------
+    ConfigError
+        On a law of the wrong type, inputs, outputs or sampling time.
+    """
     law = m.law_ss() if law is None else law
     ts = m.ts
     if not isinstance(law, ct.StateSpace):
@@ -123,7 +136,7 @@ def _law(m: LoopModels, law: ct.StateSpace | None) -> ct.StateSpace:
         )
     if law.dt is not True and not np.isclose(float(law.dt), ts, rtol=1e-12, atol=0.0):
         raise ConfigError(f"law.dt must equal scenario.ts = {ts!r}; got {law.dt!r}")
-    return relabel(law, dt=ts, inputs=inputs, outputs=["u"], name="law")
+    return law
 
 
 def _uses_actuator(law: ct.StateSpace) -> bool:

@@ -45,9 +45,7 @@ Examples
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
-
-import control as ct
+from typing import TYPE_CHECKING, Any
 
 from ..config.config import Config
 from ..control.base import ControlLaw, ControlStructure, LawContext
@@ -57,6 +55,9 @@ from ..model.discretization import METHODS, DiscreteModel, discretize
 from ..model.plant import LinearPlant
 from ..model.scenario import ScenarioSignals, scenario_signals
 from ..model.vehicle import Vehicle, depth_tf, vehicle_ss
+
+if TYPE_CHECKING:
+    import control as ct
 
 __all__ = [
     "LoopModels",

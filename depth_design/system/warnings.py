@@ -36,12 +36,10 @@ import sys
 import warnings
 from dataclasses import asdict, dataclass
 
-import control as ct
 import numpy as np
 
 from ..config.config import Config
 from ..core.validation import InstanceOf, checked
-from .loops import design_loop
 from .models import LoopModels, as_models
 
 __all__ = [
@@ -104,6 +102,10 @@ def closed_loop_poles(design: Config | LoopModels) -> dict[str, np.ndarray]:
     >>> bool(max(p["continuous"].real) > 0), bool(max(abs(p["discrete"])) > 1)
     (True, True)
     """
+    import control as ct
+
+    from .loops import design_loop
+
     m = as_models(design)
     discrete = np.asarray(ct.feedback(design_loop(m, "discrete"), 1).poles())
     if not m.structure.error_feedback:  # cascade, LQI: discrete designs only

@@ -4,6 +4,7 @@
 * :mod:`.evaluation` — the 10 m step, the hold run and the scenario a design is judged by;
 * :mod:`.cost` — the time-domain cost the search minimises;
 * :mod:`.search` — differential evolution over a structure's search space;
+* :mod:`.progress` — what a search shows while it runs (a progress bar, or lines);
 * :mod:`.analytic` — the PID of a given crossover and phase margin, in closed form;
 * :mod:`.result` — :class:`TuningResult`, a design measured;
 * :mod:`.compare` — designs side by side (``depth-design compare``).

@@ -1,9 +1,14 @@
-"""Designs side by side: margins of every loop, the 10 m step and the paper scenario.
+"""Designs side by side: margins of every loop, the step sweep, the hold run, the scenario.
 
 :func:`compare_designs` measures each design with
 :func:`~depth_design.tuning.evaluate_design` (the analysis layer's margins, the
-reference loop's runs) and returns a :class:`Comparison` that renders a table,
-a JSON object and one figure of the depth responses on the scenario.
+reference loop's runs) and returns a :class:`Comparison` that renders tables
+(:meth:`Comparison.table`; :meth:`Comparison.markdown`, the README's), a JSON
+object and one figure of the depth responses on the scenario. The step sweep
+is each design's noise-free step of every size of
+:data:`~depth_design.tuning.evaluation.STEP_SIZES_M`, marked against its
+structure's requirements
+(:data:`~depth_design.tuning.requirements.STRUCTURE_STEP_REQUIREMENTS`).
 :func:`default_designs` is what ``depth-design compare`` compares: the paper's
 gains and the tuned designs committed in ``examples/``.
 
@@ -12,8 +17,9 @@ Examples
 >>> from depth_design import Config, Controller
 >>> cmp = compare_designs({"slow PID": Config(controller=Controller(kp=0.015, ki=0.001,
 ...                                                              kd=0.03))})
->>> list(cmp.results), "rmse_z_30_40" in cmp.to_dict()["designs"]["slow PID"]["scenario"]
-(['slow PID'], True)
+>>> d = cmp.to_dict()["designs"]["slow PID"]
+>>> list(cmp.results), "rmse_z_30_40" in d["scenario"], len(d["sweep"]["sizes_m"])
+(['slow PID'], True, 13)
 """
 
 from __future__ import annotations
@@ -30,7 +36,8 @@ from ..config.config import Config
 from ..config.toml import load_config
 from ..core.errors import ConfigError
 from ..core.html import Mark, html_table
-from .requirements import LOOPS, MarginRequirements
+from .evaluation import STEP_SIZES_M, StepSweep
+from .requirements import LOOPS, MarginRequirements, step_requirements
 from .result import TuningResult, evaluate_design
 
 __all__ = ["EXAMPLE_DESIGNS", "Comparison", "compare_designs", "default_designs"]
@@ -45,6 +52,28 @@ def _num(x: float | None, digits: int = 2) -> str:
     if math.isinf(x):
         return "inf" if x > 0 else "-inf"
     return f"{x:.{digits}f}"
+
+
+def _sweep_cell(sweep: StepSweep | None, size: float) -> str:
+    """``settling s / overshoot %`` of one size; a figure that misses its limit in bold."""
+    if sweep is None or size not in sweep.sizes_m:
+        return "-"
+    j = sweep.sizes_m.index(size)
+    t, o = sweep.settling_time_s[j], sweep.overshoot_pct[j]
+    settle = "never" if t is None else f"{t:.2f} s"
+    over = f"{o:.1f} %"
+    if sweep.settles[j] is False:
+        settle = f"**{settle}**"
+    if sweep.overshoot_within[j] is False:
+        over = f"**{over}**"
+    return f"{settle} / {over}"
+
+
+def _label(name: str, r: TuningResult) -> str:
+    c = r.config.controller
+    if c.structure != "pid":
+        return name
+    return f"{name} (kp {c.kp:.3g}, ki {c.ki:.2g}, kd {c.kd:.2g})"
 
 
 @dataclass(frozen=True)
@@ -71,6 +100,8 @@ class Comparison:
                 "margins": {k: m.to_dict() for k, m in r.margins.items()},
                 "meets_requirements": not self.requirements.shortfalls(r.margins),
                 "step": r.step.to_dict(),
+                "sweep": None if r.sweep is None else r.sweep.to_dict(),
+                "hold": r.hold,
                 "scenario": r.scenario,
                 "cost": r.cost,
             }
@@ -82,19 +113,68 @@ class Comparison:
             est = r.margins["estimator_loop"]
             ok = not self.requirements.shortfalls(r.margins)
             settle = r.step.settling_time_s
+            sweep_ok = None if r.sweep is None else r.sweep.meets
             rows.append([
                 name, Mark("yes" if ok else "no", ok), est.gm_db, est.pm_deg,
                 "never" if settle is None else f"{settle:.3g} s", r.step.overshoot_pct,
+                Mark("yes" if sweep_ok else "no", sweep_ok), r.hold["end_error_m"],
                 r.scenario["rmse_z_30_40"],
             ])  # fmt: skip
         return html_table(
             ["design", "meets margins", "GM dB (estimator loop)", "PM °", "10 m step settles",
-             "overshoot %", "rmse_z_30_40 m"], rows,
-            caption=f"margins required: {self.requirements.describe()}",
+             "overshoot %", "steps meet their limits", "hold: end error m", "rmse_z_30_40 m"],
+            rows, caption=f"margins required: {self.requirements.describe()}",
         )  # fmt: skip
 
+    def sweep_table(self) -> str:
+        """The step sweep as a Markdown table: one row per size, one column per design
+        (``settling s / overshoot %``), then the hold run's end error; bold where a design
+        misses its requirement (:attr:`TuningResult.step_requirements`)."""
+        names = list(self.results)
+        lines = ["| step | " + " | ".join(names) + " |", "|---" * (len(names) + 1) + "|"]
+        for size in STEP_SIZES_M:
+            cells = [_sweep_cell(r.sweep, size) for r in self.results.values()]
+            lines.append(f"| {size:g} m | " + " | ".join(cells) + " |")
+        ends = []
+        for r in self.results.values():
+            end = f"{_num(r.hold['end_error_m'], 3)} m"
+            bound = None if r.step_requirements is None else r.step_requirements.max_hold_error_m
+            ends.append(
+                f"**{end}**" if bound is not None and r.hold["end_error_m"] > bound else end
+            )
+        lines.append("| hold run: error at its end | " + " | ".join(ends) + " |")
+        return "\n".join(lines)
+
+    def markdown(self) -> str:
+        """The README's tables: a summary (estimator-loop margins, 10 m step, the worst of
+        the sweep, the hold run, ``rmse_z_30_40``), then :meth:`sweep_table`."""
+        lines = [
+            "| design | GM dB | PM ° | disk α | 10 m step: settles (±0.2 m) | overshoot | "
+            "slowest step (size) | hold: end error | rmse_z_30_40 |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        ]
+        for name, r in self.results.items():
+            est = r.margins["estimator_loop"]
+            gm = _num(est.gm_db) if est.stable else "unstable"
+            settle = r.step.settling_time_s
+            slowest = "-"
+            if r.sweep is not None:
+                t = [math.inf if v is None else v for v in r.sweep.settling_time_s]
+                j = max(range(len(t)), key=t.__getitem__)
+                when = "never" if math.isinf(t[j]) else f"{t[j]:.1f} s"
+                slowest = f"{when} ({r.sweep.sizes_m[j]:g} m)"
+            lines.append(
+                f"| {_label(name, r)} | {gm} | {_num(est.pm_deg, 1)} | "
+                f"{_num(est.disk_margin) if est.stable else '-'} | "
+                f"{'never' if settle is None else f'{settle:.1f} s'} | "
+                f"{r.step.overshoot_pct:.1f} % | {slowest} | {r.hold['end_error_m']:.3f} m | "
+                f"{_num(r.scenario['rmse_z_30_40'], 3)} m |"
+            )
+        return "\n".join([*lines, "", self.sweep_table()])
+
     def table(self) -> str:
-        """Two markdown tables: the margins of every loop, then the step and scenario figures."""
+        """Three markdown tables: the margins of every loop, the 10 m step, hold and scenario
+        figures, and the step sweep (:meth:`sweep_table`)."""
         lines = [
             "| design | loop | stable | GM up dB | GM down dB | PM deg | disk α | Ms |",
             "|---|---|---|---|---|---|---|---|",
@@ -110,8 +190,9 @@ class Comparison:
         lines += [
             "",
             "| design | meets margins | 10 m step: settling s (±0.2 m) | overshoot % | "
-            "saturated % | scenario: rmse_z_30_40 m | depth RMSE m | max abs e_z m | sat. % |",
-            "|---|---|---|---|---|---|---|---|---|",
+            "saturated % | hold: end error m | scenario: rmse_z_30_40 m | depth RMSE m | "
+            "max abs e_z m | sat. % |",
+            "|---|---|---|---|---|---|---|---|---|---|",
         ]
         for name, r in self.results.items():
             sc = r.scenario
@@ -120,12 +201,22 @@ class Comparison:
             lines.append(
                 f"| {name} | {ok} | {'never' if settle is None else _num(settle)} | "
                 f"{_num(r.step.overshoot_pct, 1)} | {_num(100 * r.step.saturation_fraction, 1)} | "
+                f"{_num(r.hold['end_error_m'], 4)} | "
                 f"{_num(sc['rmse_z_30_40'], 4)} | {_num(sc['tracking']['z']['rmse'], 3)} | "
                 f"{_num(sc['tracking']['z']['max_abs'], 2)} | "
                 f"{_num(100 * sc['control']['saturated_fraction'], 1)} |"
             )
+        lines += [
+            "",
+            "Noise-free steps of every size: settling time (±2 % of the size) / "
+            "overshoot (bold: misses the structure's requirement)",
+            "",
+            self.sweep_table(),
+        ]
         lines.append("")
         lines.append(f"margins required: {self.requirements.describe()}")
+        for structure in sorted({r.structure for r in self.results.values()}):
+            lines.append(f"{structure}: {step_requirements(structure).describe()}")
         return "\n".join(lines)
 
     def plot(self) -> Figure:
@@ -156,7 +247,8 @@ class Comparison:
 def compare_designs(
     designs: Mapping[str, Config], requirements: MarginRequirements | None = None
 ) -> Comparison:
-    """Measure every design (margins, 10 m step, scenario) for a side-by-side comparison.
+    """Measure every design (margins, step sweep, hold run, scenario) for a side-by-side
+    comparison.
 
     Raises
     ------

@@ -2,13 +2,18 @@
 
 Every design the tuners return — and any design :func:`evaluate_design` is
 given — is measured the same way: the margins of its three loops on the
-analysis layer's default grid, its 10 m step, its scenario and its hold run
-through the reference loop, and its cost ``J`` recomputed from those runs.
+analysis layer's default grid, and every run of the cost through the
+reference loop: the noise-free step of every size of
+:data:`~depth_design.tuning.evaluation.STEP_SIZES_M` (the step sweep, marked
+against the structure's :class:`~depth_design.tuning.requirements.StepRequirements`),
+its scenario and its noise-free hold run, and its cost ``J`` recomputed from
+those runs.
 """
 
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -20,15 +25,32 @@ from ..analysis.summary import design_margins
 from ..config.config import Config
 from ..core.html import html_table
 from ..core.validation import InstanceOf, Optional, checked
+from ..simulation.batch import simulate_batch
 from ..simulation.loop import simulate
 from ..simulation.result import SimulationResult
 from ..system.loops import controller_ss
 from ..system.models import LoopModels, as_models, build_models
-from .cost import COST_RUNS, reference_cost
-from .evaluation import StepReport, hold_report, scenario_report, step_report
-from .requirements import MarginRequirements
+from ..system.warnings import DepthDesignWarning
+from .cost import COST_RUNS, reference_cost, step_run_name
+from .evaluation import (
+    STEP_SIZE_M,
+    STEP_SIZES_M,
+    StepReport,
+    StepSweep,
+    hold_report,
+    scenario_report,
+    step_report,
+)
+from .requirements import MarginRequirements, StepRequirements, step_requirements
 
-__all__ = ["TuningResult", "controller_ss_dict", "design_gains", "evaluate_design", "finish"]
+__all__ = [
+    "REFERENCE_RUNS",
+    "TuningResult",
+    "controller_ss_dict",
+    "design_gains",
+    "evaluate_design",
+    "finish",
+]
 
 
 @dataclass(frozen=True)
@@ -48,13 +70,13 @@ class TuningResult:
     margins : dict of str to LoopMargins
         Every loop's margins, recomputed on the final design (default grid).
     step : StepReport
-        The 10 m step run through the reference loop.
+        The noise-free 10 m step of the sweep, through the reference loop.
     scenario : dict
         :func:`~depth_design.tuning.evaluation.scenario_report` of the design's scenario
         through the reference loop.
     hold : dict
-        :func:`~depth_design.tuning.evaluation.hold_report` of the hold run (the persistent
-        offset).
+        :func:`~depth_design.tuning.evaluation.hold_report` of the noise-free hold run (the
+        persistent offset), its end error ``end_error_m`` included.
     cost : float
         ``J`` of the final design from the reference loop.
     cost_terms : dict
@@ -73,6 +95,11 @@ class TuningResult:
         Time the whole tuning took [s].
     settings : dict
         The search's bounds and options.
+    sweep : StepSweep or None
+        The noise-free step of every size, through the reference loop, marked against
+        :attr:`step_requirements`.
+    step_requirements : StepRequirements or None
+        The time-domain requirements the design was measured against.
     """
 
     structure: str
@@ -92,6 +119,8 @@ class TuningResult:
     seed: int | None
     wall_time_s: float
     settings: dict[str, Any] = field(default_factory=dict)
+    sweep: StepSweep | None = None
+    step_requirements: StepRequirements | None = None
     step_run: SimulationResult | None = field(default=None, compare=False, repr=False)
     scenario_run: SimulationResult | None = field(default=None, compare=False, repr=False)
     models: LoopModels | None = field(default=None, compare=False, repr=False)
@@ -117,8 +146,20 @@ class TuningResult:
         ]
         st = self.step
         settle = "never" if st.settling_time_s is None else f"{st.settling_time_s:.3g} s"
+        rows += [["10 m step: settling, overshoot", f"{settle}, {st.overshoot_pct:.3g} %"]]
+        if self.sweep is not None:
+            sw = self.sweep
+            times = [t for t in sw.settling_time_s if t is not None]
+            slowest = "never" if len(times) < len(sw.sizes_m) else f"{max(times):.3g} s"
+            rows.append(
+                [
+                    f"steps {min(sw.sizes_m):g}–{max(sw.sizes_m):g} m: slowest settling, "
+                    "largest overshoot",
+                    f"{slowest}, {max(sw.overshoot_pct):.3g} %",
+                ]
+            )
         rows += [
-            ["10 m step: settling, overshoot", f"{settle}, {st.overshoot_pct:.3g} %"],
+            ["hold run: error at its end", f"{self.hold['end_error_m']:.3g} m"],
             ["cost J (reference loop)", self.cost],
             ["candidates evaluated / simulated", f"{self.n_candidates} / {self.n_simulated}"],
             ["wall time", f"{self.wall_time_s:.1f} s"],
@@ -139,6 +180,10 @@ class TuningResult:
             "step": self.step.to_dict(),
             "scenario": self.scenario,
             "hold": self.hold,
+            "sweep": None if self.sweep is None else self.sweep.to_dict(),
+            "step_requirements": (
+                None if self.step_requirements is None else self.step_requirements.to_dict()
+            ),
             "cost": self.cost,
             "cost_terms": self.cost_terms,
             "cost_check": {"fast": self.cost_fast, "reference": self.cost},
@@ -215,7 +260,8 @@ def evaluate_design(
     structure: str | None = None,
     method: str = "given",
 ) -> TuningResult:
-    """Measure a design as the tuners do: margins, the 10 m step and the scenario, reference loop.
+    """Measure a design as the tuners do: margins, the step sweep, the scenario and the hold run,
+    reference loop.
 
     Examples
     --------
@@ -229,24 +275,61 @@ def evaluate_design(
     return finish(design, req, method, None, 0, 0, 0, None, t0, {})
 
 
+#: The cost runs :func:`finish` flies through the reference loop: the 10 m step, the hold
+#: run and the scenario (the other step sizes go through the batch engine, equal to it to
+#: 1e-9, so that the check of the search's cost stays one of engines).
+REFERENCE_RUNS = (step_run_name(STEP_SIZE_M), "hold", "scenario")
+
+
+def _fly(models: LoopModels, reference: bool = True) -> SimulationResult:
+    """:func:`~depth_design.simulation.loop.simulate` (or, with ``reference=False``, the
+    same run through the batch engine); a run made noise-free on purpose (the sweep, the
+    hold run) does not warn that the filter's ``R`` is not the sensors' noise."""
+    if not reference:
+        return simulate_batch([models], keep="trajectories").run(0)
+    with warnings.catch_warnings():
+        if not any(models.config.sensor.noise_std):
+            warnings.filterwarnings(
+                "ignore", message="measurement_noise_mismatch", category=DepthDesignWarning
+            )
+        return simulate(models)
+
+
 def finish(
     design: Config | LoopModels, req: MarginRequirements, method: str, cost_fast: float | None,
     n_candidates: int, n_simulated: int, n_generations: int, seed: int | None, t0: float,
-    settings: dict[str, Any],
+    settings: dict[str, Any], step_req: StepRequirements | None = None,
 ) -> TuningResult:  # fmt: skip
-    """A :class:`TuningResult` of the design: its margins and its cost runs, reference loop."""
+    """A :class:`TuningResult` of the design: its margins and its cost runs (the runs of
+    :data:`REFERENCE_RUNS` through the reference loop, the other step sizes through the
+    batch engine).
+
+    The sweep is marked against ``step_req`` (default: the structure's,
+    :func:`~depth_design.tuning.requirements.step_requirements`) on the sizes it covers.
+    """
     m = as_models(design)
     config = m.config
     margins = design_margins(m)
-    runs = {name: simulate(m.with_config(make(config))) for name, make in COST_RUNS.items()}
+    runs = {
+        name: _fly(m.with_config(make(config)), reference=name in REFERENCE_RUNS)
+        for name, make in COST_RUNS.items()
+    }
     cost = reference_cost(config, runs)
+    sreq = step_requirements(config.controller.structure) if step_req is None else step_req
+    steps = [step_report(runs[step_run_name(s)]) for s in STEP_SIZES_M]
+    sweep = StepSweep(
+        STEP_SIZES_M, tuple(r.settling_time_s for r in steps),
+        tuple(r.overshoot_pct for r in steps), sreq.max_settling_s, sreq.max_overshoot_pct,
+        checked_sizes=sreq.sizes,
+    )  # fmt: skip
+    step_run = runs[step_run_name(STEP_SIZE_M)]
     return TuningResult(
         structure=config.controller.structure,
         method=method,
         config=config,
         requirements=req,
         margins=margins,
-        step=step_report(runs["step"]),
+        step=step_report(step_run),
         scenario=scenario_report(runs["scenario"]),
         hold=hold_report(runs["hold"]),
         cost=cost["J"],
@@ -258,7 +341,9 @@ def finish(
         seed=seed,
         wall_time_s=time.perf_counter() - t0,
         settings=settings,
-        step_run=runs["step"],
+        sweep=sweep,
+        step_requirements=sreq,
+        step_run=step_run,
         scenario_run=runs["scenario"],
         models=m,
     )

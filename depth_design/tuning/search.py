@@ -11,35 +11,46 @@ Constraints (hard: a :class:`scipy.optimize.NonlinearConstraint`, so that an
 infeasible candidate never beats a feasible one and is never simulated), on
 **every loop** of :mod:`depth_design.system.loops` — ``continuous``, ``discrete``
 and ``estimator_loop`` (broken at the plant input with the Kalman filter in
-it) — computed by :func:`~depth_design.analysis.margins.loop_margins`: the
-:class:`~depth_design.tuning.requirements.MarginRequirements`.
+it): the :class:`~depth_design.tuning.requirements.MarginRequirements`, defined as
+:func:`~depth_design.analysis.margins.loop_margins` defines them. scipy asks for
+them for a whole generation at once, and they are computed so: every new
+candidate's loops composed with numpy
+(:func:`~depth_design.system.loop_matrices.loop_matrices`) and each loop's stack
+analysed at once (:func:`~depth_design.analysis.stacked_margins.stack_margins`).
 
 Inside the search the margins use a grid of 40 points a decade
-(:func:`~depth_design.analysis.frequency.frequency_grid`; crossings are refined
+(:func:`~depth_design.analysis.frequency.frequency_grid`'s; crossings are refined
 to machine precision either way); the result's margins are recomputed on the
-analysis layer's default grid. Each candidate's models are built once, from
+analysis layer's default grid by :func:`~depth_design.analysis.margins.loop_margins`.
+Each candidate's models are built once, from
 the base design's (only its law changes), for its margins and for its cost
 runs. The search runs with healthy sensors (it leaves a design's ``[faults]``
 out; the tuned design keeps them). The final design is run again through
 :func:`~depth_design.simulation.loop.simulate` and its cost recomputed
 (``cost_check`` in the result).
 
+After each generation the search shows its progress (:mod:`.progress`) and,
+given a wall-time budget (``budget_s``), stops once it is spent with the best
+feasible design found so far.
+
 An infeasible request — no candidate within the search bounds meets the
-constraints — raises :class:`~depth_design.tuning.requirements.InfeasibleTuningError`
-naming the closest candidate's worst shortfall; ``depth-design tune`` prints it
-and exits 1.
+constraints (within the budget) — raises
+:class:`~depth_design.tuning.requirements.InfeasibleTuningError` naming the
+closest candidate's worst shortfall; ``depth-design tune`` prints it and exits 1.
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import replace
-from typing import Any
+from dataclasses import fields, replace
+from typing import Any, TypeVar
 
 import numpy as np
 from scipy.optimize import NonlinearConstraint, differential_evolution
+from threadpoolctl import threadpool_limits  # type: ignore[import-untyped]
 
+from ..analysis.stacked_margins import stack_margins
 from ..analysis.summary import design_margins
 from ..config.config import Config
 from ..control.base import ControlStructure, SearchSpace
@@ -54,14 +65,20 @@ from ..core.validation import (
     checked,
 )
 from ..model.faults import Faults
+from ..system.loop_matrices import LoopMatrices, loop_matrices
 from ..system.models import LoopModels, build_models
 from .cost import design_cost
+from .evaluation import STEP_SIZES_M, HoldBatch, SweepBatch, hold_batch, sweep_batch
+from .progress import SearchProgress
 from .requirements import (
     LOOPS,
     InfeasibleTuningError,
     MarginRequirements,
-    criteria,
+    StepRequirements,
     criteria_names,
+    scenario_rmse,
+    stacked_criteria,
+    step_requirements,
 )
 from .result import TuningResult, finish
 
@@ -95,16 +112,22 @@ class _Problem:
     """Constraint and objective functions of one search, with their counts."""
 
     def __init__(
-        self, base: LoopModels, structure: ControlStructure, req: MarginRequirements
-    ) -> None:
-        self.base, self.structure, self.req = base, structure, req
+        self, base: LoopModels, structure: ControlStructure, req: MarginRequirements,
+        step_req: StepRequirements,
+    ) -> None:  # fmt: skip
+        self.base, self.structure, self.req, self.step_req = base, structure, req, step_req
         self.space = structure.search_space()
         self.n_candidates = 0
         self.n_simulated = 0
         self.cache: dict[tuple[float, ...], np.ndarray] = {}
         #: the candidates' models, built once for the constraints and reused by the cost
         self.built: dict[tuple[float, ...], LoopModels] = {}
-        self.n_constraints = len(LOOPS) * len(criteria_names(req))
+        #: the sweep and hold runs (and the scenario's RMSE, when a bound needs it) of the
+        #: candidates that met the margins, flown once for the time-domain constraints; the
+        #: cost reuses the runs
+        self.flown: dict[tuple[float, ...], tuple[SweepBatch, HoldBatch, np.ndarray | None]] = {}
+        self.n_margin_constraints = len(LOOPS) * len(criteria_names(req))
+        self.n_constraints = self.n_margin_constraints + len(step_req.names())
 
     def config(self, x: Sequence[float] | np.ndarray) -> Config:
         return self.structure.apply(self.base.config, self.space.values(x))
@@ -116,63 +139,160 @@ class _Problem:
         return self.built[key]
 
     def violations(self, x: np.ndarray) -> np.ndarray:
-        key = tuple(float(v) for v in x)
-        if key in self.cache:
-            return self.cache[key]
-        self.n_candidates += 1
-        try:
-            m = self.models(x)
-            m.law.validate()
-            margins = design_margins(m, SEARCH_POINTS_PER_DECADE)
-            out = np.array([v for key_ in LOOPS for v, _ in criteria(margins[key_], self.req)])
-        except (ConfigError, ValueError, np.linalg.LinAlgError):
-            out = np.full(self.n_constraints, 1e3)
-        self.cache[key] = out
-        return out
+        """The constraint values of one candidate (from the cache when evaluated)."""
+        return self.constraint(np.asarray(x, dtype=float)[:, None])[:, 0]
 
     def constraint(self, x: np.ndarray) -> np.ndarray:
+        """The constraint values of the candidates, ``x`` (d,) or (d, S) → (M,) or (M, S):
+        those not yet evaluated all at once (:func:`_margin_rows`)."""
         x = np.asarray(x, dtype=float)
-        if x.ndim == 1:
-            return self.violations(x)
-        return np.stack([self.violations(x[:, s]) for s in range(x.shape[1])], axis=1)
+        X = x[:, None] if x.ndim == 1 else x
+        keys = [tuple(float(v) for v in X[:, s]) for s in range(X.shape[1])]
+        todo: dict[tuple[float, ...], dict[str, LoopMatrices] | None] = {}
+        for key in keys:
+            if key in self.cache or key in todo:
+                continue
+            try:  # a candidate whose models cannot be built or run is infeasible
+                m = self.models(np.array(key))
+                m.law.validate()
+                todo[key] = loop_matrices(m)
+            except (ConfigError, ValueError, np.linalg.LinAlgError):
+                todo[key] = None
+        self.n_candidates += len(todo)
+        built = [key for key, mats in todo.items() if mats is not None]
+        rows = _margin_rows([mats for mats in todo.values() if mats is not None], self.req)
+        for key in todo:
+            self.cache[key] = np.full(self.n_constraints, 1e3)
+        n_td = self.n_constraints - self.n_margin_constraints
+        # the time-domain requirements of those that meet the margins (the others are not
+        # flown: their time-domain rows stay at 1e3)
+        good = [(key, row) for key, row in zip(built, rows, strict=True) if np.all(row <= 0)]
+        td = self._time_domain([key for key, _ in good]) if good and n_td else None
+        for key, row in zip(built, rows, strict=True):
+            self.cache[key][: self.n_margin_constraints] = row
+        for i, (key, _) in enumerate(good):
+            self.cache[key][self.n_margin_constraints :] = td[:, i] if td is not None else 0.0
+        out = np.stack([self.cache[key] for key in keys], axis=1)
+        return out[:, 0] if x.ndim == 1 else out
+
+    def _time_domain(self, keys: list[tuple[float, ...]]) -> np.ndarray:
+        """Fly the sweep and the hold run of the candidates ``keys`` (kept for the cost) and
+        give their time-domain constraint values, ``(n_rows, len(keys))``."""
+        designs = [self.built[key] for key in keys]
+        sweep, hold = sweep_batch(designs, STEP_SIZES_M), hold_batch(designs)
+        rmse = scenario_rmse(designs) if self.step_req.needs_scenario else None
+        self.n_simulated += len(designs)
+        for i, key in enumerate(keys):
+            self.flown[key] = (_rows(sweep, [i]), _rows(hold, [i]),
+                               None if rmse is None else rmse[i : i + 1])  # fmt: skip
+        return self.step_req.violations(sweep, hold, rmse)
 
     def objective(self, x: np.ndarray) -> np.ndarray:
         x = np.asarray(x, dtype=float)
         X = x[:, None] if x.ndim == 1 else x
         if X.shape[1] == 0:  # no feasible candidate in this generation
             return np.zeros(0)
-        designs = [self.models(X[:, s]) for s in range(X.shape[1])]
-        self.n_simulated += len(designs)
-        J = design_cost(designs)
+        keys = [tuple(float(v) for v in X[:, s]) for s in range(X.shape[1])]
+        designs = [self.models(np.array(key)) for key in keys]
+        flown = [self.flown.get(key) for key in keys]
+        if all(f is not None for f in flown):  # the constraints' runs, flown already
+            sweep = _stacked([f[0] for f in flown if f is not None])
+            hold = _stacked([f[1] for f in flown if f is not None])
+            J = design_cost(designs, sweep=sweep, hold=hold)
+        else:
+            self.n_simulated += len(designs)
+            J = design_cost(designs)
         return J if x.ndim == 2 else J[:1]
+
+
+B_ = TypeVar("B_", SweepBatch, HoldBatch)
+
+
+def _rows(batch: B_, index: Sequence[int]) -> B_:
+    """The designs ``index`` of a sweep or hold batch (its arrays have the designs first)."""
+    arrays: dict[str, Any] = {
+        f.name: getattr(batch, f.name)[list(index)]
+        for f in fields(batch) if isinstance(getattr(batch, f.name), np.ndarray)
+    }  # fmt: skip
+    return replace(batch, **arrays)
+
+
+def _stacked(batches: Sequence[B_]) -> B_:
+    """One sweep or hold batch of the designs of ``batches``, in order."""
+    first = batches[0]
+    arrays: dict[str, Any] = {
+        f.name: np.concatenate([getattr(b, f.name) for b in batches])
+        for f in fields(first) if isinstance(getattr(first, f.name), np.ndarray)
+    }  # fmt: skip
+    return replace(first, **arrays)
+
+
+def _margin_rows(
+    mats: Sequence[dict[str, LoopMatrices]], req: MarginRequirements
+) -> list[np.ndarray]:
+    """The constraint values of each candidate of ``mats`` (one row of
+    ``len(LOOPS) × len(criteria_names(req))``): the margins of every candidate's loops
+    at once (:func:`~depth_design.analysis.stacked_margins.stack_margins`), on the
+    search's grid. When the stack cannot be analysed whole, each candidate alone; one
+    that cannot be analysed violates every constraint by 1e3."""
+    if not mats:
+        return []
+    try:
+        per_loop = [
+            stacked_criteria(
+                stack_margins([m[key] for m in mats], SEARCH_POINTS_PER_DECADE,
+                              ms=req.max_ms is not None, disk=req.min_disk_margin is not None),
+                req,
+            )
+            for key in LOOPS
+        ]  # fmt: skip
+    except (ConfigError, ValueError, np.linalg.LinAlgError):
+        if len(mats) == 1:
+            return [np.full(len(LOOPS) * len(criteria_names(req)), 1e3)]
+        return [row for m in mats for row in _margin_rows([m], req)]
+    return list(np.hstack(per_loop))
 
 
 def _tune(
     config: Config, structure: str, req: MarginRequirements, seed: int, maxiter: int,
-    popsize: int, progress: Callable[[str], None] | None,
+    popsize: int, progress: bool | Callable[[str], None] | None, budget_s: float | None,
+    time_domain: StepRequirements | None = None,
 ) -> TuningResult:  # fmt: skip
     t0 = time.perf_counter()
     base = build_models(replace(config, faults=Faults()))
     struct = STRUCTURES[structure]
-    problem = _Problem(base, struct, req)
+    step_req = step_requirements(structure) if time_domain is None else time_domain
+    problem = _Problem(base, struct, req, step_req)
     space = problem.space
     con = NonlinearConstraint(problem.constraint, -np.inf, 0.0)
     generations = 0
+    stopped_by_budget = False
+    shown = SearchProgress(progress, maxiter, f"tune {structure}")
 
-    def callback(intermediate_result: Any) -> None:
-        nonlocal generations
+    def callback(intermediate_result: Any) -> bool:
+        nonlocal generations, stopped_by_budget
         generations += 1
-        if progress is not None:
-            progress(
-                f"generation {generations}: best cost {intermediate_result.fun:.4g}, "
-                f"{problem.n_candidates} candidates"
-            )
+        fun = float(intermediate_result.fun)  # a feasible candidate's cost, else inf
+        feasible = np.isfinite(fun) and float(getattr(intermediate_result, "maxcv", 0.0)) <= 0
+        shown.update(generations, fun if feasible else None, problem.n_candidates)
+        if budget_s is not None and time.perf_counter() - t0 >= budget_s:
+            stopped_by_budget = True
+            return True  # differential_evolution stops and returns the best so far
+        return False
 
-    res = differential_evolution(
-        problem.objective, space.bounds, constraints=con, rng=seed, maxiter=maxiter,
-        popsize=popsize, tol=0.01, polish=False, updating="deferred", vectorized=True,
-        workers=1, init="latinhypercube", callback=callback,
-    )  # fmt: skip
+    # one BLAS thread: the search solves many small matrices (Riccati equations, loops of
+    # a few states), where more threads only add their start-up (measured: a candidate's
+    # margins 24 ms on one thread, 73 ms on two on a busy 2-core machine)
+    blas = threadpool_limits(limits=1, user_api="blas")
+    try:
+        res = differential_evolution(
+            problem.objective, space.bounds, constraints=con, rng=seed, maxiter=maxiter,
+            popsize=popsize, tol=0.01, polish=False, updating="deferred", vectorized=True,
+            workers=1, init="latinhypercube", callback=callback,
+        )  # fmt: skip
+    finally:
+        shown.close()
+        blas.restore_original_limits()
     # the search ran without faults; the design keeps them
     best = struct.apply(config, space.values(res.x))
     settings = {
@@ -180,19 +300,26 @@ def _tune(
         "maxiter": maxiter, "popsize": popsize, "tol": 0.01, "polish": False,
         "parameters": list(space.names), "lower": list(space.lower), "upper": list(space.upper),
         "best_x": [float(v) for v in res.x], "message": str(res.message),
+        "budget_s": budget_s, "stopped_by_budget": stopped_by_budget,
     }  # fmt: skip
     violation = problem.violations(res.x)
     if np.any(violation > 0):
         margins = design_margins(problem.models(res.x), SEARCH_POINTS_PER_DECADE)
         worst = req.shortfalls(margins)
+        key = tuple(float(v) for v in res.x)
+        if not worst and key in problem.flown:
+            sweep, hold, rmse = problem.flown[key]
+            worst = step_req.shortfalls(sweep, hold, 0, rmse)
         what = worst[0][1] if worst else "the closed loop could not be analysed"
+        spent = f" (the budget of {budget_s:g} s stopped the search)" if stopped_by_budget else ""
+        wanted = req.describe() + (f"; {step_req.describe()}" if step_req.names() else "")
         raise InfeasibleTuningError(
-            f"no {structure} design within the search bounds meets {req.describe()}: "
-            f"after {problem.n_candidates} candidates the closest misses by {what}"
+            f"no {structure} design within the search bounds meets {wanted}: "
+            f"after {problem.n_candidates} candidates{spent} the closest misses by {what}"
         )
     cost_fast = float(res.fun)
     out = finish(best, req, "differential_evolution", cost_fast, problem.n_candidates,
-                 problem.n_simulated, generations, seed, t0, settings)  # fmt: skip
+                 problem.n_simulated, generations, seed, t0, settings, step_req)  # fmt: skip
     shortfalls = req.shortfalls(out.margins)
     if shortfalls:  # the search's grid and the default grid disagree: say so, never hide it
         raise InfeasibleTuningError(
@@ -210,6 +337,8 @@ _TUNE_CHECKS = {
     "min_disk_margin": OptionalInterval(0.0, 2.0, "right"),
     "seed": IntInterval(0, 2**32 - 1),
     "maxiter": IntInterval(1, 10_000),
+    "budget_s": OptionalInterval(0.0, None, "neither"),
+    "time_domain": Optional(InstanceOf(StepRequirements, "a StepRequirements")),
 }
 _POPSIZE = {"popsize": IntInterval(2, 1000)}
 
@@ -225,7 +354,9 @@ def tune_pid(
     *,
     maxiter: int = 40,
     popsize: int = 10,
-    progress: Callable[[str], None] | None = None,
+    progress: bool | Callable[[str], None] | None = None,
+    budget_s: float | None = None,
+    time_domain: StepRequirements | None = None,
 ) -> TuningResult:
     """Tune ``kp, ki, kd`` under the margin constraints, minimising the cost ``J``.
 
@@ -240,8 +371,18 @@ def tune_pid(
     maxiter, popsize : int
         Generations and population multiplier of
         :func:`scipy.optimize.differential_evolution`.
-    progress : callable, optional
-        Called with one line after each generation.
+    progress : bool or callable, optional
+        After each generation, the generation, the best feasible cost so far and the
+        candidates evaluated: on a tqdm bar on stderr (``True``; default ``None``: when
+        stderr is a terminal), or as one line to a callable; ``False``: nothing.
+    budget_s : float, optional
+        Wall time [s] after which the search stops (checked after each generation) and
+        returns the best feasible design found so far; ``settings["stopped_by_budget"]``
+        of the result says whether it did. Default: no limit.
+    time_domain : StepRequirements, optional
+        The time-domain constraints (default the structure's,
+        :func:`~depth_design.tuning.requirements.step_requirements`; ``StepRequirements()``
+        for none).
 
     Returns
     -------
@@ -250,7 +391,7 @@ def tune_pid(
     Raises
     ------
     InfeasibleTuningError
-        When no candidate meets the constraints.
+        When no candidate meets the constraints (within the budget, when there is one).
 
     Examples
     --------
@@ -259,12 +400,13 @@ def tune_pid(
     >>> cfg = Config()
     >>> sc = replace(cfg.scenario, duration=10.0, steps=((2.0, 10.0),), disturbance=())
     >>> short = replace(cfg, scenario=sc)
-    >>> res = tune_pid(short, maxiter=1, popsize=3)  # a quick, coarse search
+    >>> from depth_design.tuning.requirements import StepRequirements
+    >>> res = tune_pid(short, maxiter=1, popsize=3, time_domain=StepRequirements())  # coarse
     >>> res.structure, res.method, all(m.stable for m in res.margins.values())
     ('pid', 'differential_evolution', True)
     """
     req = MarginRequirements(min_gm_db, min_pm_deg, max_ms, min_disk_margin)
-    return _tune(config, "pid", req, seed, maxiter, popsize, progress)
+    return _tune(config, "pid", req, seed, maxiter, popsize, progress, budget_s, time_domain)
 
 
 @checked(**_TUNE_CHECKS, **_POPSIZE)
@@ -278,14 +420,16 @@ def tune_cascade(
     *,
     maxiter: int = 40,
     popsize: int = 8,
-    progress: Callable[[str], None] | None = None,
+    progress: bool | Callable[[str], None] | None = None,
+    budget_s: float | None = None,
+    time_domain: StepRequirements | None = None,
 ) -> TuningResult:
     """Tune the cascade: ``[cascade]``, ``[reference]``, ``kalman.q_diag[3]``.
 
     See :func:`tune_pid` for the parameters, the result and the errors.
     """
     req = MarginRequirements(min_gm_db, min_pm_deg, max_ms, min_disk_margin)
-    return _tune(config, "cascade", req, seed, maxiter, popsize, progress)
+    return _tune(config, "cascade", req, seed, maxiter, popsize, progress, budget_s, time_domain)
 
 
 @checked(**_TUNE_CHECKS, **_POPSIZE)
@@ -299,14 +443,16 @@ def tune_lqi(
     *,
     maxiter: int = 40,
     popsize: int = 8,
-    progress: Callable[[str], None] | None = None,
+    progress: bool | Callable[[str], None] | None = None,
+    budget_s: float | None = None,
+    time_domain: StepRequirements | None = None,
 ) -> TuningResult:
     """Tune the LQI: the ``[lqi]`` weights, ``[reference]``, ``kalman.q_diag[3]``.
 
     See :func:`tune_pid` for the parameters, the result and the errors.
     """
     req = MarginRequirements(min_gm_db, min_pm_deg, max_ms, min_disk_margin)
-    return _tune(config, "lqi", req, seed, maxiter, popsize, progress)
+    return _tune(config, "lqi", req, seed, maxiter, popsize, progress, budget_s, time_domain)
 
 
 @checked(
@@ -323,7 +469,9 @@ def tune(
     structure: str = "pid",
     maxiter: int = 40,
     popsize: int | None = None,
-    progress: Callable[[str], None] | None = None,
+    progress: bool | Callable[[str], None] | None = None,
+    budget_s: float | None = None,
+    time_domain: StepRequirements | None = None,
 ) -> TuningResult:
     """Tune the design's structure ``structure`` (any structure of the registry).
 
@@ -335,4 +483,4 @@ def tune(
     space = search_space(structure)  # a one-line error for a name the registry does not list
     pop = space.popsize if popsize is None else popsize
     req = MarginRequirements(min_gm_db, min_pm_deg, max_ms, min_disk_margin)
-    return _tune(config, structure, req, seed, maxiter, pop, progress)
+    return _tune(config, structure, req, seed, maxiter, pop, progress, budget_s, time_domain)

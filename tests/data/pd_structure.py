@@ -11,11 +11,12 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
-from typing import Any, ClassVar
+from typing import Any, ClassVar, NamedTuple
 
 import control as ct
 import numpy as np
 
+from ..core.compiled import clip
 from ..core.params import param
 from ..core.validation import Interval, validate_dataclass
 from .base import (
@@ -25,6 +26,7 @@ from .base import (
     ControlStructure,
     LawContext,
     SearchSpace,
+    compiled_step,
     saturation_block,
 )
 
@@ -96,21 +98,21 @@ class PdLaw(ControlLaw):
         return {"structure": "pd", "kp": self.gains.kp, "kd": self.gains.kd}
 
 
-class PdBatchLaw(BatchLaw):
-    def __init__(self, laws: Sequence[PdLaw], u_limit: np.ndarray) -> None:
-        self.kp = np.array([law.gains.kp for law in laws])
-        self.kd = np.array([law.gains.kd for law in laws])
-        self.ts, self.lim = laws[0].ts, np.asarray(u_limit, dtype=float)
-        self.e_prev = np.zeros(len(laws))
-        self.primed = 0.0
+class PdKernelParams(NamedTuple):
+    kp: np.ndarray
+    kd: np.ndarray
+    lim: np.ndarray
+    ts: float
 
-    def step(self, z_ref: float, fb: np.ndarray, u: np.ndarray, d: np.ndarray,
-             sat: np.ndarray) -> None:  # fmt: skip
-        e = z_ref - fb[0]
-        u[:] = self.kp * e + self.kd * (self.primed * (e - self.e_prev) / self.ts)
-        np.clip(u, -self.lim, self.lim, out=d)
-        np.not_equal(d, u, out=sat)
-        self.e_prev, self.primed = e, 1.0
+
+@compiled_step(PdKernelParams)
+def pd_step(P: PdKernelParams, S: np.ndarray, b: int, z_ref: float, z: float, theta: float,
+            q: float, delta_act: float) -> tuple[float, float, bool]:  # fmt: skip
+    e = z_ref - z
+    u = P.kp[b] * e + P.kd[b] * (S[1, b] * (e - S[0, b]) / P.ts)
+    d = clip(u, P.lim[b])
+    S[0, b], S[1, b] = e, 1.0  # the previous error, and whether a step has run
+    return u, d, d != u
 
 
 class PdStructure(ControlStructure):
@@ -123,8 +125,11 @@ class PdStructure(ControlStructure):
         return PdLaw(ctx)
 
     def batch_law(self, laws: Sequence[ControlLaw], gains: np.ndarray, A: np.ndarray,
-                  B: np.ndarray) -> PdBatchLaw:  # fmt: skip
-        return PdBatchLaw([law for law in laws if isinstance(law, PdLaw)], gains[:, 3])
+                  B: np.ndarray) -> BatchLaw:  # fmt: skip
+        pd = [law.gains for law in laws if isinstance(law, PdLaw)]
+        kp, kd = np.array([g.kp for g in pd]), np.array([g.kd for g in pd])
+        params = PdKernelParams(kp, kd, np.asarray(gains[:, 3], dtype=float), float(laws[0].ts))
+        return BatchLaw(params, np.zeros((2, len(pd))))
 
     def search_space(self) -> SearchSpace:
         return SearchSpace.of("pd", (("log10:pd.kp", -3.0, -0.5), ("log10:pd.kd", -3.0, 0.0)))

@@ -38,6 +38,9 @@ import depth_design as dd
 
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLES = ROOT / "examples"
+#: The tuned designs as they were committed when the values were recorded (``examples/``
+#: holds the designs tuned since, on another cost).
+DESIGNS = Path(__file__).resolve().parent / "golden_designs"
 #: Steps between the recorded trajectory samples.
 EVERY = 200
 
@@ -65,8 +68,8 @@ flatten_metrics = _name(
 def _cases() -> dict[str, dd.Config]:
     paper = dd.Config()
     passing = dd.load_config(EXAMPLES / "passing_pid.toml")
-    cascade = dd.load_config(EXAMPLES / "cascade.toml")
-    lqi = dd.load_config(EXAMPLES / "lqi.toml")
+    cascade = dd.load_config(DESIGNS / "cascade.toml")
+    lqi = dd.load_config(DESIGNS / "lqi.toml")
     faults = dd.Faults(
         dropout_probability=0.1, dropout_windows=((20.0, 22.0),), outlier_rate=0.01,
         nis_gate=16.27, stuck_windows=((50.0, 51.0),), gate_max_rejections=5,
@@ -89,7 +92,7 @@ def _cases() -> dict[str, dd.Config]:
             replace(passing, kalman=replace(passing.kalman, a2_est=1.0)),
             process_noise_std=(0.01, 0.003, 0.003, 0.001),
         ),
-        "tuned_pid": dd.load_config(EXAMPLES / "tuned_pid.toml"),
+        "tuned_pid": dd.load_config(DESIGNS / "tuned_pid.toml"),
         "cascade": cascade,
         "cascade_faults": replace(cascade, faults=faults),
         "cascade_measurement": ctl(cascade, feedback="measurement"),

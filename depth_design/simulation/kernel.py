@@ -1,0 +1,426 @@
+"""The compiled closed loop: a block of steps of B runs and their metrics, parallel over runs.
+
+:func:`run_block` is the step loop of :func:`~depth_design.simulation.batch.simulate_batch`
+compiled with numba: for each run, each step of the block, in the reference
+loop's order —
+
+1. measure: ``y = C x + v`` (``C = [I 0]``, eq. 6);
+2. filter update: ``x̂ = (I − K H) x̂⁻ + K y`` with the shared gain sequence, or,
+   under sensor faults, the run's own plan and covariance
+   (:func:`~depth_design.estimation.fault_filter.fault_update`);
+3. the structure's law on the fed-back signals, with its saturation and
+   anti-windup (the step registered for the law's parameters with
+   :func:`~depth_design.control.base.compiled_step`);
+4. plant: ``x⁺ = A_d x + B_d δ_cmd + G_d w_z (+ w)``;
+5. filter predict: ``x̂⁻ = F x̂ + B_f δ_cmd`` (and, under faults, ``P⁻ = F P Fᵀ + Q``);
+
+and, between 3 and 4, the step's NIS and NEES and its part of every streamed
+metric (:func:`~depth_design.simulation.streamed.accumulate_step`: the error
+statistics, saturation, the windowed NIS test, the step figures), and the
+trajectories when they are kept. Nothing of a step is stored unless asked.
+
+The runs are split into chunks of :data:`CHUNK_RUNS` run in parallel
+(``numba.prange``, on :func:`threads` threads); within a chunk the loop takes
+one run at a time through the block's steps, so that its noise (runs first, as
+each run's generator draws it) is read in order and its state stays in cache.
+The helpers are inlined into the loop. The loop releases the GIL, so the
+engine draws the next block's noise in another thread meanwhile.
+
+Compilation happens on first use, for each structure (the law's parameter
+class is part of the compiled signature), and is cached on disk: in
+``$NUMBA_CACHE_DIR`` when it is set, else in this package's ``__pycache__``
+(or, when that is not writable, the user's cache folder). numba keys its cache
+on the source file of the compiled function only; the functions the loop calls
+live in other modules (the laws, the fault filter), so the cache folder is
+named after a hash of every such source file (:func:`cache_key`): editing a
+law compiles anew instead of loading stale code.
+
+Examples
+--------
+>>> from depth_design.control.pid import PidKernelParams
+>>> kernel = compiled()  # doctest: +SKIP
+>>> len(cache_key()) == 16
+True
+"""
+
+from __future__ import annotations
+
+import hashlib
+import inspect
+import os
+import threading
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numba
+import numpy as np
+from numba import prange
+from numba.extending import overload, register_jitable
+
+from ..control.base import LAW_STEPS, law_step
+from ..core.compiled import CALLED_HELPERS, COMPILED_HELPERS
+from ..estimation.fault_filter import fault_predict, fault_update
+from ..estimation.runaxis import nees_cholesky
+from ..model.faults import MISSING, UPDATED
+from .streamed import accumulate_step
+
+__all__ = [
+    "CHUNK_RUNS",
+    "FEEDBACK_CODES",
+    "StepScratch",
+    "Trajectories",
+    "cache_dir",
+    "cache_key",
+    "compiled",
+    "run_block",
+    "threads",
+    "use_threads",
+]
+
+#: ``[controller] feedback`` as the compiled loop reads it.
+FEEDBACK_CODES = {"estimate": 0, "measurement": 1, "truth": 2}
+
+
+#: Runs per chunk of the parallel loop. Fixed, so that the per-step sums over the runs
+#: (summed chunk by chunk) do not depend on the number of threads.
+CHUNK_RUNS = 16
+
+
+class StepScratch(NamedTuple):
+    """What one step of a run hands from one stage to the next under faults (runs last):
+    the measurement ``Y`` (1, 3, B), prior ``XP`` and posterior ``XH`` (1, 4, B), NIS
+    (1, B), posterior covariance ``PP`` (1, 4, 4, B) and fed-back measurement ``YF``
+    (1, 3, B)."""
+
+    Y: np.ndarray
+    XP: np.ndarray
+    XH: np.ndarray
+    NIS: np.ndarray
+    PP: np.ndarray
+    YF: np.ndarray
+
+    @classmethod
+    def empty(cls, B: int) -> StepScratch:
+        return cls(
+            Y=np.zeros((1, 3, B)), XP=np.zeros((1, 4, B)), XH=np.zeros((1, 4, B)),
+            NIS=np.zeros((1, B)), PP=np.zeros((1, 4, 4, B)), YF=np.zeros((1, 3, B)),
+        )  # fmt: skip
+
+
+class Trajectories(NamedTuple):
+    """Every run's trajectories, as the compiled loop writes them (``(B, n, …)``), or
+    zero-sized arrays when they are not kept."""
+
+    x: np.ndarray
+    y: np.ndarray
+    x_hat: np.ndarray
+    P_diag: np.ndarray
+    innovation: np.ndarray
+    nis: np.ndarray
+    nees: np.ndarray
+    delta_cmd: np.ndarray
+    u_unsat: np.ndarray
+    saturated: np.ndarray
+
+    @classmethod
+    def empty(cls, B: int, n: int) -> Trajectories:
+        return cls(
+            x=np.empty((B, n, 4)), y=np.empty((B, n, 3)), x_hat=np.empty((B, n, 4)),
+            P_diag=np.empty((B, n, 4)), innovation=np.empty((B, n, 3)),
+            nis=np.empty((B, n)), nees=np.empty((B, n)), delta_cmd=np.empty((B, n)),
+            u_unsat=np.empty((B, n)), saturated=np.empty((B, n), dtype=np.bool_),
+        )  # fmt: skip
+
+
+def run_block(
+    k0: int, T: int, law: Any, S: np.ndarray, x: np.ndarray, xp: np.ndarray, V: np.ndarray,
+    vs: np.ndarray, W: np.ndarray, ws: np.ndarray, zref: np.ndarray, wz: np.ndarray,
+    ABG: np.ndarray, pidx: np.ndarray, UK: np.ndarray, SI: np.ndarray, Pinv: np.ndarray,
+    Pdiag: np.ndarray, FB: np.ndarray, midx: np.ndarray, feedback: int, faulty: bool,
+    fs: Any, sc: StepScratch, acc: Any, traj: Trajectories, samples: np.ndarray,
+    sample_slot: np.ndarray,
+) -> None:  # fmt: skip
+    """Steps ``k0 … k0+T−1`` of B runs, with their metrics (the source of the compiled loop).
+
+    Parameters
+    ----------
+    k0, T : int
+        First step and length of the block.
+    law : NamedTuple
+        The laws' parameters (:class:`~depth_design.control.base.BatchLaw`).
+    S : ndarray, shape (n_state, B)
+        The laws' state, advanced in place.
+    x, xp : ndarray, shape (4, B)
+        True state and filter prior at ``k0``; left at ``k0 + T``.
+    V, vs, W, ws : ndarray
+        Measurement normals ``(B, T, 3)`` and their scale ``(3, B)``, process normals
+        ``(B, T, 4)`` (``(B, 0, 4)`` without process noise) and theirs ``(4, B)``
+        (:meth:`BatchNoise.block <depth_design.simulation.noise.BatchNoise.block>`).
+    zref, wz : ndarray, shape (T,)
+        Reference and vertical disturbance of the block's steps.
+    ABG : ndarray, shape (n_plants, 4, 6)
+        The distinct plants' ``[A_d B_d G_d]``; ``pidx`` (B,) each run's.
+    UK, SI, Pinv, Pdiag : ndarray
+        The distinct filter models' ``[I − K H, K]`` ``(T, M, 4, 7)``, ``S⁻¹``
+        ``(T, M, 3, 3)``, ``P⁺⁻¹`` ``(T, M, 4, 4)`` and ``diag P⁺`` ``(T, M, 4)`` at each
+        step (unused under faults); ``midx`` (B,) each run's model.
+    FB : ndarray, shape (n_models, 4, 5)
+        The filter models ``[F B_f]``.
+    feedback : int
+        :data:`FEEDBACK_CODES` of ``[controller] feedback``.
+    faulty : bool
+        Whether the runs go through their fault plans (``fs``) with their own covariances.
+    fs : FaultState
+        The plans and filters under faults (:meth:`FaultyFilters.kernel_state
+        <depth_design.estimation.fault_filter.FaultyFilters.kernel_state>`).
+    sc : StepScratch
+        One step's hand-over arrays.
+    acc : Accumulators
+        The streamed metrics (:class:`~depth_design.simulation.streamed.Accumulators`).
+    traj : Trajectories
+        Where the trajectories go, when kept (else zero-sized).
+    samples, sample_slot : ndarray
+        The true depth kept every few steps, ``(B, n_samples)``, and each step's column
+        of it (−1: not kept).
+    """
+    B = x.shape[1]
+    nchunks = (B + CHUNK_RUNS - 1) // CHUNK_RUNS
+    has_w = W.shape[1] > 0
+    keep = traj.x.shape[0] > 0
+    # every array written, as a local: numba's parallel loop does not store through the
+    # fields of a tuple (the helpers called in it take them apart, for the same reason)
+    Y, XP, XH, NIS, PP, YF = sc.Y, sc.XP, sc.XH, sc.NIS, sc.PP, sc.YF
+    rej, reacq, fstatus, nonfin, last, has_last, held, Pf = (
+        fs.rejections, fs.reacquired, fs.status, fs.nonfinite, fs.last, fs.has_last, fs.held,
+        fs.P,
+    )  # fmt: skip
+    aF, aI, parts, wtot, wcnt, sf, si = (
+        acc.F,
+        acc.I,
+        acc.parts,
+        acc.win_total,
+        acc.win_counts,
+        acc.step_f,
+        acc.step_i,
+    )
+    tx, ty, txh, tpd, tin = traj.x, traj.y, traj.x_hat, traj.P_diag, traj.innovation
+    tnis, tnees, td, tu, tsat = traj.nis, traj.nees, traj.delta_cmd, traj.u_unsat, traj.saturated
+    for c in prange(nchunks):
+        b0 = c * CHUNK_RUNS
+        b1 = min(B, b0 + CHUNK_RUNS)
+        for b in range(b0, b1):
+            p, mi = pidx[b], midx[b]
+            for j in range(T):
+                k = k0 + j
+                x0, x1, x2, x3 = x[0, b], x[1, b], x[2, b], x[3, b]
+                for i in range(4):
+                    XP[0, i, b] = xp[i, b]
+                # 1. measure
+                Y[0, 0, b] = x0 + V[b, j, 0] * vs[0, b]
+                Y[0, 1, b] = x1 + V[b, j, 1] * vs[1, b]
+                Y[0, 2, b] = x2 + V[b, j, 2] * vs[2, b]
+                # 2. filter update
+                if faulty:
+                    fault_update(
+                        fs, rej, reacq, fstatus, nonfin, last, has_last, held, Pf, k, 0, b,
+                        Y, XP, XH, NIS, PP, YF,
+                    )  # fmt: skip
+                    status = fstatus[k, b]
+                    nis = NIS[0, b]
+                else:
+                    for i in range(4):
+                        a = 0.0
+                        for m in range(4):
+                            a += UK[j, mi, i, m] * XP[0, m, b]
+                        for m in range(3):
+                            a += UK[j, mi, i, 4 + m] * Y[0, m, b]
+                        XH[0, i, b] = a
+                    status = UPDATED
+                    r0 = Y[0, 0, b] - XP[0, 0, b]
+                    r1 = Y[0, 1, b] - XP[0, 1, b]
+                    r2 = Y[0, 2, b] - XP[0, 2, b]
+                    nis = (
+                        r0 * (SI[j, mi, 0, 0] * r0 + SI[j, mi, 0, 1] * r1 + SI[j, mi, 0, 2] * r2)
+                        + r1 * (SI[j, mi, 1, 0] * r0 + SI[j, mi, 1, 1] * r1
+                                + SI[j, mi, 1, 2] * r2)
+                        + r2 * (SI[j, mi, 2, 0] * r0 + SI[j, mi, 2, 1] * r1
+                                + SI[j, mi, 2, 2] * r2)
+                    )  # fmt: skip
+                h0, h1, h2, h3 = XH[0, 0, b], XH[0, 1, b], XH[0, 2, b], XH[0, 3, b]
+                # 3. the law on the fed-back signals
+                if feedback == 0:
+                    f0, f1, f2 = h0, h1, h2
+                elif feedback == 1:
+                    if faulty:
+                        f0, f1, f2 = YF[0, 0, b], YF[0, 1, b], YF[0, 2, b]
+                    else:
+                        f0, f1, f2 = Y[0, 0, b], Y[0, 1, b], Y[0, 2, b]
+                else:
+                    f0, f1, f2 = x0, x1, x2
+                f3 = x3 if feedback == 2 else h3
+                u, d, sat = law_step(law, S, b, zref[j], f0, f1, f2, f3)
+                # the step's NEES and metrics
+                e0, e1, e2, e3 = x0 - h0, x1 - h1, x2 - h2, x3 - h3
+                if faulty:
+                    nees = nees_cholesky(PP[0, :, :, b], e0, e1, e2, e3)
+                else:
+                    nees = (
+                        e0 * (Pinv[j, mi, 0, 0] * e0 + Pinv[j, mi, 0, 1] * e1
+                              + Pinv[j, mi, 0, 2] * e2 + Pinv[j, mi, 0, 3] * e3)
+                        + e1 * (Pinv[j, mi, 1, 0] * e0 + Pinv[j, mi, 1, 1] * e1
+                                + Pinv[j, mi, 1, 2] * e2 + Pinv[j, mi, 1, 3] * e3)
+                        + e2 * (Pinv[j, mi, 2, 0] * e0 + Pinv[j, mi, 2, 1] * e1
+                                + Pinv[j, mi, 2, 2] * e2 + Pinv[j, mi, 2, 3] * e3)
+                        + e3 * (Pinv[j, mi, 3, 0] * e0 + Pinv[j, mi, 3, 1] * e1
+                                + Pinv[j, mi, 3, 2] * e2 + Pinv[j, mi, 3, 3] * e3)
+                    )  # fmt: skip
+                accumulate_step(
+                    aF, aI, parts, wtot, wcnt, sf, si, acc, k, b, c, zref[j], x0, x1, x2, h0,
+                    h1, h2, d, sat, nis, status, nees,
+                )  # fmt: skip
+                slot = sample_slot[k]
+                if slot >= 0:
+                    samples[b, slot] = x0
+                if keep:
+                    for i in range(4):
+                        tx[b, k, i] = x[i, b]
+                        txh[b, k, i] = XH[0, i, b]
+                        if faulty:
+                            tpd[b, k, i] = PP[0, i, i, b]
+                        else:
+                            tpd[b, k, i] = Pdiag[j, mi, i]
+                    for i in range(3):
+                        ty[b, k, i] = Y[0, i, b]
+                        if faulty and status == MISSING:
+                            tin[b, k, i] = np.nan
+                        else:
+                            tin[b, k, i] = Y[0, i, b] - XP[0, i, b]
+                    tnis[b, k] = nis
+                    tnees[b, k] = nees
+                    td[b, k] = d
+                    tu[b, k] = u
+                    tsat[b, k] = sat
+                # 4. plant
+                for i in range(4):
+                    xn = (
+                        ABG[p, i, 0] * x0 + ABG[p, i, 1] * x1 + ABG[p, i, 2] * x2
+                        + ABG[p, i, 3] * x3 + ABG[p, i, 4] * d + ABG[p, i, 5] * wz[j]
+                    )  # fmt: skip
+                    if has_w:
+                        xn += W[b, j, i] * ws[i, b]
+                    x[i, b] = xn
+                # 5. filter predict
+                if faulty:
+                    fault_predict(fs, Pf, 0, b, PP)
+                for i in range(4):
+                    xp[i, b] = (
+                        FB[mi, i, 0] * h0 + FB[mi, i, 1] * h1 + FB[mi, i, 2] * h2
+                        + FB[mi, i, 3] * h3 + FB[mi, i, 4] * d
+                    )  # fmt: skip
+
+
+def _sources() -> list[Path]:
+    """The source files of the compiled loop and of everything it calls."""
+    fns: list[Callable[..., Any]] = [run_block, *COMPILED_HELPERS, *LAW_STEPS.values()]
+    files = {Path(inspect.getsourcefile(fn) or "") for fn in fns}
+    files.add(Path(__file__))
+    return sorted(f for f in files if f.is_file())
+
+
+def cache_key() -> str:
+    """A hash of the source files of the compiled loop and of every function it calls."""
+    h = hashlib.sha256()
+    for f in _sources():
+        h.update(f.name.encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def cache_dir() -> Path:
+    """Where the compiled loop is cached (see the module's notes)."""
+    key = f"numba-{cache_key()}"
+    env = os.environ.get("NUMBA_CACHE_DIR")
+    if env:
+        return Path(env) / f"depth_design-{key}"
+    here = Path(__file__).resolve().parent / "__pycache__"
+    try:
+        here.mkdir(exist_ok=True)
+        if os.access(here, os.W_OK):
+            return here / key
+    except OSError:
+        pass
+    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    return base / "depth_design" / key
+
+
+_lock = threading.Lock()
+_compiled: dict[str, Callable[..., None]] = {}
+_registered: set[int] = set()
+_typed: set[type] = set()
+
+
+def _law_step_typer(cls: type, step: Callable[..., Any]) -> Callable[..., Any]:
+    """numba's typing of :func:`~depth_design.control.base.law_step` for laws of ``cls``."""
+
+    def typer(
+        law: Any, S: Any, b: Any, z_ref: Any, z: Any, theta: Any, q: Any, delta_act: Any
+    ) -> Any:
+        if getattr(law, "instance_class", None) is not cls:
+            return None
+
+        def impl(
+            law: Any, S: Any, b: Any, z_ref: Any, z: Any, theta: Any, q: Any, delta_act: Any
+        ) -> Any:
+            return step(law, S, b, z_ref, z, theta, q, delta_act)
+
+        return impl
+
+    return typer
+
+
+def _register() -> None:
+    """Make every marked helper and law step callable from compiled code (once each)."""
+    for fn in [*COMPILED_HELPERS, *LAW_STEPS.values()]:
+        if id(fn) not in _registered:
+            register_jitable(inline="never" if fn in CALLED_HELPERS else "always")(fn)
+            _registered.add(id(fn))
+    for cls, step in LAW_STEPS.items():
+        if cls not in _typed:
+            overload(law_step)(_law_step_typer(cls, step))
+            _typed.add(cls)
+
+
+def compiled() -> Callable[..., None]:
+    """:func:`run_block` compiled (numba, parallel, cached on disk; built on first use)."""
+    with _lock:
+        fn = _compiled.get("run_block")
+        if fn is not None:
+            return fn
+        _register()
+        path = cache_dir()
+        path.mkdir(parents=True, exist_ok=True)
+        config: Any = numba.config
+        saved = config.CACHE_DIR
+        config.CACHE_DIR = str(path)  # read once, when the dispatcher is made
+        try:
+            fn = numba.njit(cache=True, parallel=True, nogil=True)(run_block)
+        finally:
+            config.CACHE_DIR = saved
+        _compiled["run_block"] = fn
+        return fn
+
+
+def threads() -> int:
+    """The threads the compiled loop may run on (numba's: the cores, or ``NUMBA_NUM_THREADS``)."""
+    config: Any = numba.config
+    return int(config.NUMBA_NUM_THREADS)
+
+
+def use_threads(runs: int) -> None:
+    """Run this thread's next calls of the compiled loop on as many threads as ``runs`` runs
+    fill (one per chunk of :data:`CHUNK_RUNS`, at most :func:`threads`): a thread without
+    runs would still have to join the loop's end, which on a busy machine waits for it
+    to be scheduled."""
+    chunks = max(1, -(-runs // CHUNK_RUNS))
+    numba.set_num_threads(min(threads(), chunks))
