@@ -112,6 +112,23 @@ def test_a_campaigns_run_is_simulate_with_its_seed() -> None:
             assert mc.per_run[k][i] == pytest.approx(ref[k], rel=1e-9)
 
 
+def test_the_fan_keeps_the_first_fan_runs(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Only the first FAN_RUNS runs keep their sampled depth (over chunks, on both engines),
+    so that a campaign's memory does not grow with N; they are those of an uncapped run."""
+    from depth_design.campaigns import chunks
+
+    cfg = small()
+    whole = run_montecarlo(cfg, 7, progress=False, chunk_size=3)
+    monkeypatch.setattr(chunks, "FAN_RUNS", 4)
+    for engine in ("batch", "reference"):
+        capped = run_montecarlo(cfg, 7, progress=False, chunk_size=3, engine=engine)
+        assert capped.depth_samples.shape == (4, whole.depth_samples.shape[1])
+        np.testing.assert_allclose(capped.depth_samples, whole.depth_samples[:4], atol=1e-9)
+        assert capped.per_run["tracking.z.rmse"].shape == (7,)
+    fan = capped.plot()["fan"]  # the fan says it shows the first runs
+    assert "(the first 4)" in fan.axes[0].get_title()
+
+
 def test_batch_and_reference_engines_agree_with_sampled_parameters() -> None:
     cfg = small()
     vary = "u0=±10%,a2=±20%,b1=±20%,tau_act=±30%,kp=±10%,u_limit_deg=±10%"

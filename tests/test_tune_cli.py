@@ -56,7 +56,8 @@ def test_tune_writes_a_config_whose_margins_the_analysis_confirms(
 ) -> None:
     out = tmp_path / "tuned.toml"
     argv = ["tune", "--structure", "pid", "--config", str(short_toml), "--json", "--seed", "5",
-            "--maxiter", "2", "--popsize", "3", "--write-config", str(out), "--quiet"]  # fmt: skip
+            "--maxiter", "2", "--popsize", "3", "--write-config", str(out), "--quiet",
+            "--no-time-domain"]  # fmt: skip
     assert main(argv) == 0
     tuned = json.loads(capsys.readouterr().out)
     assert set(tuned["margins"]) == set(LOOPS)
@@ -211,10 +212,21 @@ def test_budget_stops_the_search_and_the_json_says_so(
     short_toml: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     argv = ["tune", "--config", str(short_toml), "--json", "--seed", "3", "--maxiter", "50",
-            "--popsize", "3", "--budget", "0.001", "--progress"]  # fmt: skip
+            "--popsize", "3", "--budget", "0.001", "--progress", "--no-time-domain"]  # fmt: skip
     assert main(argv) == 0
     out, err = capsys.readouterr()
     tuned = json.loads(out)  # the bar is on stderr: stdout is the JSON object alone
     assert tuned["settings"]["stopped_by_budget"] is True
     assert tuned["settings"]["budget_s"] == 0.001 and tuned["generations"] == 1
     assert "tune pid" in err and "candidates" in err
+
+
+def test_tune_applies_the_structures_time_domain_requirements(
+    short_toml: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # the PID's hold run must end within 0.03 m: a short search misses it, exit 1, and says so
+    argv = ["tune", "--config", str(short_toml), "--seed", "3", "--maxiter", "1",
+            "--popsize", "3", "--quiet"]  # fmt: skip
+    assert main(argv) == 1
+    err = capsys.readouterr().err
+    assert "hold-run error ≤ 0.03 m" in err and "the hold run ends" in err

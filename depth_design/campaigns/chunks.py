@@ -30,7 +30,11 @@ from ..simulation.streamed import flatten_metrics, metric_names
 from ..system.models import LoopModels, build_models, truth_plant
 from .engines import ENGINES
 
-__all__ = ["ENGINES", "ChunkResult", "ChunkTask", "run_chunk"]
+__all__ = ["ENGINES", "FAN_RUNS", "ChunkResult", "ChunkTask", "run_chunk"]
+
+#: Runs whose sampled depth a campaign keeps for the fan of depth responses (the first
+#: ones): its percentiles need no more, and the campaign's memory then does not grow with N.
+FAN_RUNS = 2000
 
 
 @dataclass(frozen=True)
@@ -50,7 +54,8 @@ class ChunkTask:
     gains : ndarray, shape (m, 4)
         ``[kp, ki, kd, u_limit_deg]`` of each run.
     sample_every : int
-        Keep the depth every this many steps (for the fan figure).
+        Keep the depth every this many steps (for the fan figure; of the campaign's first
+        :data:`FAN_RUNS` runs).
     models : LoopModels or None
         The models of ``config`` when the chunk runs in this process (built once for the
         whole campaign); None for a chunk sent to another process, which builds them.
@@ -110,9 +115,14 @@ def _batch_chunk(task: ChunkTask) -> ChunkResult:
         nis_step_sum=r.nis_step_sum,
         nees_available=True,
         tail_max_error=r.tail_max_error,
-        depth_samples=r.depth_samples,
+        depth_samples=r.depth_samples[: _fan_rows(task)].copy(),
         filter_settled_step=r.filter_settled_step,
     )
+
+
+def _fan_rows(task: ChunkTask) -> int:
+    """How many of the chunk's runs keep their sampled depth (those before :data:`FAN_RUNS`)."""
+    return max(0, min(len(task.seeds), FAN_RUNS - task.start))
 
 
 def _run_config(task: ChunkTask, i: int) -> Config:
@@ -175,6 +185,6 @@ def _reference_chunk(task: ChunkTask) -> ChunkResult:
         nis_step_sum=nis_sum,
         nees_available=p_inv is not None,
         tail_max_error=tail,
-        depth_samples=depth,
+        depth_samples=depth[: _fan_rows(task)].copy(),
         filter_settled_step=0,
     )

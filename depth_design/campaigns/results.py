@@ -120,8 +120,9 @@ class MonteCarloResult:
     signals : ScenarioSignals
     sample_index : ndarray of int
         Steps of ``depth_samples``.
-    depth_samples : ndarray, shape (n, m)
-        True depth of each run at ``sample_index``.
+    depth_samples : ndarray, shape (min(n, FAN_RUNS), m)
+        True depth at ``sample_index`` of the first
+        :data:`~depth_design.campaigns.chunks.FAN_RUNS` runs (the fan of depth responses).
     chunk_size : int
     scheduler : str or None
         The Dask scheduler used, if any.
@@ -293,7 +294,8 @@ class MonteCarloResult:
         ax.fill_between(t, q[1], q[3], color="C0", alpha=0.4, label="25–75 %")
         ax.plot(t, q[2], color="C0", lw=1.0, label="median")
         ax.plot(self.signals.t, self.signals.z_ref, "k--", lw=1.0, label="z reference")
-        ax.set(xlabel="time [s]", ylabel="z [m]", title=f"Depth of {self.n} runs")
+        shown = "" if len(z) == self.n else f" (the first {len(z)})"
+        ax.set(xlabel="time [s]", ylabel="z [m]", title=f"Depth of {self.n} runs{shown}")
         ax.invert_yaxis()
         ax.legend(loc="best", fontsize="small")
         ax.grid(True, alpha=0.3)

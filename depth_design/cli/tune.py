@@ -66,6 +66,9 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--budget", type=float, default=None, metavar="SECONDS",
                    help="stop the search after SECONDS and keep the best feasible design "
                         "found so far (default: no limit)")  # fmt: skip
+    p.add_argument("--no-time-domain", action="store_true",
+                   help="tune on the margins alone, without the structure's time-domain "
+                        "requirements (steps, hold run, scenario RMSE)")  # fmt: skip
     p.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
     p.add_argument("--progress", action="store_true",
                    help="show the progress bar on stderr even when it is not a terminal or "
@@ -180,6 +183,10 @@ def run(args: argparse.Namespace) -> int:
                 options["maxiter"] = args.maxiter
             if args.popsize is not None:
                 options["popsize"] = args.popsize
+            if args.no_time_domain:
+                from ..tuning.requirements import StepRequirements
+
+                options["time_domain"] = StepRequirements()
             result = tune(
                 config, args.min_gm_db, args.min_pm_deg, args.max_ms, args.min_disk_margin,
                 structure=args.structure, **options,

@@ -95,11 +95,11 @@ class FaultyFilters:
         self.has_last = np.zeros(B, dtype=bool)
         self.held = np.array(x0_est.T[:3], dtype=float, order="C")  # fed back before the first
         k = kalman
-        self.q = np.ascontiguousarray(k[:, 0:4].T)  # (4, B)
-        self.r = np.ascontiguousarray(k[:, 4:7].T)  # (3, B)
+        self.q = np.array(k[:, 0:4].T, order="C")  # (4, B), writeable: one compiled signature
+        self.r = np.array(k[:, 4:7].T, order="C")  # (3, B)
         self.P = np.zeros((4, 4, B))
         self.P[range(4), range(4)] = k[:, 7:11].T
-        self.F = np.ascontiguousarray(F, dtype=float)  # (4, 4, B)
+        self.F = np.array(F, dtype=float, order="C")  # (4, 4, B)
 
     def kernel_state(self) -> FaultState:
         """The plan and the filters' state as the compiled engine reads and writes them
@@ -174,12 +174,12 @@ def empty_fault_state() -> FaultState:
     )  # fmt: skip
 
 
-@compiled_helper(inline=False)
+@compiled_helper
 def fault_update(
     fs: FaultState, rejections: np.ndarray, reacquired: np.ndarray, status: np.ndarray,
     nonfinite: np.ndarray, last: np.ndarray, has_last: np.ndarray, held: np.ndarray,
     P: np.ndarray, k: int, j: int, b: int, Y: np.ndarray, XP: np.ndarray, XH: np.ndarray,
-    NIS: np.ndarray, PP: np.ndarray, YF: np.ndarray,
+    NIS: np.ndarray, PP: np.ndarray, YF: np.ndarray, W: np.ndarray,
 ) -> None:  # fmt: skip
     """Run ``b``'s measurement and filter update at step ``k`` (row ``j`` of the block).
 
@@ -189,7 +189,9 @@ def fault_update(
     the posterior covariance to ``PP[j, :, :, b]`` and the fed-back measurement (the
     last finite one while the reading is missing) to ``YF[j, :, b]``. The filters'
     state it writes (``rejections`` … ``P``, the fields of ``fs`` of those names) is
-    given apart: numba's parallel loop does not store through a tuple's fields.
+    given apart: numba's parallel loop does not store through a tuple's fields. ``W``
+    ``(B, 56)`` is scratch (row ``b``: ``S``'s adjugate, the innovation, ``K``, ``I − K C``
+    and ``(I − K C) P``), so that a step allocates nothing.
     """
     if fs.signs.shape[0] > 0:
         for i in range(3):
@@ -214,17 +216,17 @@ def fault_update(
     a, bb, c = P[0, 0, b] + fs.r[0, b], P[0, 1, b], P[0, 2, b]
     d, e, f = P[1, 0, b], P[1, 1, b] + fs.r[1, b], P[1, 2, b]
     g, h, i_ = P[2, 0, b], P[2, 1, b], P[2, 2, b] + fs.r[2, b]
-    co = np.empty((3, 3))
-    co[0, 0], co[0, 1], co[0, 2] = e * i_ - f * h, c * h - bb * i_, bb * f - c * e
-    co[1, 0], co[1, 1], co[1, 2] = f * g - d * i_, a * i_ - c * g, c * d - a * f
-    co[2, 0], co[2, 1], co[2, 2] = d * h - e * g, bb * g - a * h, a * e - bb * d
-    det = a * co[0, 0] + bb * co[1, 0] + c * co[2, 0]
-    res = np.empty(3)
-    res[0], res[1], res[2] = y0 - XP[j, 0, b], y1 - XP[j, 1, b], y2 - XP[j, 2, b]
+    # W[b]: adjugate 0…8 (3m+n), innovation 9…11, K 12…23 (3m+n), I − K C 24…39 and
+    # (I − K C) P 40…55 (4m+n)
+    W[b, 0], W[b, 1], W[b, 2] = e * i_ - f * h, c * h - bb * i_, bb * f - c * e
+    W[b, 3], W[b, 4], W[b, 5] = f * g - d * i_, a * i_ - c * g, c * d - a * f
+    W[b, 6], W[b, 7], W[b, 8] = d * h - e * g, bb * g - a * h, a * e - bb * d
+    det = a * W[b, 0] + bb * W[b, 3] + c * W[b, 6]
+    W[b, 9], W[b, 10], W[b, 11] = y0 - XP[j, 0, b], y1 - XP[j, 1, b], y2 - XP[j, 2, b]
     nis = 0.0
     for m in range(3):
         for n in range(3):
-            nis += res[m] * (co[m, n] / det) * res[n]
+            nis += W[b, 9 + m] * (W[b, 3 * m + n] / det) * W[b, 9 + n]
     if not finite:
         nis = np.nan
     rejected = False
@@ -240,57 +242,59 @@ def fault_update(
         rejections[b] += 1
     elif used:
         rejections[b] = 0
-    K = np.zeros((4, 3))
-    if used:
-        for m in range(4):
-            for n in range(3):
-                K[m, n] = (P[m, 0, b] * co[0, n] + P[m, 1, b] * co[1, n]
-                           + P[m, 2, b] * co[2, n]) / det  # fmt: skip
+    for m in range(4):
+        for n in range(3):
+            W[b, 12 + 3 * m + n] = (
+                (P[m, 0, b] * W[b, n] + P[m, 1, b] * W[b, 3 + n] + P[m, 2, b] * W[b, 6 + n]) / det
+                if used else 0.0
+            )  # fmt: skip
     for m in range(4):
         corr = 0.0
         if used:
-            corr = K[m, 0] * res[0] + K[m, 1] * res[1] + K[m, 2] * res[2]
+            corr = (W[b, 12 + 3 * m] * W[b, 9] + W[b, 13 + 3 * m] * W[b, 10]
+                    + W[b, 14 + 3 * m] * W[b, 11])  # fmt: skip
         XH[j, m, b] = XP[j, m, b] + corr
     # Joseph form (I − K C) P (I − K C)ᵀ + K R Kᵀ, C = [I 0], R diagonal
-    I_KH = np.eye(4)
     for m in range(4):
-        for n in range(3):
-            I_KH[m, n] -= K[m, n]
-    A = np.zeros((4, 4))
+        for n in range(4):
+            kmn = W[b, 12 + 3 * m + n] if n < 3 else 0.0
+            W[b, 24 + 4 * m + n] = (1.0 if m == n else 0.0) - kmn
     for m in range(4):
         for n in range(4):
             acc = 0.0
             for t in range(4):
-                acc += I_KH[m, t] * P[t, n, b]
-            A[m, n] = acc
+                acc += W[b, 24 + 4 * m + t] * P[t, n, b]
+            W[b, 40 + 4 * m + n] = acc
     for m in range(4):
         for n in range(4):
             acc = 0.0
             for t in range(4):
-                acc += A[m, t] * I_KH[n, t]
+                acc += W[b, 40 + 4 * m + t] * W[b, 24 + 4 * n + t]
             for t in range(3):
-                acc += K[m, t] * fs.r[t, b] * K[n, t]
+                acc += W[b, 12 + 3 * m + t] * fs.r[t, b] * W[b, 12 + 3 * n + t]
             PP[j, m, n, b] = acc
     NIS[j, b] = nis
     status[k, b] = MISSING if not finite else (REJECTED if rejected else UPDATED)
 
 
-@compiled_helper(inline=False)
-def fault_predict(fs: FaultState, P: np.ndarray, j: int, b: int, PP: np.ndarray) -> None:
+@compiled_helper
+def fault_predict(
+    fs: FaultState, P: np.ndarray, j: int, b: int, PP: np.ndarray, W: np.ndarray
+) -> None:
     """Run ``b``'s covariance prediction ``P⁻ = F P⁺ Fᵀ + Q`` (filterpy's predict, Q
-    diagonal) from ``PP[j, :, :, b]`` into ``P[:, :, b]`` (``fs.P``, given apart)."""
+    diagonal) from ``PP[j, :, :, b]`` into ``P[:, :, b]`` (``fs.P``, given apart); ``W[b]``
+    is scratch (``F P⁺`` in 0…15)."""
     F = fs.F
-    FP = np.empty((4, 4))
     for m in range(4):
         for n in range(4):
             acc = 0.0
             for t in range(4):
                 acc += F[m, t, b] * PP[j, t, n, b]
-            FP[m, n] = acc
+            W[b, 4 * m + n] = acc
     for m in range(4):
         for n in range(4):
             acc = 0.0
             for t in range(4):
-                acc += FP[m, t] * F[n, t, b]
+                acc += W[b, 4 * m + t] * F[n, t, b]
             P[m, n, b] = acc
         P[m, m, b] += fs.q[m, b]

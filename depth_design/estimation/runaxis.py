@@ -17,7 +17,8 @@ Examples
 >>> S = np.stack([np.diag([1.0, 2.0, 4.0]), np.eye(3)], axis=-1)  # (3, 3, 2)
 >>> np.round(inv3(S)[..., 0], 12).diagonal().tolist()
 [1.0, 0.5, 0.25]
->>> float(nees_cholesky(np.diag([1.0, 4.0, 4.0, 4.0]), 1.0, 2.0, 0.0, 0.0))
+>>> P = np.diag([1.0, 4.0, 4.0, 4.0])[None, :, :, None]  # (1, 4, 4, 1): step 0, run 0
+>>> float(nees_cholesky(P, 0, 0, 1.0, 2.0, 0.0, 0.0))
 2.0
 """
 
@@ -62,35 +63,35 @@ def inv3(S: np.ndarray) -> np.ndarray:
     return co / (a * co[0, 0] + b * co[1, 0] + c * co[2, 0])
 
 
-@compiled_helper(inline=False)
-def nees_cholesky(P: np.ndarray, e0: float, e1: float, e2: float, e3: float) -> float:
-    """``eᵀ P⁻¹ e`` of one 4×4 covariance ``P`` by Cholesky: ``P = L Lᵀ``, ``L w = e``,
-    ``eᵀ P⁻¹ e = wᵀ w`` (NaN when ``P`` is not positive definite).
+@compiled_helper
+def nees_cholesky(
+    P: np.ndarray, j: int, b: int, e0: float, e1: float, e2: float, e3: float
+) -> float:
+    """``eᵀ P⁻¹ e`` of the 4×4 covariance ``P[j, :, :, b]`` by Cholesky: ``P = L Lᵀ``,
+    ``L w = e``, ``eᵀ P⁻¹ e = wᵀ w`` (NaN when ``P`` is not positive definite). Written out
+    in scalars, so that the compiled loop allocates nothing for it.
 
     Examples
     --------
     >>> import numpy as np
-    >>> float(nees_cholesky(4 * np.eye(4), 1.0, 1.0, 1.0, 1.0))
+    >>> float(nees_cholesky((4 * np.eye(4))[None, :, :, None], 0, 0, 1.0, 1.0, 1.0, 1.0))
     1.0
     """
-    L = np.zeros((4, 4))
-    for j in range(4):
-        d = P[j, j]
-        for t in range(j):
-            d -= L[j, t] * L[j, t]
-        L[j, j] = np.sqrt(d) if d >= 0.0 else np.nan
-        for r in range(j + 1, 4):
-            off = P[r, j]
-            for t in range(j):
-                off -= L[r, t] * L[j, t]
-            L[r, j] = off / L[j, j]
-    w = np.zeros(4)
-    e = (e0, e1, e2, e3)
-    out = 0.0
-    for r in range(4):
-        off = e[r]
-        for t in range(r):
-            off -= L[r, t] * w[t]
-        w[r] = off / L[r, r]
-        out += w[r] * w[r]
-    return out
+    p00, p10, p11 = P[j, 0, 0, b], P[j, 1, 0, b], P[j, 1, 1, b]
+    p20, p21, p22 = P[j, 2, 0, b], P[j, 2, 1, b], P[j, 2, 2, b]
+    p30, p31, p32, p33 = P[j, 3, 0, b], P[j, 3, 1, b], P[j, 3, 2, b], P[j, 3, 3, b]
+    l00 = np.sqrt(p00) if p00 >= 0.0 else np.nan
+    l10, l20, l30 = p10 / l00, p20 / l00, p30 / l00
+    d = p11 - l10 * l10
+    l11 = np.sqrt(d) if d >= 0.0 else np.nan
+    l21, l31 = (p21 - l20 * l10) / l11, (p31 - l30 * l10) / l11
+    d = p22 - l20 * l20 - l21 * l21
+    l22 = np.sqrt(d) if d >= 0.0 else np.nan
+    l32 = (p32 - l30 * l20 - l31 * l21) / l22
+    d = p33 - l30 * l30 - l31 * l31 - l32 * l32
+    l33 = np.sqrt(d) if d >= 0.0 else np.nan
+    w0 = e0 / l00
+    w1 = (e1 - l10 * w0) / l11
+    w2 = (e2 - l20 * w0 - l21 * w1) / l22
+    w3 = (e3 - l30 * w0 - l31 * w1 - l32 * w2) / l33
+    return w0 * w0 + w1 * w1 + w2 * w2 + w3 * w3

@@ -137,6 +137,11 @@ def _executor(threads: bool) -> ThreadPoolExecutor | _Inline:
     return ThreadPoolExecutor(max_workers=1) if threads else _Inline()
 
 
+def _writeable(a: np.ndarray) -> np.ndarray:
+    """``a`` itself when C-contiguous and writeable, else a copy that is."""
+    return a if a.flags.c_contiguous and a.flags.writeable else np.array(a, order="C")
+
+
 def _unique_rows(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     uniq, inverse = np.unique(a, axis=0, return_inverse=True)
     return uniq, inverse.reshape(-1)
@@ -317,18 +322,18 @@ def _simulate_group(
     fs = ff.kernel_state() if ff is not None else empty_fault_state()
     # the structure's law, on each run's filter model
     law = spec.models.structure.batch_law(spec.laws, spec.gains, F_run, Bf_run)
-    # contiguous arrays: the compiled loop's signature (one compile per structure) says so
-    params = type(law.params)(
-        *(np.ascontiguousarray(f) if isinstance(f, np.ndarray) else f for f in law.params)
-    )
+    # contiguous, writeable arrays: the compiled loop's signature (one compile per
+    # structure) says so; numba types a read-only array apart
+    params = type(law.params)(*(_writeable(f) if isinstance(f, np.ndarray) else f
+                                for f in law.params))  # fmt: skip
     S = np.array(law.state, dtype=float, order="C")
     run_block = kernel.compiled()
 
     # the true states and the filters' priors, stepped in place (copies: the spec is not)
     x = np.array(np.repeat(np.asarray(sc.x0, dtype=float)[:, None], B, axis=1), order="C")
     xp = np.array(spec.x0_est.T, dtype=float, order="C")
-    zref_all = np.ascontiguousarray(signals.z_ref, dtype=float)
-    wz_all = np.ascontiguousarray(signals.w_z, dtype=float)
+    zref_all = _writeable(np.asarray(signals.z_ref, dtype=float))
+    wz_all = _writeable(np.asarray(signals.w_z, dtype=float))
     scratch = kernel.StepScratch.empty(B)
     keep_traj = keep == "trajectories"
     traj = kernel.Trajectories.empty(B if keep_traj else 0, n if keep_traj else 0)
@@ -347,7 +352,8 @@ def _simulate_group(
         kernel.use_threads(B)
         UK, SI, Pinv, Pdiag = _NO_GAINS if faulty else gains_seq.kernel_block(k0, k1)
         run_block(
-            k0, k1 - k0, params, S, x, xp, *noise, zref_all[k0:k1], wz_all[k0:k1],
+            k0, k1 - k0, params, S, x, xp, *(_writeable(a) for a in noise), zref_all[k0:k1],
+            wz_all[k0:k1],
             plant.matrices, plant.index, UK, SI, Pinv, Pdiag, FB, midx, feedback, faulty, fs,
             scratch, acc.acc, traj, samples, sample_slot,
         )  # fmt: skip

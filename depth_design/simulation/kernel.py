@@ -196,14 +196,9 @@ def run_block(
         fs.P,
     )  # fmt: skip
     aF, aI, parts, wtot, wcnt, sf, si = (
-        acc.F,
-        acc.I,
-        acc.parts,
-        acc.win_total,
-        acc.win_counts,
-        acc.step_f,
-        acc.step_i,
-    )
+        acc.F, acc.I, acc.parts, acc.win_total, acc.win_counts, acc.step_f, acc.step_i,
+    )  # fmt: skip
+    work = np.empty((B if faulty else 0, 56))  # the fault filter's scratch, a row per run
     tx, ty, txh, tpd, tin = traj.x, traj.y, traj.x_hat, traj.P_diag, traj.innovation
     tnis, tnees, td, tu, tsat = traj.nis, traj.nees, traj.delta_cmd, traj.u_unsat, traj.saturated
     for c in prange(nchunks):
@@ -224,7 +219,7 @@ def run_block(
                 if faulty:
                     fault_update(
                         fs, rej, reacq, fstatus, nonfin, last, has_last, held, Pf, k, 0, b,
-                        Y, XP, XH, NIS, PP, YF,
+                        Y, XP, XH, NIS, PP, YF, work,
                     )  # fmt: skip
                     status = fstatus[k, b]
                     nis = NIS[0, b]
@@ -263,7 +258,7 @@ def run_block(
                 # the step's NEES and metrics
                 e0, e1, e2, e3 = x0 - h0, x1 - h1, x2 - h2, x3 - h3
                 if faulty:
-                    nees = nees_cholesky(PP[0, :, :, b], e0, e1, e2, e3)
+                    nees = nees_cholesky(PP, 0, b, e0, e1, e2, e3)
                 else:
                     nees = (
                         e0 * (Pinv[j, mi, 0, 0] * e0 + Pinv[j, mi, 0, 1] * e1
@@ -312,7 +307,7 @@ def run_block(
                     x[i, b] = xn
                 # 5. filter predict
                 if faulty:
-                    fault_predict(fs, Pf, 0, b, PP)
+                    fault_predict(fs, Pf, 0, b, PP, work)
                 for i in range(4):
                     xp[i, b] = (
                         FB[mi, i, 0] * h0 + FB[mi, i, 1] * h1 + FB[mi, i, 2] * h2

@@ -771,9 +771,9 @@ def step_sweep(
     >>> from depth_design.config.toml import load_config
     >>> from pathlib import Path
     >>> path = Path(__file__).resolve().parents[2] / "examples" / "cascade.toml"
-    >>> sweep = step_sweep(load_config(path), (1.0, 5.0, 10.0), max_overshoot_pct=5.0)
+    >>> sweep = step_sweep(load_config(path), (1.0, 5.0, 10.0), max_overshoot_pct=2.0)
     >>> [round(o, 1) for o in sweep.overshoot_pct], sweep.overshoot_within
-    ([0.8, 10.8, 0.2], (True, False, True))
+    ([0.8, 3.0, 0.2], (True, False, True))
     """
     if not isinstance(design, Config | LoopModels):
         raise ConfigError(f"step_sweep: design must be a Config or LoopModels; "

@@ -60,6 +60,7 @@ class SearchProgress:
         if self._bar is not None:
             self._bar.set_postfix_str(f"{cost}, {candidates} candidates", refresh=False)
             self._bar.update(generation - self._bar.n)
+            self._bar.refresh()  # every generation shown (tqdm would skip those < 0.1 s apart)
 
     def close(self) -> None:
         """Remove the bar (the search is over)."""

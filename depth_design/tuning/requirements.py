@@ -536,7 +536,7 @@ def scenario_rmse(designs: Sequence[Config | LoopModels]) -> np.ndarray:
     >>> from depth_design.config import load_config
     >>> r = scenario_rmse([load_config("examples/cascade.toml")])
     >>> r.shape, round(float(r[0]), 4)  # scenario_report of a simulate run: the same
-    ((1,), 0.0118)
+    ((1,), 0.0428)
     """
     runs = [as_models(d) for d in designs]
     runs = [m.with_config(replace(m.config, faults=Faults())) for m in runs]
