@@ -110,7 +110,10 @@ class StepScratch(NamedTuple):
 
 class Trajectories(NamedTuple):
     """Every run's trajectories, as the compiled loop writes them (``(B, n, …)``), or
-    zero-sized arrays when they are not kept."""
+    zero-sized arrays when they are not kept: the fields of
+    :class:`~depth_design.simulation.batch_result.BatchTrajectories` but ``status`` (which
+    the fault filter keeps), as a ``NamedTuple``, the form numba compiles (a test keeps the
+    two lists equal)."""
 
     x: np.ndarray
     y: np.ndarray
