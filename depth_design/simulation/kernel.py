@@ -37,9 +37,9 @@ law compiles anew instead of loading stale code.
 
 Examples
 --------
->>> from depth_design.control.pid import PidKernelParams
->>> kernel = compiled()  # doctest: +SKIP
->>> len(cache_key()) == 16
+>>> CHUNK_RUNS, len(cache_key())
+(16, 16)
+>>> cache_dir().name == f"numba-{cache_key()}" or "NUMBA_CACHE_DIR" in os.environ
 True
 """
 
@@ -59,7 +59,7 @@ from numba import prange
 from numba.extending import overload, register_jitable
 
 from ..control.base import LAW_STEPS, law_step
-from ..core.compiled import CALLED_HELPERS, COMPILED_HELPERS
+from ..core.compiled import COMPILED_HELPERS
 from ..estimation.fault_filter import fault_predict, fault_update
 from ..estimation.runaxis import nees_cholesky
 from ..model.faults import MISSING, UPDATED
@@ -381,7 +381,7 @@ def _register() -> None:
     """Make every marked helper and law step callable from compiled code (once each)."""
     for fn in [*COMPILED_HELPERS, *LAW_STEPS.values()]:
         if id(fn) not in _registered:
-            register_jitable(inline="never" if fn in CALLED_HELPERS else "always")(fn)
+            register_jitable(inline="always")(fn)
             _registered.add(id(fn))
     for cls, step in LAW_STEPS.items():
         if cls not in _typed:
@@ -392,10 +392,10 @@ def _register() -> None:
 def compiled() -> Callable[..., None]:
     """:func:`run_block` compiled (numba, parallel, cached on disk; built on first use)."""
     with _lock:
+        _register()  # a structure registered since is typed too
         fn = _compiled.get("run_block")
         if fn is not None:
             return fn
-        _register()
         path = cache_dir()
         path.mkdir(parents=True, exist_ok=True)
         config: Any = numba.config
