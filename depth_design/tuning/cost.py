@@ -50,7 +50,7 @@ from reference-loop runs.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from functools import partial
 
 import numpy as np
@@ -74,7 +74,16 @@ from .evaluation import (
     sweep_config,
 )
 
-__all__ = ["COST_RUNS", "COST_WEIGHTS", "W_SAT", "design_cost", "reference_cost", "step_run_name"]
+__all__ = [
+    "COST_RUNS",
+    "COST_WEIGHTS",
+    "W_SAT",
+    "ScenarioBatch",
+    "design_cost",
+    "reference_cost",
+    "scenario_batch",
+    "step_run_name",
+]
 
 #: Weight of the saturated time in the cost [m·s per s].
 W_SAT = 1.0
@@ -126,11 +135,45 @@ def _total(terms: Sequence[np.ndarray]) -> np.ndarray:
     return np.where(np.isfinite(J), J, np.inf)
 
 
+@dataclass(frozen=True)
+class ScenarioBatch:
+    """The cost's scenario run (the design's own scenario, healthy sensors) of D designs.
+
+    Attributes
+    ----------
+    depth : ndarray, shape (D, n)
+        The true depth at every step [m].
+    saturated_s : ndarray, shape (D,)
+        Time the rudder command spent clipped [s].
+    diverged : ndarray of bool, shape (D,)
+        Runs whose state left the floating-point range.
+    """
+
+    depth: np.ndarray
+    saturated_s: np.ndarray
+    diverged: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.depth.shape[0])
+
+
+def scenario_batch(designs: Sequence[Config | LoopModels]) -> ScenarioBatch:
+    """Fly the cost's scenario run of every design through the batch engine (one batch;
+    each run's models reuse its design's)."""
+    runs = [m.with_config(_scenario_run(m.config)) for m in (as_models(d) for d in designs)]
+    b = simulate_batch(runs, sample_every=1)
+    assert b.depth_samples is not None
+    first = runs[0].config
+    sat_s = b.metrics["control.saturated_fraction"] * first.n_steps * first.scenario.ts
+    return ScenarioBatch(b.depth_samples, sat_s, b.diverged)
+
+
 def design_cost(
     designs: Sequence[Config | LoopModels],
     *,
     sweep: SweepBatch | None = None,
     hold: HoldBatch | None = None,
+    scenario: ScenarioBatch | None = None,
 ) -> np.ndarray:
     """The cost ``J`` of each design.
 
@@ -149,6 +192,8 @@ def design_cost(
         has been flown already (for the time-domain constraints); flown here otherwise.
     hold : HoldBatch, optional
         Their hold run, likewise.
+    scenario : ScenarioBatch, optional
+        Their scenario run (:func:`scenario_batch`), likewise.
 
     Returns
     -------
@@ -158,11 +203,12 @@ def design_cost(
     Raises
     ------
     ConfigError
-        When ``sweep`` or ``hold`` is not of these designs (another count, other sizes).
+        When ``sweep``, ``hold`` or ``scenario`` is not of these designs (another count,
+        other sizes).
 
     Examples
     --------
-    >>> from dataclasses import replace
+    >>> from dataclasses import dataclass, replace
     >>> from depth_design.config import Config
     >>> cfg = Config()
     >>> cfg = replace(cfg, scenario=replace(cfg.scenario, duration=10.0, steps=((2.0, 10.0),),
@@ -192,12 +238,17 @@ def design_cost(
         for j, s in enumerate(sweep.sizes_m)
     ]
     terms.append(_terms("hold", hold.itae, hold.saturated_s))
-    runs = [m.with_config(_scenario_run(m.config)) for m in models]
-    b = simulate_batch(runs, sample_every=1)
-    assert b.depth_samples is not None
-    first = runs[0].config
-    sat_s = b.metrics["control.saturated_fraction"] * first.n_steps * first.scenario.ts
-    terms.append(_terms("scenario", run_itae(first, b.depth_samples.T, b.signals.z_ref), sat_s))
+    if scenario is None:
+        scenario = scenario_batch(models)
+    elif len(scenario) != len(models):
+        raise ConfigError(
+            f"scenario must be the scenario run of these {len(models)} designs; got "
+            f"{len(scenario)}"
+        )
+    # the scenario run is the design's own scenario: the same signals, the same events
+    first = _scenario_run(models[0].config)
+    itae = run_itae(first, scenario.depth.T, models[0].signals.z_ref)
+    terms.append(_terms("scenario", itae, scenario.saturated_s))
     return _total(terms)
 
 

@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from types import MappingProxyType
 from typing import Any
 
@@ -44,10 +44,9 @@ from ..analysis.stacked_margins import StackedMargins
 from ..config.config import Config
 from ..core.errors import ConfigError
 from ..core.validation import Interval, OptionalInterval
-from ..model.faults import Faults
-from ..simulation.batch import simulate_batch
 from ..system.loops import LOOP_KEYS
 from ..system.models import LoopModels, as_models
+from .cost import ScenarioBatch, scenario_batch
 from .evaluation import (
     HOLD_END_S,
     RMSE_WINDOW_S,
@@ -526,10 +525,13 @@ def time_domain_violations(
     return requirements.violations(sweep, hold, rmse)
 
 
-def scenario_rmse(designs: Sequence[Config | LoopModels]) -> np.ndarray:
+def scenario_rmse(
+    designs: Sequence[Config | LoopModels], scenario: ScenarioBatch | None = None
+) -> np.ndarray:
     """``rmse_z_30_40`` of every design's own scenario with healthy sensors (the cost's
-    scenario run), through the batch engine: ``(D,)`` [m]; inf for a run that diverged, NaN
-    when the scenario ends before the window.
+    scenario run, :func:`~depth_design.tuning.cost.scenario_batch`, flown here unless
+    given), through the batch engine: ``(D,)`` [m]; inf for a run that diverged, NaN when
+    the scenario ends before the window.
 
     Examples
     --------
@@ -538,14 +540,13 @@ def scenario_rmse(designs: Sequence[Config | LoopModels]) -> np.ndarray:
     >>> r.shape, round(float(r[0]), 4)  # scenario_report of a simulate run: the same
     ((1,), 0.0428)
     """
-    runs = [as_models(d) for d in designs]
-    runs = [m.with_config(replace(m.config, faults=Faults())) for m in runs]
-    b = simulate_batch(runs, sample_every=1)
-    assert b.depth_samples is not None
-    err = b.signals.z_ref[None, :] - b.depth_samples
-    t = b.signals.t
+    models = [as_models(d) for d in designs]
+    b = scenario_batch(models) if scenario is None else scenario
+    signals = models[0].signals  # the scenario run's: the design's own scenario
+    err = signals.z_ref[None, :] - b.depth
+    t = signals.t
     if not np.any((t >= RMSE_WINDOW_S[0]) & (t < RMSE_WINDOW_S[1])):
-        return np.full(len(runs), np.nan)
+        return np.full(len(models), np.nan)
     with np.errstate(over="ignore", invalid="ignore"):
         out = np.array([rmse_window(t, e) for e in err])
     return np.where(b.diverged | ~np.isfinite(out), np.inf, out)

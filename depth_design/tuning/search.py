@@ -67,7 +67,7 @@ from ..core.validation import (
 from ..model.faults import Faults
 from ..system.loop_matrices import LoopMatrices, loop_matrices
 from ..system.models import LoopModels, build_models
-from .cost import design_cost
+from .cost import ScenarioBatch, design_cost, scenario_batch
 from .evaluation import STEP_SIZES_M, HoldBatch, SweepBatch, hold_batch, sweep_batch
 from .progress import SearchProgress
 from .requirements import (
@@ -125,7 +125,10 @@ class _Problem:
         #: the sweep and hold runs (and the scenario's RMSE, when a bound needs it) of the
         #: candidates that met the margins, flown once for the time-domain constraints; the
         #: cost reuses the runs
-        self.flown: dict[tuple[float, ...], tuple[SweepBatch, HoldBatch, np.ndarray | None]] = {}
+        self.flown: dict[
+            tuple[float, ...],
+            tuple[SweepBatch, HoldBatch, ScenarioBatch | None, np.ndarray | None],
+        ] = {}
         self.n_margin_constraints = len(LOOPS) * len(criteria_names(req))
         self.n_constraints = self.n_margin_constraints + len(step_req.names())
 
@@ -180,11 +183,15 @@ class _Problem:
         give their time-domain constraint values, ``(n_rows, len(keys))``."""
         designs = [self.built[key] for key in keys]
         sweep, hold = sweep_batch(designs, STEP_SIZES_M), hold_batch(designs)
-        rmse = scenario_rmse(designs) if self.step_req.needs_scenario else None
+        scenario = scenario_batch(designs) if self.step_req.needs_scenario else None
+        rmse = None if scenario is None else scenario_rmse(designs, scenario)
         self.n_simulated += len(designs)
         for i, key in enumerate(keys):
-            self.flown[key] = (_rows(sweep, [i]), _rows(hold, [i]),
-                               None if rmse is None else rmse[i : i + 1])  # fmt: skip
+            self.flown[key] = (
+                _rows(sweep, [i]), _rows(hold, [i]),
+                None if scenario is None else _rows(scenario, [i]),
+                None if rmse is None else rmse[i : i + 1],
+            )  # fmt: skip
         return self.step_req.violations(sweep, hold, rmse)
 
     def objective(self, x: np.ndarray) -> np.ndarray:
@@ -196,20 +203,22 @@ class _Problem:
         designs = [self.models(np.array(key)) for key in keys]
         flown = [self.flown.get(key) for key in keys]
         if all(f is not None for f in flown):  # the constraints' runs, flown already
-            sweep = _stacked([f[0] for f in flown if f is not None])
-            hold = _stacked([f[1] for f in flown if f is not None])
-            J = design_cost(designs, sweep=sweep, hold=hold)
+            done = [f for f in flown if f is not None]
+            sweep, hold = _stacked([f[0] for f in done]), _stacked([f[1] for f in done])
+            scenarios = [f[2] for f in done if f[2] is not None]
+            scenario = _stacked(scenarios) if len(scenarios) == len(done) else None
+            J = design_cost(designs, sweep=sweep, hold=hold, scenario=scenario)
         else:
             self.n_simulated += len(designs)
             J = design_cost(designs)
         return J if x.ndim == 2 else J[:1]
 
 
-B_ = TypeVar("B_", SweepBatch, HoldBatch)
+B_ = TypeVar("B_", SweepBatch, HoldBatch, ScenarioBatch)
 
 
 def _rows(batch: B_, index: Sequence[int]) -> B_:
-    """The designs ``index`` of a sweep or hold batch (its arrays have the designs first)."""
+    """The designs ``index`` of a sweep, hold or scenario batch (arrays: designs first)."""
     arrays: dict[str, Any] = {
         f.name: getattr(batch, f.name)[list(index)]
         for f in fields(batch) if isinstance(getattr(batch, f.name), np.ndarray)
@@ -218,7 +227,7 @@ def _rows(batch: B_, index: Sequence[int]) -> B_:
 
 
 def _stacked(batches: Sequence[B_]) -> B_:
-    """One sweep or hold batch of the designs of ``batches``, in order."""
+    """One sweep, hold or scenario batch of the designs of ``batches``, in order."""
     first = batches[0]
     arrays: dict[str, Any] = {
         f.name: np.concatenate([getattr(b, f.name) for b in batches])
@@ -308,7 +317,7 @@ def _tune(
         worst = req.shortfalls(margins)
         key = tuple(float(v) for v in res.x)
         if not worst and key in problem.flown:
-            sweep, hold, rmse = problem.flown[key]
+            sweep, hold, _, rmse = problem.flown[key]
             worst = step_req.shortfalls(sweep, hold, 0, rmse)
         what = worst[0][1] if worst else "the closed loop could not be analysed"
         spent = f" (the budget of {budget_s:g} s stopped the search)" if stopped_by_budget else ""
