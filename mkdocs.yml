@@ -76,3 +76,5 @@ nav:
   - Tuning, cascade and LQI: tuning.md
   - Sensor faults, and many runs at once: faults.md
   - Use it as a CI gate: ci-gate.md
+  - Worst-case margins and the robust gate: robust.md
+  - Gain scheduling: scheduling.md

@@ -391,12 +391,12 @@ def report_sections() -> str:
 
     From :data:`depth_design.reporting.design_report.DESIGN_SECTIONS`.
     """
-    from depth_design.reporting.design_report import DESIGN_SECTIONS
+    from depth_design.reporting.design_report import DESIGN_SECTIONS, OPTIONAL_SECTIONS
 
+    sections = {**DESIGN_SECTIONS, **OPTIONAL_SECTIONS}
     return (
         "\n".join(
-            f"{i}. **{title}**: {what}."
-            for i, (title, what) in enumerate(DESIGN_SECTIONS.items(), 1)
+            f"{i}. **{title}**: {what}." for i, (title, what) in enumerate(sections.items(), 1)
         )
         + "\n"
     )

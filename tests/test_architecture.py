@@ -36,6 +36,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("simulation",),
     ("analysis", "identification"),
     ("tuning", "campaigns"),
+    ("scheduling",),
     ("reporting",),
     ("interactive",),
     ("cli",),

@@ -25,10 +25,7 @@ sampled value must satisfy the field's constraint at both ends of its range
 from __future__ import annotations
 
 import dataclasses
-import math
-import re
 from collections.abc import Sequence
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -37,6 +34,7 @@ from ..config.config import SECTIONS, Config
 from ..control.registry import STRUCTURES
 from ..control.settings import Controller
 from ..core.errors import ConfigError
+from ..core.ranges import RangeItem, range_items
 from ..model.stacked import VEHICLE_FIELDS
 from ..model.truth import TRUTH_MODELS
 from ..model.vehicle import Vehicle
@@ -65,20 +63,8 @@ FAN_POINTS = 400
 # parameter sampling
 
 
-@dataclass(frozen=True)
-class VaryItem:
-    """One sampled parameter: uniform within ``± half_width`` (× nominal if relative)."""
-
-    name: str
-    half_width: float
-    relative: bool
-
-    def describe(self) -> str:
-        return (
-            f"{self.name}=±{self.half_width * 100:g}%"
-            if self.relative
-            else (f"{self.name}=±{self.half_width:g}")
-        )
+#: One sampled parameter: uniform within ``± half_width`` (× nominal if relative).
+VaryItem = RangeItem
 
 
 def _allowed(config: Config | None) -> tuple[str, ...]:
@@ -92,12 +78,6 @@ def _allowed(config: Config | None) -> tuple[str, ...]:
     if config.plant.linear:
         return VARY_FIELDS
     return (*truth_fields(config.plant.model), *gains)
-
-
-_ITEM = re.compile(
-    r"^\s*(?P<name>[A-Za-z_0-9]+)\s*=\s*(?:±|\+-|\+/-)\s*(?P<num>[0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)"
-    r"\s*(?P<pct>%?)\s*$"
-)
 
 
 def truth_fields(model: str) -> tuple[str, ...]:
@@ -158,17 +138,10 @@ def parse_vary(spec: str | None, config: Config | None = None) -> tuple[VaryItem
     ...
     depth_design.core.errors.ConfigError: --vary item 'a3=±10%' names an unknown parameter ...
     """
-    if spec is None or not spec.strip():
-        return ()
     items: list[VaryItem] = []
-    for raw in spec.split(","):
-        m = _ITEM.match(raw)
-        if m is None:
-            raise ConfigError(
-                f"--vary item {raw.strip()!r} must look like 'name=±10%' or 'name=±0.5'"
-            )
-        name, num, pct = m["name"], float(m["num"]), m["pct"] == "%"
-        allowed = _allowed(config)
+    allowed = _allowed(config)
+    for item in range_items(spec, "--vary"):
+        name, raw = item.name, item.text
         if name not in allowed:
             hint = ""
             if config is not None and not config.plant.linear and name in VEHICLE_FIELDS:
@@ -177,15 +150,9 @@ def parse_vary(spec: str | None, config: Config | None = None) -> tuple[VaryItem
                     f"{config.plant.model!r}, whose coefficients vary)"
                 )
             raise ConfigError(
-                f"--vary item {raw.strip()!r} names an unknown parameter {name!r}{hint}; "
+                f"--vary item {raw!r} names an unknown parameter {name!r}{hint}; "
                 f"allowed: {', '.join(allowed)}"
             )
-        if any(i.name == name for i in items):
-            raise ConfigError(f"--vary item {raw.strip()!r} repeats the parameter {name!r}")
-        width = num / 100 if pct else num
-        if not (math.isfinite(width) and width > 0):
-            raise ConfigError(f"--vary item {raw.strip()!r} must have a width > 0; got {num!r}")
-        item = VaryItem(name, width, pct)
         structure = None if config is None else config.controller.structure
         if (
             name in ("kp", "ki", "kd")
@@ -194,7 +161,7 @@ def parse_vary(spec: str | None, config: Config | None = None) -> tuple[VaryItem
         ):
             others = ", ".join(p for p in _allowed(config) if p not in ("kp", "ki", "kd"))
             raise ConfigError(
-                f"--vary item {raw.strip()!r} varies a PID gain, but controller.structure is "
+                f"--vary item {raw!r} varies a PID gain, but controller.structure is "
                 f"{structure!r}; allowed for it: {others}"
             )
         if config is not None:
@@ -203,7 +170,7 @@ def parse_vary(spec: str | None, config: Config | None = None) -> tuple[VaryItem
             for end in (lo, hi):
                 if not constraint.contains(end):
                     raise ConfigError(
-                        f"--vary item {raw.strip()!r} reaches {name} = {end:g}, outside "
+                        f"--vary item {raw!r} reaches {name} = {end:g}, outside "
                         f"{constraint.describe()}"
                     )
         items.append(item)
@@ -219,9 +186,7 @@ def _nominal(name: str, config: Config) -> float:
 
 
 def _range(item: VaryItem, config: Config) -> tuple[float, float]:
-    nominal = _nominal(item.name, config)
-    half = abs(nominal) * item.half_width if item.relative else item.half_width
-    return nominal - half, nominal + half
+    return item.bounds(_nominal(item.name, config))
 
 
 def run_seeds(seed: int, n: int) -> np.ndarray:

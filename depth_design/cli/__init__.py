@@ -23,6 +23,7 @@ from . import (
     margins,
     montecarlo,
     report,
+    schedule,
     simulate,
     tune,
 )
@@ -30,7 +31,8 @@ from . import (
 __all__ = ["main"]
 
 SUBCOMMANDS = [
-    simulate, margins, report, montecarlo, tune, compare, linearize, experiment, identify
+    simulate, margins, report, montecarlo, tune, compare, linearize, experiment, identify,
+    schedule,
 ]  # fmt: skip
 
 

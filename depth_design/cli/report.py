@@ -8,7 +8,8 @@ from typing import Any
 
 from ..analysis.gate import GateThresholds
 from ..core.files import check_output_dir
-from ._common import add_config_argument, models_from_args
+from ._common import add_config_argument
+from .schedule import scheduled_models_from_args
 
 
 def add_parser(sub: Any) -> None:
@@ -48,18 +49,28 @@ def add_parser(sub: Any) -> None:
         metavar="Z",
         help="disk-margin threshold α of the summary (default: not checked)",
     )
+    p.add_argument(
+        "--uncertain",
+        metavar="SPEC",
+        help="a box of true-plant and filter parameters ('a2=±20%%,b1=±20%%'): adds the "
+        "section on the worst-case margins over it",
+    )
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    models = models_from_args(args)
+    models = scheduled_models_from_args(args)  # a [schedule] frozen at its speed
     thresholds = GateThresholds(
         min_gm_db=args.min_gm_db, min_pm_deg=args.min_pm_deg, min_disk_margin=args.min_disk_margin
     )
+    if args.uncertain is not None:  # a bad box fails before the analysis
+        from ..analysis.uncertainty import UncertainBox
+
+        UncertainBox.parse(args.uncertain, models.config)
     check_output_dir(args.out, args.force)  # fail before the analysis, not after it
     from ..reporting.design_report import design_report, write_design_report
 
-    report = design_report(models, thresholds=thresholds)
+    report = design_report(models, thresholds=thresholds, uncertain=args.uncertain)
     written = write_design_report(report, models.config, args.out, force=args.force)
     summary = report.sections[0]
     verdict = (summary.status or "").upper()

@@ -66,6 +66,10 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--budget", type=float, default=None, metavar="SECONDS",
                    help="stop the search after SECONDS and keep the best feasible design "
                         "found so far (default: no limit)")  # fmt: skip
+    p.add_argument("--uncertain", metavar="SPEC",
+                   help="a box of true-plant and filter parameters ('a2=±20%%,b1=±20%%', the "
+                        "syntax of montecarlo --vary): the margins must hold over its worst "
+                        "case, not only on the nominal plant")  # fmt: skip
     p.add_argument("--no-time-domain", action="store_true",
                    help="tune on the margins alone, without the structure's time-domain "
                         "requirements (steps, hold run, scenario RMSE)")  # fmt: skip
@@ -145,8 +149,21 @@ def _header(args: argparse.Namespace, result: TuningResult) -> str:
         f"# written by depth-design tune --structure {result.structure} {how}\n"
         f"# requirements: {result.requirements.describe()}\n"
         f"# time-domain requirements: {'none' if td is None else td.describe()}\n"
-        f"# estimator loop: GM up {m.gm_upper_db:.2f} dB, PM {m.pm_deg:.2f}°; "
+        + _box_line(result)
+        + f"# estimator loop: GM up {m.gm_upper_db:.2f} dB, PM {m.pm_deg:.2f}°; "
         f"10 m step settles in {_f(result.step.settling_time_s)} s; cost J {result.cost:.4g}\n"
+    )
+
+
+def _box_line(result: TuningResult) -> str:
+    """The header's line on the box a design was tuned over (none without one)."""
+    if "uncertain" not in result.settings:
+        return ""
+    w = result.settings["worst_case"]["estimator_loop"]
+    return (
+        f"# over the box {result.settings['uncertain']}: estimator loop worst GM up "
+        f"{_f(w['gm_db'])} dB, worst PM {_f(w['pm_deg'])}° "
+        f"({len(result.settings['robust_rounds'])} rounds of worst-case search)\n"
     )
 
 
@@ -154,6 +171,11 @@ def run(args: argparse.Namespace) -> int:
     analytic = args.crossover is not None or args.target_pm is not None
     if analytic and (args.crossover is None or args.target_pm is None):
         raise ConfigError("--crossover and --target-pm go together; got only one of them")
+    if analytic and args.uncertain is not None:
+        raise ConfigError(
+            "--uncertain needs the search: --crossover/--target-pm place one PID on the "
+            "nominal plant"
+        )
     if analytic and args.structure != "pid":
         raise ConfigError(
             f"--crossover/--target-pm place a PID's crossover; got --structure {args.structure}"
@@ -184,6 +206,8 @@ def run(args: argparse.Namespace) -> int:
                 options["maxiter"] = args.maxiter
             if args.popsize is not None:
                 options["popsize"] = args.popsize
+            if args.uncertain is not None:
+                options["uncertain"] = args.uncertain
             if args.no_time_domain:
                 from ..tuning.requirements import StepRequirements
 

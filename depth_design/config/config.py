@@ -29,7 +29,7 @@ Examples
 4001
 >>> list(SECTIONS)  # doctest: +NORMALIZE_WHITESPACE
 ['vehicle', 'controller', 'kalman', 'sensor', 'scenario', 'faults', 'plant', 'remus100',
- 'reference', 'cascade', 'lqi']
+ 'schedule', 'reference', 'cascade', 'lqi']
 """
 
 from __future__ import annotations
@@ -49,6 +49,7 @@ from ..model.scenario import Scenario
 from ..model.sensors import Sensor
 from ..model.truth import PlantSettings
 from ..model.vehicle import Vehicle
+from .schedule import Schedule
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..control.cascade import Cascade
@@ -67,6 +68,7 @@ CORE_SECTIONS: dict[str, type] = {
     "faults": Faults,
     "plant": PlantSettings,
     "remus100": Remus100,
+    "schedule": Schedule,
 }
 
 #: Every section, in the order of a written file: the core sections, then the structures'.
@@ -125,7 +127,9 @@ def _with_structure_sections(cls: _C) -> _C:
 class Config:
     """A whole design: vehicle (the design model), controller, filter, sensors, scenario,
     sensor faults, the truth plant flown (``plant``, and the nonlinear vehicle's
-    coefficients ``remus100``), and the sections of the control structures
+    coefficients ``remus100``), a gain schedule over speed (``schedule``, empty unless
+    ``depth-design schedule`` wrote one: the other sections are then the design frozen at
+    the configuration's speed), and the sections of the control structures
     (``reference``, ``cascade``, ``lqi``).
 
     Examples
@@ -146,6 +150,7 @@ class Config:
     faults: Faults = field(default_factory=Faults)
     plant: PlantSettings = field(default_factory=PlantSettings)
     remus100: Remus100 = field(default_factory=Remus100)
+    schedule: Schedule = field(default_factory=Schedule)
     # …and one field per section of the control structures, added from the registry
     if TYPE_CHECKING:  # what type checkers see of the built-in structures' sections
         reference: ReferenceModel = field(default_factory=ReferenceModel)

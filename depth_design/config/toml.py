@@ -34,6 +34,7 @@ from ..core.files import read_text, write_text_atomic
 from ..core.validation import InstanceOf, PathLike, checked, format_value
 from ..model.truth import TRUTH_MODELS
 from .config import SECTIONS, Config, check_keys, section_class
+from .schedule import schedule_columns
 
 __all__ = [
     "config_from_dict",
@@ -103,12 +104,14 @@ def load_config(path: str | Path) -> Config:
 
 @checked(config=_CONFIG)
 def config_to_dict(config: Config) -> dict[str, dict[str, Any]]:
-    """Every field of every section as plain TOML-able values (unset ``a2_est`` omitted, and
-    a truth plant's coefficients left out when that plant is not flown and they are at
-    their defaults)."""
+    """Every field of every section as plain TOML-able values (unset ``a2_est`` omitted, a
+    truth plant's coefficients left out when that plant is not flown and they are at their
+    defaults, and ``[schedule]`` left out when it is at its defaults: no schedule)."""
     out: dict[str, dict[str, Any]] = {}
     for name in SECTIONS:
         section = getattr(config, name)
+        if name == "schedule" and section == type(section)():
+            continue  # no schedule: not written, as before there was one
         if name in _PLANT_SECTIONS and _PLANT_SECTIONS[name] != config.plant.model:
             if section == type(section)():
                 continue  # another plant's coefficients, at their defaults: not written
@@ -132,6 +135,9 @@ def config_to_toml(config: Config) -> str:
         header += (
             f"# kalman.a2_est unset: the filter's model uses vehicle.a2 = {config.vehicle.a2!r}\n"
         )
+    if config.schedule.active:
+        columns = schedule_columns(config.controller.structure)
+        header += f"# schedule.points columns: speed [m/s], {', '.join(columns)}\n"
     return header + tomli_w.dumps(config_to_dict(config))
 
 

@@ -46,7 +46,7 @@ import numpy as np
 
 from ..core.compiled import clip
 from ..core.params import param
-from ..core.validation import Interval, Vector, validate_dataclass
+from ..core.validation import Interval, Optional, Vector, validate_dataclass
 from ..model.discretization import DiscreteModel
 from .base import (
     STATE_LAW_INPUTS,
@@ -105,6 +105,11 @@ class Lqi:
         ``δ_act`` [1/rad²] and ``ξ`` [1/(m·s)²].
     r : float
         Command weight [1/rad²].
+    K : tuple of 5 floats or None
+        An explicit gain ``[K_z, K_θ, K_q, K_δ, K_ξ]`` used instead of the one ``dlqr``
+        computes from the weights (a gain-scheduled LQI frozen at one speed, whose gain is
+        interpolated between design points: :mod:`depth_design.scheduling`); ``None``
+        (the default): the gain is computed from the weights.
 
     Examples
     --------
@@ -116,6 +121,9 @@ class Lqi:
         (1.0, 1.0, 1.0, 0.0, 1.0), Vector(5, _NON_NEGATIVE), "state weights", "1/state²"
     )
     r: float = param(100.0, Interval(0.0, None, "neither"), "command weight", "1/rad²")
+    K: tuple[float, ...] | None = param(
+        None, Optional(Vector(5)), "explicit gain, used instead of dlqr's (unset: dlqr)", ""
+    )
 
     def __post_init__(self) -> None:
         validate_dataclass(self, "lqi")
@@ -133,7 +141,8 @@ def augmented_model(model: DiscreteModel) -> tuple[np.ndarray, np.ndarray]:
 
 
 def lqi_gain(model: DiscreteModel, weights: Lqi) -> np.ndarray:
-    """``K = [K_z, K_θ, K_q, K_δ, K_ξ]`` from :func:`control.dlqr` on :func:`augmented_model`.
+    """``K = [K_z, K_θ, K_q, K_δ, K_ξ]`` from :func:`control.dlqr` on :func:`augmented_model`
+    (or ``weights.K`` itself when it is set: an explicit gain).
 
     Raises
     ------
@@ -143,6 +152,8 @@ def lqi_gain(model: DiscreteModel, weights: Lqi) -> np.ndarray:
     """
     import control as ct
 
+    if weights.K is not None:
+        return np.array(weights.K, dtype=float)
     A, B = augmented_model(model)
     K, _, _ = ct.dlqr(A, B, np.diag(weights.q_diag), np.array([[weights.r]]))
     return np.asarray(K, dtype=float).reshape(5)
@@ -362,7 +373,7 @@ class LqiStructure(ModelFollowingStructure):
 
     def apply_gains(self, config: Any, values: Mapping[str, float]) -> Lqi:
         w = tuple(values[f"lqi.q_diag[{i}]"] for i in range(5))
-        return replace(config.lqi, q_diag=w, r=1.0)
+        return replace(config.lqi, q_diag=w, r=1.0, K=None)  # the gain from the weights
 
 
 #: The structure the registry lists.

@@ -50,6 +50,7 @@ __all__ = [
     "CONSISTENCY_RUNS",
     "DESIGN_SECTIONS",
     "LOOP_TITLES",
+    "OPTIONAL_SECTIONS",
     "REPORT_NAME",
     "VEHICLE_RUNS",
     "design_report",
@@ -89,6 +90,18 @@ DESIGN_SECTIONS = {
     "and the run's own windowed NIS, estimation errors and divergence check",
     "Limit cycle": "only when a loop is unstable: the describing-function prediction "
     "(frequency, amplitudes) beside the oscillation measured in the simulation",
+}
+
+#: The sections :func:`design_report` adds when asked for (a box) or when the design has
+#: what they show (a schedule), after those of :data:`DESIGN_SECTIONS`.
+OPTIONAL_SECTIONS = {
+    "Over the speed range": "only for a gain-scheduled design: the frozen-speed margins of "
+    "the scheduled design at its design points and on a grid ten times finer, beside the "
+    "fixed-gain design's, with the thresholds applied over the grid",
+    "Over the parameter box": "only with a box of uncertain parameters: every loop's "
+    "worst-case margins over it with the plants that attain them, the worst of a uniform "
+    "sample beside them, the robust stability scale, the thresholds applied to the worst "
+    "case, and each margin against each parameter with the others at their worst",
 }
 
 #: The loops of a design, by the keys the gate uses, with how the report names them.
@@ -144,6 +157,8 @@ def design_report(
     title: str | None = None,
     consistency_runs: int = CONSISTENCY_RUNS,
     vehicle_runs: int = VEHICLE_RUNS,
+    uncertain: str | None = None,
+    uncertain_samples: int = 10_000,
 ) -> Report:
     """The loop-shaping report of a design, built from the library's analysis.
 
@@ -172,6 +187,11 @@ def design_report(
         Monte Carlo runs of the NEES/NIS consistency test (batch engine), ≥ 2.
     vehicle_runs : int
         Monte Carlo runs of the section "On the vehicle" (a nonlinear truth only), ≥ 2.
+    uncertain : str, optional
+        A box of uncertain parameters (``"a2=±20%,b1=±20%"``): adds the section "Over the
+        parameter box" (:func:`~depth_design.analysis.worst_case.worst_case_margins`).
+    uncertain_samples : int
+        Plants of the uniform sample the worst case is checked against.
 
     Returns
     -------
@@ -222,9 +242,107 @@ def design_report(
     _filter_section(report, models, result, consistency_runs)
     if unstable:
         _limit_cycle_section(report, models, result, unstable)
+    if config.schedule.active:
+        _schedule_section(report, config, thresholds)
+    if uncertain is not None:
+        _box_section(report, models, uncertain, uncertain_samples, thresholds)
     if not config.plant.linear:
         _vehicle_section(report, models, vehicle_runs)
     return report
+
+
+def _box_section(
+    report: Report, models: LoopModels, spec: str, samples: int, thresholds: GateThresholds
+) -> None:
+    from ..analysis.worst_case import worst_case_margins
+
+    wc = worst_case_margins(models, spec, n_samples=samples)
+    gate = wc.gate(thresholds)
+    s = report.add_section("Over the parameter box", status="pass" if gate.passed else "fail")
+    s.add_text(
+        f"The design as built (law and filter held) on every plant of the box {wc.box.describe()}"
+        f": the worst case of each margin, found by optimisation over the box (its vertices, a "
+        f"Sobol fill, compass searches from the worst of them), and the worst of {wc.n_samples} "
+        f"plants sampled uniformly, through the same margins. {wc.evaluations} plants were "
+        f"analysed in {sum(wc.seconds.values()):.1f} s."
+    )
+    rows = []
+    for loop, crits in wc.worst.items():
+        for c, w in crits.items():
+            sw = None if wc.sampled_worst is None else wc.sampled_worst[loop][c]
+            rows.append([
+                LOOP_TITLES.get(loop, loop), c, _fmt(_none(wc.nominal[loop][c])),
+                Cell(_worst_text(w), "pass" if w.stable else "fail"),
+                "" if sw is None else _worst_text(sw),
+                ", ".join(f"{k} = {v:.4g}" for k, v in w.parameters.items()),
+            ])  # fmt: skip
+    s.add_table(
+        ["loop", "criterion", "nominal", "worst case", "sampled worst", "worst plant"], rows,
+        caption="gm_db: the upper gain margin [dB]; gm_lower_db: the lower one [dB]; pm_deg: "
+        "the phase margin [°]; disk_margin: α; stability_index: the largest Re(p), or |p| "
+        "of a discrete loop. ∞: no crossing.",
+    )  # fmt: skip
+    if wc.robust_stability:
+        s.add_table(
+            ["loop", "robust stability scale", "destabilising plant"],
+            [[LOOP_TITLES.get(k, k), ("≥ " if r.reached_limit else "") + f"{r.value:.4g}",
+              ", ".join(f"{n} = {v:.4g}" for n, v in r.parameters.items())]
+             for k, r in wc.robust_stability.items()],
+            caption="The largest factor on the box's half-widths with every plant stable.",
+        )  # fmt: skip
+    s.add_table(
+        ["check", "result", "detail"],
+        [[f"{c.loop}: {c.criterion}", Cell("PASS", "pass") if c.passed else Cell("FAIL", "fail"),
+          c.message] for c in gate.checks],
+    )  # fmt: skip
+    s.add_figure(
+        wc.plot(),
+        "Each margin against each parameter of the box, the others at that margin's worst "
+        "plant (dots: the worst case).",
+    )
+
+
+def _schedule_section(report: Report, config: Config, thresholds: GateThresholds) -> None:
+    from ..scheduling.check import check_schedule
+
+    check = check_schedule(config)
+    gate = check.gate(thresholds)
+    s = report.add_section("Over the speed range", status="pass" if gate.passed else "fail")
+    s.add_text(
+        f"The design's gains are scheduled over forward speed ({check.speeds.size} design "
+        f"points, {config.schedule.interpolation} in speed between them). Frozen at each of "
+        f"{check.fine.size} speeds from {check.fine[0]:g} to {check.fine[-1]:g} m/s, on the "
+        f"design model at that speed, the scheduled design beside the fixed-gain one (the "
+        f"design point at {check.fixed_speed:g} m/s held at every speed)."
+    )
+
+    def cell(x: dict[str, Any]) -> str:
+        return "none" if x["value"] is None else f"{x['value']:.2f} at {x['speed_m_s']:g} m/s"
+
+    rows = [
+        [design, LOOP_TITLES.get(k, k),
+         Cell("yes", "pass") if r["stable_everywhere"] else Cell("NO", "fail"),
+         cell(r["gm_upper_db"]), cell(r["gm_lower_db"]), cell(r["pm_deg"])]
+        for design, loops in check.worst().items() for k, r in loops.items()
+    ]  # fmt: skip
+    s.add_table(["design", "loop", "stable at every speed", "lowest GM up [dB]",
+                 "GM down nearest 0 [dB]", "lowest PM [°]"], rows)  # fmt: skip
+    s.add_table(
+        ["check", "result", "detail"],
+        [[f"{c.loop}: {c.criterion}", Cell("PASS", "pass") if c.passed else Cell("FAIL", "fail"),
+          c.message] for c in gate.checks],
+    )  # fmt: skip
+    s.add_figure(check.plot(), "Frozen-speed margins against speed, scheduled and fixed-gain.")
+
+
+def _none(x: float | None) -> float:
+    return math.inf if x is None else x
+
+
+def _worst_text(w: Any) -> str:
+    if not w.stable:
+        return f"unstable (pole {w.stability_index:.4g})"
+    return "∞" if w.value is None else f"{w.value:.4g}"
 
 
 @checked(report=InstanceOf(Report, "a Report"), config=InstanceOf(Config, "a Config"),

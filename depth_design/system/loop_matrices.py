@@ -195,12 +195,17 @@ def _filtered_controller(
     Dkv: np.ndarray,
     uses_act: bool,
     feedback: str,
+    filter_model: DiscreteModel | None = None,
+    gain: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The controller of :func:`~.loops.controller_ss` with its filter, from the
-    measurements ``[z, θ, q]`` to ``u`` (``z_ref`` at rest), its command closed."""
-    model = m.filter_model
+    measurements ``[z, θ, q]`` to ``u`` (``z_ref`` at rest), its command closed.
+
+    ``filter_model`` and its update ``gain`` replace the design's filter when given
+    (a filter whose model is off, :mod:`depth_design.analysis.uncertainty`)."""
+    model = m.filter_model if filter_model is None else filter_model
     A, B, C = model.A, model.B, model.C
-    M = _kalman_gain(m)
+    M = _kalman_gain(m) if gain is None else gain
     n_out = 4 if uses_act else 3
     I_MC = np.eye(4) - M @ C
     # the filter block: state x̂⁻, inputs y and δ_cmd, output x̂ (its D from δ_cmd is 0)

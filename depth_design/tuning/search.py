@@ -50,8 +50,10 @@ import numpy as np
 from scipy.optimize import NonlinearConstraint, differential_evolution
 from threadpoolctl import threadpool_limits  # type: ignore[import-untyped]
 
-from ..analysis.stacked_margins import stack_margins
+from ..analysis.stacked_margins import stack_margins, stacked_margins
 from ..analysis.summary import design_margins
+from ..analysis.uncertainty import UncertainBox, box_loops
+from ..analysis.worst_case import WorstCaseMargins, worst_case_margins
 from ..config.config import Config
 from ..control.base import ControlStructure, SearchSpace
 from ..control.registry import STRUCTURES, structure
@@ -114,9 +116,16 @@ class _Problem:
 
     def __init__(
         self, base: LoopModels, structure: ControlStructure, req: MarginRequirements,
-        step_req: StepRequirements,
+        step_req: StepRequirements, box: UncertainBox | None = None,
     ) -> None:  # fmt: skip
         self.base, self.structure, self.req, self.step_req = base, structure, req, step_req
+        #: the box the margins must hold over, and the plants of it (normalised) each
+        #: candidate's margins are computed on: the nominal plant and the box's vertices,
+        #: then the worst plants each round's worst-case search found (:func:`_tune`)
+        self.box = box
+        self.plants = (
+            np.zeros((0, 0)) if box is None else np.vstack([np.zeros(box.dim), box.vertices()])
+        )
         self.space = structure.search_space()
         self.n_candidates = 0
         self.n_simulated = 0
@@ -165,6 +174,9 @@ class _Problem:
         self.n_candidates += len(todo)
         built = [key for key, mats in todo.items() if mats is not None]
         rows = _margin_rows([mats for mats in todo.values() if mats is not None], self.req)
+        if self.box is not None:  # the worst over the box's plants of each constraint
+            boxed = _box_rows([self.built[key] for key in built], self.box, self.plants, self.req)
+            rows = [np.maximum(a, b) for a, b in zip(rows, boxed, strict=True)]
         for key in todo:
             self.cache[key] = np.full(self.n_constraints, 1e3)
         n_td = self.n_constraints - self.n_margin_constraints
@@ -263,10 +275,77 @@ def _margin_rows(
     return list(np.hstack(per_loop))
 
 
+def _box_rows(
+    designs: Sequence[LoopModels], box: UncertainBox, plants: np.ndarray, req: MarginRequirements
+) -> list[np.ndarray]:
+    """:func:`_margin_rows` over the plants ``plants`` of ``box`` (normalised): each
+    candidate's constraint values, the worst over those plants, with its law and filter
+    held (:func:`~depth_design.analysis.uncertainty.box_loops`); all candidates' loops in
+    one stack per loop."""
+    if not designs:
+        return []
+    P = plants.shape[0]
+    try:
+        stacks = [box_loops(d, box, plants) for d in designs]
+        per_loop = []
+        for key in LOOPS:
+            parts = [s[key] for s in stacks]
+            A, B, C, D = (np.concatenate([getattr(p, k) for p in parts]) for k in "ABCD")
+            sm = stacked_margins(
+                A, B, C, D, parts[0].dt, points_per_decade=SEARCH_POINTS_PER_DECADE,
+                ms=req.max_ms is not None, disk=req.min_disk_margin is not None,
+            )  # fmt: skip
+            per_loop.append(stacked_criteria(sm, req).reshape(len(designs), P, -1).max(axis=1))
+    except (ConfigError, ValueError, np.linalg.LinAlgError):
+        if len(designs) == 1:
+            return [np.full(len(LOOPS) * len(criteria_names(req)), 1e3)]
+        return [row for d in designs for row in _box_rows([d], box, plants, req)]
+    return list(np.hstack(per_loop))
+
+
+#: Rounds of a search over a box: each adds the worst plants of the last design found.
+ROBUST_ROUNDS = 3
+
+
+def robust_shortfalls(
+    wc: WorstCaseMargins, req: MarginRequirements
+) -> list[tuple[float, str, np.ndarray]]:
+    """``(amount, text, point)`` for every requirement the worst case misses, worst first
+    (``point``: the plant's normalised coordinates in the box)."""
+    out: list[tuple[float, str, np.ndarray]] = []
+    for loop, crits in wc.worst.items():
+        bound = 0.0 if loop == "continuous" else 1.0
+        s = crits["stability_index"]
+        if not s.stable:
+            out.append((1e3 + s.stability_index - bound,
+                        f"{loop}: unstable at {_at(s.parameters)}", s.u))  # fmt: skip
+        checks = [
+            ("gm_db", req.min_gm_db, "upper GM", " dB"),
+            ("gm_lower_db", req.min_gm_db, "lower GM", " dB"),
+            ("pm_deg", req.min_pm_deg, "PM", "°"),
+        ]
+        if req.min_disk_margin is not None:
+            checks.append(("disk_margin", req.min_disk_margin, "disk margin", ""))
+        for c, threshold, name, unit in checks:
+            w = crits[c]
+            if not w.stable:
+                out.append((1e3, f"{loop}: {name} of an unstable loop at {_at(w.parameters)}",
+                            w.u))  # fmt: skip
+            elif w.value is not None and abs(w.value) < threshold:
+                text = (f"{loop}: worst {name} {w.value:.2f}{unit} at {_at(w.parameters)} "
+                        f"(needs {threshold:g}{unit})")  # fmt: skip
+                out.append((threshold - abs(w.value), text, w.u))
+    return sorted(out, key=lambda a: -a[0])
+
+
+def _at(parameters: dict[str, float]) -> str:
+    return ", ".join(f"{k}={v:.4g}" for k, v in parameters.items())
+
+
 def _tune(
     config: Config, structure: str, req: MarginRequirements, seed: int, maxiter: int,
     popsize: int, progress: bool | Callable[[str], None] | None, budget_s: float | None,
-    time_domain: StepRequirements | None = None,
+    time_domain: StepRequirements | None = None, uncertain: str | None = None,
 ) -> TuningResult:  # fmt: skip
     t0 = time.perf_counter()
     # designed on the design model: a nonlinear truth plant ([plant]) is what the design is
@@ -276,7 +355,8 @@ def _tune(
     base = build_models(replace(config, faults=Faults()))
     struct = STRUCTURES[structure]
     step_req = step_requirements(structure, config) if time_domain is None else time_domain
-    problem = _Problem(base, struct, req, step_req)
+    box = None if uncertain is None else UncertainBox.parse(uncertain, base.config)
+    problem = _Problem(base, struct, req, step_req, box)
     space = problem.space
     con = NonlinearConstraint(problem.constraint, -np.inf, 0.0)
     generations = 0
@@ -298,12 +378,37 @@ def _tune(
     # a few states), where more threads only add their start-up (measured: a candidate's
     # margins 24 ms on one thread, 73 ms on two on a busy 2-core machine)
     blas = threadpool_limits(limits=1, user_api="blas")
+    rounds: list[dict[str, Any]] = []
+    wc: WorstCaseMargins | None = None
     try:
-        res = differential_evolution(
-            problem.objective, space.bounds, constraints=con, rng=seed, maxiter=maxiter,
-            popsize=popsize, tol=0.01, polish=False, updating="deferred", vectorized=True,
-            workers=1, init="latinhypercube", callback=callback,
-        )  # fmt: skip
+        for round_ in range(1, (ROBUST_ROUNDS if box is not None else 1) + 1):
+            res = differential_evolution(
+                problem.objective, space.bounds, constraints=con, rng=seed, maxiter=maxiter,
+                popsize=popsize, tol=0.01, polish=False, updating="deferred", vectorized=True,
+                workers=1, init="latinhypercube", callback=callback,
+            )  # fmt: skip
+            if box is None or np.any(problem.violations(res.x) > 0):
+                break
+            # the design meets the margins on the plants searched so far: over the whole box?
+            wc = worst_case_margins(problem.models(res.x), box, n_samples=0, scale=False,
+                                    seed=seed)  # fmt: skip
+            missed = robust_shortfalls(wc, req)
+            rounds.append({
+                "round": round_, "plants": int(problem.plants.shape[0]),
+                "worst_case_misses": [text for _, text, _ in missed],
+            })  # fmt: skip
+            if not missed:
+                break
+            if round_ == ROBUST_ROUNDS:
+                raise InfeasibleTuningError(
+                    f"no {structure} design found meets {req.describe()} over the box "
+                    f"{box.describe()}: after {ROBUST_ROUNDS} rounds ({problem.n_candidates} "
+                    f"candidates, {problem.plants.shape[0]} plants) the worst case misses by "
+                    f"{missed[0][1]}"
+                )
+            new = np.vstack([u for _, _, u in missed])
+            problem.plants = np.unique(np.vstack([problem.plants, new]), axis=0)
+            problem.cache.clear()  # the constraints now hold over more plants
     finally:
         shown.close()
         blas.restore_original_limits()
@@ -316,6 +421,13 @@ def _tune(
         "best_x": [float(v) for v in res.x], "message": str(res.message),
         "budget_s": budget_s, "stopped_by_budget": stopped_by_budget,
     }  # fmt: skip
+    if box is not None and wc is not None:
+        settings["uncertain"] = box.describe()
+        settings["robust_rounds"] = rounds
+        settings["robust_plants"] = [box.parameters(u) for u in problem.plants]
+        settings["worst_case"] = {
+            loop: {c: w.value for c, w in crits.items()} for loop, crits in wc.worst.items()
+        }
     violation = problem.violations(res.x)
     if np.any(violation > 0):
         margins = design_margins(problem.models(res.x), SEARCH_POINTS_PER_DECADE)
@@ -353,6 +465,7 @@ _TUNE_CHECKS = {
     "maxiter": IntInterval(1, 10_000),
     "budget_s": OptionalInterval(0.0, None, "neither"),
     "time_domain": Optional(InstanceOf(StepRequirements, "a StepRequirements")),
+    "uncertain": Optional(InstanceOf(str, "a str")),
 }
 _POPSIZE = {"popsize": IntInterval(2, 1000)}
 
@@ -371,6 +484,7 @@ def tune_pid(
     progress: bool | Callable[[str], None] | None = None,
     budget_s: float | None = None,
     time_domain: StepRequirements | None = None,
+    uncertain: str | None = None,
 ) -> TuningResult:
     """Tune ``kp, ki, kd`` under the margin constraints, minimising the cost ``J``.
 
@@ -397,6 +511,15 @@ def tune_pid(
         The time-domain constraints (default the structure's,
         :func:`~depth_design.tuning.requirements.step_requirements`; ``StepRequirements()``
         for none).
+    uncertain : str, optional
+        A box of true-plant and filter parameters (``"a2=±20%,b1=±20%"``,
+        :class:`~depth_design.analysis.uncertainty.UncertainBox`): the margin constraints
+        then hold on the nominal plant and on the box's vertices, and after each search
+        the design's worst case over the box is sought
+        (:func:`~depth_design.analysis.worst_case.worst_case_margins`); the worst plants
+        of any requirement it misses join the constraints and the search runs again, up
+        to :data:`ROBUST_ROUNDS` rounds (``settings["robust_rounds"]`` says what each
+        found). The time-domain requirements stay on the nominal plant.
 
     Returns
     -------
@@ -420,7 +543,9 @@ def tune_pid(
     ('pid', 'differential_evolution', True)
     """
     req = MarginRequirements(min_gm_db, min_pm_deg, max_ms, min_disk_margin)
-    return _tune(config, "pid", req, seed, maxiter, popsize, progress, budget_s, time_domain)
+    return _tune(
+        config, "pid", req, seed, maxiter, popsize, progress, budget_s, time_domain, uncertain
+    )
 
 
 @checked(**_TUNE_CHECKS, **_POPSIZE)
@@ -437,13 +562,16 @@ def tune_cascade(
     progress: bool | Callable[[str], None] | None = None,
     budget_s: float | None = None,
     time_domain: StepRequirements | None = None,
+    uncertain: str | None = None,
 ) -> TuningResult:
     """Tune the cascade: ``[cascade]``, ``[reference]``, ``kalman.q_diag[3]``.
 
     See :func:`tune_pid` for the parameters, the result and the errors.
     """
     req = MarginRequirements(min_gm_db, min_pm_deg, max_ms, min_disk_margin)
-    return _tune(config, "cascade", req, seed, maxiter, popsize, progress, budget_s, time_domain)
+    return _tune(
+        config, "cascade", req, seed, maxiter, popsize, progress, budget_s, time_domain, uncertain
+    )
 
 
 @checked(**_TUNE_CHECKS, **_POPSIZE)
@@ -460,13 +588,16 @@ def tune_lqi(
     progress: bool | Callable[[str], None] | None = None,
     budget_s: float | None = None,
     time_domain: StepRequirements | None = None,
+    uncertain: str | None = None,
 ) -> TuningResult:
     """Tune the LQI: the ``[lqi]`` weights, ``[reference]``, ``kalman.q_diag[3]``.
 
     See :func:`tune_pid` for the parameters, the result and the errors.
     """
     req = MarginRequirements(min_gm_db, min_pm_deg, max_ms, min_disk_margin)
-    return _tune(config, "lqi", req, seed, maxiter, popsize, progress, budget_s, time_domain)
+    return _tune(
+        config, "lqi", req, seed, maxiter, popsize, progress, budget_s, time_domain, uncertain
+    )
 
 
 @checked(
@@ -486,6 +617,7 @@ def tune(
     progress: bool | Callable[[str], None] | None = None,
     budget_s: float | None = None,
     time_domain: StepRequirements | None = None,
+    uncertain: str | None = None,
 ) -> TuningResult:
     """Tune the design's structure ``structure`` (any structure of the registry).
 
@@ -497,4 +629,6 @@ def tune(
     space = search_space(structure)  # a one-line error for a name the registry does not list
     pop = space.popsize if popsize is None else popsize
     req = MarginRequirements(min_gm_db, min_pm_deg, max_ms, min_disk_margin)
-    return _tune(config, structure, req, seed, maxiter, pop, progress, budget_s, time_domain)
+    return _tune(
+        config, structure, req, seed, maxiter, pop, progress, budget_s, time_domain, uncertain
+    )
