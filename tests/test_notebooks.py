@@ -28,12 +28,13 @@ EXPECTED = (
     "05_tuning",
     "06_limit_cycle",
     "07_remus100_vehicle",
+    "08_over_the_envelope",
 )
 
 SOURCES = notebook_sources(ROOT)
 
 
-def test_exactly_the_seven_notebooks_are_executed() -> None:
+def test_exactly_the_eight_notebooks_are_executed() -> None:
     # The parametrised test below runs over SOURCES, the same glob of notebooks/*.py.
     assert [p.stem for p in SOURCES] == list(EXPECTED)
 

@@ -250,3 +250,26 @@ def test_report_section_over_the_box() -> None:
     assert "robust stability scale" in html and "b1 = 3" in html
     assert "worst_case.discrete: gain_margin FAILED" in html
     assert "worst_case.continuous: gain_margin ok" in html
+
+
+def test_worst_plants_join_the_tuners_constraints() -> None:
+    """The misses of a worst case, as the tuner adds them: each miss's plant, put in the
+    constraint set, gives the constraint the same shortfall."""
+    from depth_design.tuning.requirements import MarginRequirements, criteria_names
+    from depth_design.tuning.search import _box_rows, robust_shortfalls
+
+    config = load_config(PASSING)
+    models = build_models(config)
+    box = UncertainBox.parse("b1=±20%", config)
+    wc = worst_case_margins(models, box, n_samples=0, scale=False)
+    req = MarginRequirements(min_gm_db=6.0, min_pm_deg=45.0)
+    missed = robust_shortfalls(wc, req)
+    # the discrete and estimator loops keep 5.45 dB at b1 = 3 (7.03 − 1.58): 0.55 dB short
+    # (worst first: the estimator loop's 5.445 dB before the discrete loop's 5.446 dB)
+    assert sorted(text.split(":")[0] for _, text, _ in missed) == ["discrete", "estimator_loop"]
+    amount, _, u = next(m for m in missed if m[1].startswith("discrete"))
+    assert amount == pytest.approx(6.0 - wc.worst["discrete"]["gm_db"].value)
+    row = _box_rows([models], box, u[None, :], req)[0]
+    names = criteria_names(req)
+    gm_col = len(names) * 1 + names.index("gm_upper")  # the discrete loop's upper GM
+    assert row[gm_col] == pytest.approx(amount, abs=1e-6)

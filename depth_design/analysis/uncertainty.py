@@ -368,23 +368,11 @@ def _broken(
 
 def _continuous(m: LoopModels, A: np.ndarray, Bu: np.ndarray) -> LoopStack:
     """The law's continuous controller on each continuous plant (see the module notes)."""
-    law = m.law
     N = A.shape[0]
     Cy = np.asarray(m.plant_ss.C, dtype=float)  # [z, θ, q] of the state
-    error_law = law.error_law()
-    if error_law is not None:  # a SISO law on the depth error: L = C(s)·G(s)
-        C_tf = error_law[0]
-        num = np.atleast_1d(np.asarray(C_tf.num[0][0], dtype=float))
-        den = np.atleast_1d(np.asarray(C_tf.den[0][0], dtype=float))
-        q, r = np.polydiv(num, den)
-        if q.size > 2:
-            raise ConfigError(
-                f"the continuous law of controller.structure = {m.config.controller.structure!r}"
-                " has a numerator of degree > denominator + 1: the loop is improper"
-            )
-        q1 = float(q[0]) if q.size == 2 else 0.0
-        q0 = float(q[-1])
-        Ac, Bc, Cc, Dc = _realisation(np.asarray(np.polyadd(q0 * den, r), dtype=float), den)
+    kind, parts = _continuous_law(m)
+    if kind == "error":  # a SISO law on the depth error: L = C(s)·G(s)
+        q1, Ac, Bc, Cc, Dc = parts
         Cz = Cy[:1]  # the depth
         nc = Ac.shape[0]
         out_A = np.zeros((N, 4 + nc, 4 + nc))
@@ -395,20 +383,48 @@ def _continuous(m: LoopModels, A: np.ndarray, Bu: np.ndarray) -> LoopStack:
         C = np.concatenate([Dc @ Cz + q1 * (Cz @ A), np.broadcast_to(Cc, (N, 1, nc))], axis=2)
         D = q1 * (Cz @ Bu)
         return LoopStack(out_A, B, C, D, None)
-    feedback = getattr(law, "continuous_feedback", None)
-    if feedback is None:
-        raise ConfigError(
-            f"controller.structure = {m.config.controller.structure!r} has no continuous law "
-            "(error_law or continuous_feedback) to analyse over a parameter box"
-        )
-    K = feedback()
-    Ak, Bk, Ck, Dk = (np.asarray(v, dtype=float) for v in (K.A, K.B, K.C, K.D))
+    Ak, Bk, Ck, Dk = parts
     if Bk.shape[1] == 4:  # the whole state is fed back
         Cp, Dp = np.eye(4), np.zeros((4, 1))
     else:
         Cp, Dp = Cy, np.zeros((3, 1))
     plant = (A, Bu, np.broadcast_to(Cp, (N, *Cp.shape)), np.broadcast_to(Dp, (N, *Dp.shape)))
     return _broken(Ak, Bk, Ck, Dk, plant, None)
+
+
+def _continuous_law(m: LoopModels) -> tuple[str, tuple[Any, ...]]:
+    """The law's continuous controller as arrays, built once per design and kept: for a
+    law on the depth error ``C(s) = q1·s + P(s)`` (``P`` proper, realised), else the
+    matrices of its ``continuous_feedback``."""
+    key = "box:continuous_law"
+    if key in m.cache:
+        return m.cache[key]
+    law = m.law
+    error_law = law.error_law()
+    if error_law is not None:
+        C_tf = error_law[0]
+        num = np.atleast_1d(np.asarray(C_tf.num[0][0], dtype=float))
+        den = np.atleast_1d(np.asarray(C_tf.den[0][0], dtype=float))
+        q, r = np.polydiv(num, den)
+        if q.size > 2:
+            raise ConfigError(
+                f"the continuous law of controller.structure = {m.config.controller.structure!r}"
+                " has a numerator of degree > denominator + 1: the loop is improper"
+            )
+        q1 = float(q[0]) if q.size == 2 else 0.0
+        proper = np.asarray(np.polyadd(float(q[-1]) * den, r), dtype=float)
+        out: tuple[str, tuple[Any, ...]] = ("error", (q1, *_realisation(proper, den)))
+    else:
+        feedback = getattr(law, "continuous_feedback", None)
+        if feedback is None:
+            raise ConfigError(
+                f"controller.structure = {m.config.controller.structure!r} has no continuous "
+                "law (error_law or continuous_feedback) to analyse over a parameter box"
+            )
+        K = feedback()
+        out = ("state", tuple(np.asarray(v, dtype=float) for v in (K.A, K.B, K.C, K.D)))
+    m.cache[key] = out
+    return out
 
 
 def _discrete_plant(
@@ -458,8 +474,11 @@ def _filtered_controllers(
     values, inverse = np.unique(a2_est, return_inverse=True)
     parts = []
     for v in values:
-        if v == m.config.a2_est:
-            parts.append(_filtered_controller(m, Ak, Bkv, Ck, Dkv, uses_act, feedback))
+        if v == m.config.a2_est:  # the design's own filter: built once and kept
+            key = "box:filtered_controller"
+            if key not in m.cache:
+                m.cache[key] = _filtered_controller(m, Ak, Bkv, Ck, Dkv, uses_act, feedback)
+            parts.append(m.cache[key])
             continue
         config = m.config.with_(kalman=dataclasses.replace(m.config.kalman, a2_est=float(v)))
         model = filter_model(config, m.plant_model.method)

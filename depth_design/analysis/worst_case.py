@@ -65,7 +65,7 @@ from scipy.stats import qmc
 
 from ..config.config import Config
 from ..core.errors import ConfigError
-from ..core.html import Mark, fmt_number, html_table
+from ..core.html import Mark, html_table
 from ..system.loops import LOOP_KEYS
 from ..system.models import LoopModels, as_models
 from .gate import CriterionResult, GateResult, GateThresholds
@@ -119,6 +119,15 @@ class WorstCase:
     stability_index: float
     infinite: bool = False
     u: np.ndarray = field(default_factory=lambda: np.zeros(0), compare=False, repr=False)
+
+    def cell(self, criterion: str = "") -> str:
+        """The value as a table shows it: ``unstable``, ``∞``, or the number (for the
+        ``stability_index`` criterion the pole index, stable or not)."""
+        if criterion == "stability_index":
+            return f"{self.stability_index:.6g}"
+        if not self.stable:
+            return "unstable"
+        return "∞" if self.value is None else f"{self.value:.4g}"
 
     def describe(self, unit: str = "") -> str:
         where = ", ".join(f"{k}={v:.4g}" for k, v in self.parameters.items())
@@ -298,7 +307,7 @@ class WorstCaseMargins:
     box : UncertainBox
         The box.
     nominal : dict
-        ``loop → criterion → value`` at the nominal plant.
+        ``loop → criterion → WorstCase`` at the nominal plant (its value, or unstable).
     worst : dict
         ``loop → criterion → WorstCase`` found by the search.
     sampled_worst : dict or None
@@ -317,7 +326,7 @@ class WorstCaseMargins:
     """
 
     box: UncertainBox
-    nominal: dict[str, dict[str, float | None]]
+    nominal: dict[str, dict[str, WorstCase]]
     worst: dict[str, dict[str, WorstCase]]
     sampled_worst: dict[str, dict[str, WorstCase]] | None
     n_samples: int
@@ -365,7 +374,9 @@ class WorstCaseMargins:
         the counts and the times."""
         out: dict[str, Any] = {
             "box": self.box.to_dict(),
-            "nominal": self.nominal,
+            "nominal": {
+                k: {c: w.to_dict() for c, w in v.items()} for k, v in self.nominal.items()
+            },
             "worst_case": {
                 k: {c: w.to_dict() for c, w in v.items()} for k, v in self.worst.items()
             },
@@ -399,16 +410,19 @@ class WorstCaseMargins:
             f"worst case over {self.box.describe()} (search: vertices, Sobol fill, compass; "
             f"{self.evaluations} plants analysed)",
             "",
-            f"{'loop':<15}{'criterion':<12}{'nominal':>10}{'worst':>11}{'sampled':>11}  at",
+            f"{'loop':<15}{'criterion':<17}{'nominal':>10}{'worst':>11}{'sampled':>11}"
+            f"{'worse by':>10}  at",
         ]
         for loop, crits in self.worst.items():
             for c in _ALL:
                 w = crits[c]
                 s = None if self.sampled_worst is None else self.sampled_worst[loop][c]
                 where = ", ".join(f"{k}={v:.4g}" for k, v in w.parameters.items())
+                gap = self.gap(loop, c)
                 lines.append(
-                    f"{loop:<15}{c:<12}{_cell(self.nominal[loop][c]):>10}{_wcell(w):>11}"
-                    f"{'' if s is None else _wcell(s):>11}  {where}"
+                    f"{loop:<15}{c:<17}{self.nominal[loop][c].cell(c):>10}{w.cell(c):>11}"
+                    f"{'' if s is None else s.cell(c):>11}"
+                    f"{'' if gap is None else f'{gap:.3g}':>10}  {where}"
                 )
         rs = self.robust_stability
         if rs:
@@ -431,13 +445,16 @@ class WorstCaseMargins:
             for c in _ALL:
                 w = crits[c]
                 s = None if self.sampled_worst is None else self.sampled_worst[loop][c]
+                gap = self.gap(loop, c)
                 rows.append([
-                    loop, c, fmt_number(self.nominal[loop][c]),
-                    Mark(_wcell(w), w.stable), "" if s is None else _wcell(s),
+                    loop, c, self.nominal[loop][c].cell(c),
+                    Mark(w.cell(c), w.stable), "" if s is None else s.cell(c),
+                    "" if gap is None else f"{gap:.3g}",
                     ", ".join(f"{k} = {v:.4g}" for k, v in w.parameters.items()),
                 ])  # fmt: skip
         out = html_table(
-            ["loop", "criterion", "nominal", "worst case", "sampled worst", "worst plant"],
+            ["loop", "criterion", "nominal", "worst case", "sampled worst", "worse by",
+             "worst plant"],
             rows, caption=f"Worst case over {self.box.describe()} ({self.n_samples} sampled)",
         )  # fmt: skip
         if self.robust_stability:
@@ -509,12 +526,6 @@ def _cell(x: float | None) -> str:
     if x is None:
         return "∞"
     return f"{x:.4g}"
-
-
-def _wcell(w: WorstCase) -> str:
-    if not w.stable:
-        return "unstable"
-    return "∞" if w.value is None else f"{w.value:.4g}"
 
 
 def _worst_checks(
@@ -604,16 +615,12 @@ def _worst_point(ev: _Evaluator, loop: str, c: str, u: np.ndarray, ppd: int | No
     return WorstCase(value, params, True, index, False, u.copy())
 
 
-def _nominal(m: LoopModels, box: UncertainBox, loops: Sequence[str]) -> dict[str, Any]:
+def _nominal(
+    m: LoopModels, box: UncertainBox, loops: Sequence[str]
+) -> dict[str, dict[str, WorstCase]]:
     ev = _Evaluator(m, box, 1.0, 0)
-    out: dict[str, dict[str, float | None]] = {}
-    for loop in loops:
-        row: dict[str, float | None] = {}
-        for c in _ALL:
-            w = _worst_point(ev, loop, c, np.zeros(box.dim), None)
-            row[c] = w.value if (w.stable or c == "stability_index") else None
-        out[loop] = row
-    return out
+    u = np.zeros(box.dim)
+    return {loop: {c: _worst_point(ev, loop, c, u, None) for c in _ALL} for loop in loops}
 
 
 def worst_case_margins(

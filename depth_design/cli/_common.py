@@ -29,11 +29,19 @@ def config_from_args(args: argparse.Namespace) -> Config:
 
 
 def models_from_args(args: argparse.Namespace) -> LoopModels:
-    """The models of the configuration named by ``--config`` (or the paper's), built once.
+    """The models of the configuration named by ``--config`` (or the paper's), built once;
+    a configuration with a ``[schedule]`` is frozen at its own speed first
+    (:func:`~depth_design.scheduling.frozen.frozen_config`: ``[plant] speed`` for a
+    nonlinear truth, ``[vehicle] u0`` for the linear one).
 
     Its stated warnings (:func:`~depth_design.system.warnings.design_warnings`) are
     kept on ``args.design_warnings``; the command prints them on stderr when it ends.
     """
-    models = build_models(config_from_args(args))
+    config = config_from_args(args)
+    if config.schedule.active:
+        from ..scheduling.frozen import frozen_config
+
+        config = frozen_config(config)
+    models = build_models(config)
     args.design_warnings = design_warnings(models)
     return models

@@ -18,8 +18,7 @@ from ..analysis.gate import GateResult, GateThresholds, junit_error_xml
 from ..config.toml import config_to_toml
 from ..core.errors import ConfigError
 from ..core.files import check_output_dir, staged_output_dir, write_bytes_atomic, write_text_atomic
-from ._common import add_config_argument
-from .schedule import scheduled_models_from_args
+from ._common import add_config_argument, models_from_args
 
 
 def add_parser(sub: Any) -> None:
@@ -105,7 +104,7 @@ def run(args: argparse.Namespace) -> int:
     if args.junit is not None and args.junit.is_dir():
         raise ConfigError(f"--junit must name a file; got the folder {str(args.junit)!r}")
     try:
-        models = scheduled_models_from_args(args)  # a [schedule] frozen at its speed
+        models = models_from_args(args)
         box = None
         if args.uncertain is not None:
             from ..analysis.uncertainty import UncertainBox

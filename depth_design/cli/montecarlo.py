@@ -13,8 +13,7 @@ import numpy as np
 from ..campaigns.engines import ENGINES
 from ..config.toml import config_to_toml
 from ..core.files import check_output_dir, staged_output_dir, write_bytes_atomic, write_text_atomic
-from ._common import add_config_argument
-from .schedule import scheduled_models_from_args
+from ._common import add_config_argument, models_from_args
 
 if TYPE_CHECKING:
     from ..campaigns.results import MonteCarloResult
@@ -165,7 +164,7 @@ def write_outputs(result: MonteCarloResult, out: Path, *, force: bool = False) -
 
 
 def run(args: argparse.Namespace) -> int:
-    models = scheduled_models_from_args(args)  # a [schedule]: frozen at the config's speed
+    models = models_from_args(args)
     if args.out is not None:
         check_output_dir(args.out, args.force)  # fail before the campaign, not after it
     from ..campaigns.montecarlo import run_montecarlo

@@ -8,8 +8,7 @@ from typing import Any
 
 from ..analysis.gate import GateThresholds
 from ..core.files import check_output_dir
-from ._common import add_config_argument
-from .schedule import scheduled_models_from_args
+from ._common import add_config_argument, models_from_args
 
 
 def add_parser(sub: Any) -> None:
@@ -59,7 +58,7 @@ def add_parser(sub: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    models = scheduled_models_from_args(args)  # a [schedule] frozen at its speed
+    models = models_from_args(args)
     thresholds = GateThresholds(
         min_gm_db=args.min_gm_db, min_pm_deg=args.min_pm_deg, min_disk_margin=args.min_disk_margin
     )

@@ -22,26 +22,9 @@ from typing import TYPE_CHECKING, Any
 from ._common import add_config_argument, config_from_args
 
 if TYPE_CHECKING:
-    from ..system.models import LoopModels
+    pass
 
-__all__ = ["add_parser", "run", "scheduled_models_from_args"]
-
-
-def scheduled_models_from_args(args: argparse.Namespace) -> LoopModels:
-    """The models of ``--config`` (as :func:`~._common.models_from_args`), a configuration
-    with a ``[schedule]`` frozen at its own speed first (``[plant] speed`` for a nonlinear
-    truth, ``[vehicle] u0`` for the linear one)."""
-    from ..system.models import build_models
-    from ..system.warnings import design_warnings
-
-    config = config_from_args(args)
-    if config.schedule.active:
-        from ..scheduling.frozen import frozen_config
-
-        config = frozen_config(config)
-    models = build_models(config)
-    args.design_warnings = design_warnings(models)
-    return models
+__all__ = ["add_parser", "run"]
 
 
 def add_parser(sub: Any) -> None:
@@ -71,8 +54,20 @@ def add_parser(sub: Any) -> None:
         help="tune at each speed, or (lqi) keep the weights and recompute K by "
         "dlqr at each speed (default: tune)",
     )
-    p.add_argument("--interpolation", choices=("linear", "nearest"), default="linear")
-    p.add_argument("--refine", type=int, default=10, help="check grid: this many times finer")
+    p.add_argument(
+        "--interpolation",
+        choices=("linear", "nearest"),
+        default="linear",
+        help="between design points: linear in speed on each gain, or the nearest point's "
+        "(default: linear)",
+    )
+    p.add_argument(
+        "--refine",
+        type=int,
+        default=10,
+        metavar="N",
+        help="the check's grid is N times finer than the design points (default 10)",
+    )
     p.add_argument(
         "--fixed-speed",
         type=float,
@@ -81,11 +76,30 @@ def add_parser(sub: Any) -> None:
         help="the fixed-gain design is the design point nearest U "
         "(default: the configuration's speed)",
     )
-    p.add_argument("--min-gm-db", type=float, default=6.0)
-    p.add_argument("--min-pm-deg", type=float, default=45.0)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--maxiter", type=int, default=40)
-    p.add_argument("--popsize", type=int, default=None)
+    p.add_argument(
+        "--min-gm-db",
+        type=float,
+        default=6.0,
+        metavar="X",
+        help="the tuner's gain-margin requirement at each speed [dB] (default 6)",
+    )
+    p.add_argument(
+        "--min-pm-deg",
+        type=float,
+        default=45.0,
+        metavar="Y",
+        help="the tuner's phase-margin requirement at each speed [deg] (default 45)",
+    )
+    p.add_argument("--seed", type=int, default=0, help="the tuner's seed (default 0)")
+    p.add_argument(
+        "--maxiter", type=int, default=40, help="the tuner's generations a speed (default 40)"
+    )
+    p.add_argument(
+        "--popsize",
+        type=int,
+        default=None,
+        help="the tuner's population multiplier (default the structure's)",
+    )
     p.add_argument(
         "--ramp",
         default=None,

@@ -7,8 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from ..core.files import check_output_dir
-from ._common import add_config_argument
-from .schedule import scheduled_models_from_args
+from ._common import add_config_argument, models_from_args
 
 
 def add_parser(sub: Any) -> None:
@@ -63,7 +62,7 @@ def summary(metrics: dict[str, Any]) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    models = scheduled_models_from_args(args)  # a [schedule]: frozen at the config's speed
+    models = models_from_args(args)
     check_output_dir(args.out, args.force)  # fail before the run, not after it
     from ..reporting.outputs import write_simulation
     from ..simulation.loop import simulate

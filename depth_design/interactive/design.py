@@ -35,6 +35,7 @@ from matplotlib.figure import Figure
 from ..analysis.gate import GateResult, GateThresholds, check_margins
 from ..analysis.plots import bode_figure, nyquist_figure, root_locus_figure
 from ..analysis.summary import DesignAnalysis, analyse_design
+from ..analysis.worst_case import WorstCaseMargins, worst_case_margins
 from ..campaigns.montecarlo import run_montecarlo
 from ..campaigns.results import MonteCarloResult
 from ..config.config import Config
@@ -237,6 +238,23 @@ class Design:
         ``vary="a2=±20%"``, …)."""
         options.setdefault("progress", False)
         return run_montecarlo(self.models, n, **options)
+
+    def worst_case(self, box: str, **options: Any) -> WorstCaseMargins:
+        """Every loop's worst-case margins over the parameter box ``box``
+        (``"a2=±20%,b1=±20%"``), checked against a uniform sample, and the box's robust
+        stability scale (:func:`~depth_design.analysis.worst_case.worst_case_margins`;
+        ``options`` are its keywords). Shown as a table; ``.plot()`` draws each margin
+        against each parameter.
+
+        Examples
+        --------
+        >>> import depth_design as dd
+        >>> d = dd.Design.paper().with_gains(kp=0.016, ki=0.001, kd=0.015)
+        >>> wc = d.worst_case("b1=±20%", n_samples=0, scale=False)
+        >>> round(wc.worst["continuous"]["gm_db"].value, 2)  # 7.75 − 20·log10(1.2) dB
+        6.17
+        """
+        return worst_case_margins(self.models, box, **options)
 
     def check_on_vehicle(self, **options: Any) -> VehicleCheck:
         """The design flown on its nonlinear truth plant beside its design model

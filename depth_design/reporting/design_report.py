@@ -270,14 +270,16 @@ def _box_section(
     for loop, crits in wc.worst.items():
         for c, w in crits.items():
             sw = None if wc.sampled_worst is None else wc.sampled_worst[loop][c]
+            gap = wc.gap(loop, c)
             rows.append([
-                LOOP_TITLES.get(loop, loop), c, _fmt(_none(wc.nominal[loop][c])),
-                Cell(_worst_text(w), "pass" if w.stable else "fail"),
-                "" if sw is None else _worst_text(sw),
+                LOOP_TITLES.get(loop, loop), c, wc.nominal[loop][c].cell(c),
+                Cell(w.cell(c), "pass" if w.stable else "fail"),
+                "" if sw is None else sw.cell(c), "" if gap is None else f"{gap:.3g}",
                 ", ".join(f"{k} = {v:.4g}" for k, v in w.parameters.items()),
             ])  # fmt: skip
     s.add_table(
-        ["loop", "criterion", "nominal", "worst case", "sampled worst", "worst plant"], rows,
+        ["loop", "criterion", "nominal", "worst case", "sampled worst",
+         "worse than the sample by", "worst plant"], rows,
         caption="gm_db: the upper gain margin [dB]; gm_lower_db: the lower one [dB]; pm_deg: "
         "the phase margin [°]; disk_margin: α; stability_index: the largest Re(p), or |p| "
         "of a discrete loop. ∞: no crossing.",
@@ -333,16 +335,6 @@ def _schedule_section(report: Report, config: Config, thresholds: GateThresholds
           c.message] for c in gate.checks],
     )  # fmt: skip
     s.add_figure(check.plot(), "Frozen-speed margins against speed, scheduled and fixed-gain.")
-
-
-def _none(x: float | None) -> float:
-    return math.inf if x is None else x
-
-
-def _worst_text(w: Any) -> str:
-    if not w.stable:
-        return f"unstable (pole {w.stability_index:.4g})"
-    return "∞" if w.value is None else f"{w.value:.4g}"
 
 
 @checked(report=InstanceOf(Report, "a Report"), config=InstanceOf(Config, "a Config"),
