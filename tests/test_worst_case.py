@@ -228,7 +228,7 @@ def test_tuner_designs_against_the_worst_case() -> None:
     assert res.settings["uncertain"] == box and res.settings["robust_rounds"]
     # an independent worst case over the box (with its own sample) meets the requirements
     wc = worst_case_margins(res.config, box, n_samples=300, scale=False, seed=1)
-    assert wc.gate(replace(wc.gate().thresholds)).passed, wc.gate().summary()
+    assert wc.gate().passed, wc.gate().summary()  # GM ≥ 6 dB, PM ≥ 45° on every loop
     # the nominal tuning, on the same search, does not hold over that box
     nominal = tune(short, structure="pid", maxiter=4, popsize=5, time_domain=StepRequirements(),
                    progress=False)  # fmt: skip

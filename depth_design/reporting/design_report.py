@@ -292,16 +292,21 @@ def _box_section(
              for k, r in wc.robust_stability.items()],
             caption="The largest factor on the box's half-widths with every plant stable.",
         )  # fmt: skip
-    s.add_table(
-        ["check", "result", "detail"],
-        [[f"{c.loop}: {c.criterion}", Cell("PASS", "pass") if c.passed else Cell("FAIL", "fail"),
-          c.message] for c in gate.checks],
-    )  # fmt: skip
+    _gate_table(s, gate)
     s.add_figure(
         wc.plot(),
         "Each margin against each parameter of the box, the others at that margin's worst "
         "plant (dots: the worst case).",
     )
+
+
+def _gate_table(s: Any, gate: GateResult) -> None:
+    """Every check of ``gate``, one row each: what, pass or fail, the message."""
+    s.add_table(
+        ["check", "result", "detail"],
+        [[f"{c.loop}: {c.criterion}", Cell("PASS", "pass") if c.passed else Cell("FAIL", "fail"),
+          c.message] for c in gate.checks],
+    )  # fmt: skip
 
 
 def _schedule_section(report: Report, config: Config, thresholds: GateThresholds) -> None:
@@ -329,11 +334,7 @@ def _schedule_section(report: Report, config: Config, thresholds: GateThresholds
     ]  # fmt: skip
     s.add_table(["design", "loop", "stable at every speed", "lowest GM up [dB]",
                  "GM down nearest 0 [dB]", "lowest PM [°]"], rows)  # fmt: skip
-    s.add_table(
-        ["check", "result", "detail"],
-        [[f"{c.loop}: {c.criterion}", Cell("PASS", "pass") if c.passed else Cell("FAIL", "fail"),
-          c.message] for c in gate.checks],
-    )  # fmt: skip
+    _gate_table(s, gate)
     s.add_figure(check.plot(), "Frozen-speed margins against speed, scheduled and fixed-gain.")
 
 
