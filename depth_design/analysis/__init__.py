@@ -10,6 +10,10 @@
 * :mod:`.discretization_study` — Euler, ZOH and Tustin side by side, the largest stable Euler ts;
 * :mod:`.plots` — Bode, Nyquist, root locus, gang of four, describing-function figures;
 * :mod:`.gate` — the CI gate on margin thresholds, with a JUnit XML report;
+* :mod:`.uncertainty` — a box of uncertain plant and filter parameters, and a fixed design's
+  loops on every plant in it;
+* :mod:`.worst_case` — the worst-case margins over such a box (optimisation, checked against a
+  sample) and its robust stability scale;
 * :mod:`.summary` — all of it for one design (what ``depth-design margins`` prints).
 
 The loops themselves are built with the design's models
@@ -61,6 +65,8 @@ if TYPE_CHECKING:
     )
     from .margins import LoopMargins, loop_margins
     from .summary import DesignAnalysis, analyse_design, design_margins
+    from .uncertainty import UncertainBox
+    from .worst_case import WorstCaseMargins, robust_stability_scale, worst_case_margins
 
 __all__ = [
     "LOOP_KEYS",
@@ -76,6 +82,8 @@ __all__ = [
     "MethodComparison",
     "Oscillation",
     "StableSampling",
+    "UncertainBox",
+    "WorstCaseMargins",
     "analyse_design",
     "check_margins",
     "closed_loop_spectral_radius",
@@ -94,8 +102,10 @@ __all__ = [
     "measure_oscillation",
     "open_controller_ss",
     "predict_limit_cycle",
+    "robust_stability_scale",
     "saturation_linear_part",
     "steady_state_kalman_gain",
+    "worst_case_margins",
 ]
 
 __getattr__, __dir__ = lazy_exports(
@@ -118,5 +128,7 @@ __getattr__, __dir__ = lazy_exports(
         ),
         ".margins": ("LoopMargins", "loop_margins"),
         ".summary": ("DesignAnalysis", "analyse_design", "design_margins"),
+        ".uncertainty": ("UncertainBox",),
+        ".worst_case": ("WorstCaseMargins", "robust_stability_scale", "worst_case_margins"),
     },
 )  # fmt: skip
