@@ -304,3 +304,19 @@ def test_remus_trim_impossible_is_an_error_and_a_short_ramp() -> None:
     s = ramp.runs["scheduled"]
     assert s.speed[0] == 1.5 and s.speed[-1] == 2.0 and np.all(np.isfinite(s.z))
     assert math.isfinite(s.metrics["rmse_m"])
+
+
+def test_best_fixed_gain_design_keeps_the_best_worst_case(lqi_schedule) -> None:
+    from depth_design.scheduling.check import best_fixed_speed
+
+    _, res = lqi_schedule
+    sched = res.config
+    best = best_fixed_speed(sched, refine=2)
+    ranks = {}
+    for u in SPEEDS:  # each design point held at every speed, through check_schedule
+        fixed = check_schedule(sched, refine=2, fixed_speed=u).margins["fixed"]
+        ranks[u] = (
+            all(bool(np.all(m.stable)) for m in fixed.values()),
+            min(float(np.min(np.abs(m.pm_deg))) for m in fixed.values()),
+        )
+    assert ranks[best] == max(ranks.values())

@@ -133,9 +133,9 @@ def run(args: argparse.Namespace) -> int:
     data = analysis.to_dict()
     schedule = None
     if models.config.schedule.active:  # every design point and a grid ten times finer
-        from ..scheduling.check import check_schedule
+        from ..scheduling.check import best_fixed_speed, check_schedule
 
-        schedule = check_schedule(models.config)
+        schedule = check_schedule(models.config, fixed_speed=best_fixed_speed(models.config))
         gate = GateResult(gate.checks + schedule.gate(thresholds).checks, thresholds)
         data["schedule"] = schedule.to_dict()
     worst = None

@@ -70,11 +70,12 @@ def add_parser(sub: Any) -> None:
     )
     p.add_argument(
         "--fixed-speed",
-        type=float,
-        default=None,
-        metavar="U",
-        help="the fixed-gain design is the design point nearest U "
-        "(default: the configuration's speed)",
+        type=_fixed_speed,
+        default="best",
+        metavar="U|best",
+        help="the fixed-gain design compared with the schedule: the design point nearest U, "
+        "or (default) the best one, whose gains held at every speed keep the best worst case "
+        "(stable everywhere, then the largest lowest |PM|, then the largest lowest GM)",
     )
     p.add_argument(
         "--min-gm-db",
@@ -170,6 +171,18 @@ def summary(design: Any, check: Any, ramp: Any) -> str:
     return "\n".join(lines)
 
 
+def _fixed_speed(text: str) -> float | str:
+    if text == "best":
+        return text
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be 'best' or a speed > 0; got {text!r}") from None
+    if not (value > 0 and value < float("inf")):
+        raise argparse.ArgumentTypeError(f"must be 'best' or a speed > 0; got {text!r}")
+    return value
+
+
 def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     config = config_from_args(args)
@@ -186,7 +199,7 @@ def run(args: argparse.Namespace) -> int:
     from ..core.files import staged_output_dir, write_bytes_atomic, write_text_atomic
     from ..core.version import __version__
     from ..reporting.outputs import figure_png
-    from ..scheduling.check import check_schedule, frozen_grid
+    from ..scheduling.check import best_fixed_speed, check_schedule, frozen_grid
     from ..scheduling.design import design_schedule
     from ..scheduling.frozen import fixed_schedule, schedule_speeds
     from ..scheduling.ramp import fly_ramp
@@ -209,6 +222,9 @@ def run(args: argparse.Namespace) -> int:
         progress=progress,
     )
     sched = design.config
+    if args.fixed_speed == "best":
+        args.fixed_speed = best_fixed_speed(sched, args.refine)
+        progress(f"best fixed-gain design: the one made at {args.fixed_speed:g} m/s")
     t_grid = time.perf_counter()
     _, fine = schedule_speeds(sched, args.refine)
     grids = {

@@ -310,17 +310,18 @@ def _gate_table(s: Any, gate: GateResult) -> None:
 
 
 def _schedule_section(report: Report, config: Config, thresholds: GateThresholds) -> None:
-    from ..scheduling.check import check_schedule
+    from ..scheduling.check import best_fixed_speed, check_schedule
 
-    check = check_schedule(config)
+    check = check_schedule(config, fixed_speed=best_fixed_speed(config))
     gate = check.gate(thresholds)
     s = report.add_section("Over the speed range", status="pass" if gate.passed else "fail")
     s.add_text(
         f"The design's gains are scheduled over forward speed ({check.speeds.size} design "
         f"points, {config.schedule.interpolation} in speed between them). Frozen at each of "
         f"{check.fine.size} speeds from {check.fine[0]:g} to {check.fine[-1]:g} m/s, on the "
-        f"design model at that speed, the scheduled design beside the fixed-gain one (the "
-        f"design point at {check.fixed_speed:g} m/s held at every speed)."
+        f"design model at that speed, the scheduled design beside the best fixed-gain one (the "
+        f"design point at {check.fixed_speed:g} m/s, whose gains held at every speed keep "
+        f"the best worst case)."
     )
 
     def cell(x: dict[str, Any]) -> str:

@@ -45,7 +45,7 @@ from .speed import config_speed
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-__all__ = ["ScheduleCheck", "check_schedule", "frozen_grid"]
+__all__ = ["ScheduleCheck", "best_fixed_speed", "check_schedule", "frozen_grid"]
 
 _CONFIG = InstanceOf(Config, "a Config")
 #: The two designs a check compares.
@@ -291,3 +291,39 @@ def check_schedule(
         grids = {"scheduled": frozen_grid(config, fine), "fixed": frozen_grid(config, fine, fixed)}
     margins = {d: stacked_design_margins(grids[d], points_per_decade) for d in DESIGNS}
     return ScheduleCheck(speeds, fine, u_fixed, margins, time.perf_counter() - t0)
+
+
+@checked(config=_CONFIG, refine=IntInterval(1, 1000))
+def best_fixed_speed(
+    config: Config, refine: int = 10, *, points_per_decade: int | None = None
+) -> float:
+    """The design point whose gains, held at every speed of the fine grid, keep the best
+    worst case: the best fixed-gain design of the schedule.
+
+    Each design point's design is frozen at every speed of the grid (as the fixed-gain
+    design of :func:`check_schedule`) and ranked by, in order: stable at every speed on
+    every loop; the largest lowest ``|PM|`` over the loops and speeds; the largest lowest
+    upper gain margin. Ties go to the slower design point.
+
+    Examples
+    --------
+    >>> from depth_design.config import Config
+    >>> from depth_design.scheduling.design import design_schedule
+    >>> cfg = Config().with_(controller={"structure": "lqi"})
+    >>> sched = design_schedule(cfg, [8.0, 12.0], design="lqr").config
+    >>> best_fixed_speed(sched, refine=2) in (8.0, 12.0)
+    True
+    """
+    speeds, fine = schedule_speeds(config, refine)
+    best, best_key = float(speeds[0]), None
+    for u in speeds:
+        grid = frozen_grid(config, fine, fixed_schedule(config, float(u)))
+        margins = stacked_design_margins(grid, points_per_decade)
+        key = (
+            all(bool(np.all(m.stable)) for m in margins.values()),
+            min(float(np.min(np.abs(m.pm_deg))) for m in margins.values()),
+            min(float(np.min(m.gm_upper_db)) for m in margins.values()),
+        )
+        if best_key is None or key > best_key:
+            best, best_key = float(u), key
+    return best
