@@ -5,7 +5,7 @@
 * :mod:`.frozen` — a scheduled design frozen at one speed (:func:`frozen_config`), the
   schedule's speeds (:func:`schedule_speeds`), the fixed-gain design;
 * :mod:`.design` — a design at each speed, and the ``[schedule]`` made of them;
-* :mod:`.check` — the frozen-speed margins of the scheduled and the fixed-gain design on
+* :mod:`.check` — the frozen-speed margins of the scheduled and the best fixed-gain design on
   a grid finer than the design points;
 * :mod:`.ramp` — a speed ramp flown with the scheduled and the fixed-gain design.
 
@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 from ..core.lazy import lazy_exports
 
 if TYPE_CHECKING:
-    from .check import ScheduleCheck, check_schedule, frozen_grid
+    from .check import ScheduleCheck, best_fixed_speed, check_schedule, frozen_grid
     from .design import DesignPoint, ScheduleDesign, design_schedule
     from .frozen import (
         fixed_schedule,
@@ -43,6 +43,7 @@ __all__ = [
     "ScheduleCheck",
     "ScheduleDesign",
     "at_speed",
+    "best_fixed_speed",
     "check_schedule",
     "config_speed",
     "design_schedule",
@@ -62,7 +63,7 @@ __all__ = [
 __getattr__, __dir__ = lazy_exports(
     __name__,
     {
-        ".check": ("ScheduleCheck", "check_schedule", "frozen_grid"),
+        ".check": ("ScheduleCheck", "best_fixed_speed", "check_schedule", "frozen_grid"),
         ".design": ("DesignPoint", "ScheduleDesign", "design_schedule"),
         ".frozen": (
             "fixed_schedule",
