@@ -51,9 +51,9 @@ from ..control.base import STATE_LAW_INPUTS
 from ..core.errors import ConfigError
 from ..core.ranges import RangeItem, range_items
 from ..estimation.kalman import steady_state_kalman_gain
-from ..model.stacked import VEHICLE_FIELDS, vehicle_matrices, vehicle_params
+from ..model.stacked import VEHICLE_FIELDS, discretize_stack, vehicle_matrices, vehicle_params
 from ..model.vehicle import Vehicle
-from ..system.loop_matrices import _filtered_controller, _realisation
+from ..system.loop_matrices import _filtered_controller, _realisation, broken_at_input
 from ..system.loops import LOOP_KEYS, _checked_law
 from ..system.models import LoopModels, as_models, filter_model
 from .frequency import POINTS_PER_DECADE
@@ -303,8 +303,14 @@ def box_loops(
         Ak, Bk, Ck, Dk = (np.asarray(v, dtype=float) for v in (law.A, law.B, law.C, law.D))
         Bkv, Dkv = Bk[:, 1:], Dk[:, 1:]
         method = m.plant_model.method
-        plant_meas = _discrete_plant(A, Bu, m.ts, method, full_state=False, m=m)
-        plant_law = _discrete_plant(A, Bu, m.ts, method, full_state=uses_act, m=m)
+        plant_meas = _discrete_plant(A, Bu, m.ts, method, m)
+        # a law fed the whole state (the LQI) sees the same discrete plant through C = I
+        N = A.shape[0]
+        plant_law = (
+            (*plant_meas[:2], np.broadcast_to(np.eye(4), (N, 4, 4)), np.zeros((N, 4, 1)))
+            if uses_act
+            else plant_meas
+        )
         discrete = _broken(Ak, Bkv, Ck, Dkv, plant_law, m.ts)
         if "discrete" in loops:
             out["discrete"] = discrete
@@ -350,20 +356,9 @@ def _broken(
     Ak: np.ndarray, Bk: np.ndarray, Ck: np.ndarray, Dk: np.ndarray,
     plant: tuple[np.ndarray, ...], ts: float | None,
 ) -> LoopStack:  # fmt: skip
-    """``L = −K·P`` over a stack (:func:`~depth_design.system.loop_matrices._break_at_input`'s
-    formula); the controller's arrays may be one controller's or a stack's."""
-    Ap, Bp, Cp, Dp = plant
-    N, n_p = Ap.shape[0], Ap.shape[1]
-    Ak, Bk, Ck, Dk = (np.broadcast_to(v, (N, *v.shape[-2:])) for v in (Ak, Bk, Ck, Dk))
-    nk = Ak.shape[1]
-    A = np.zeros((N, n_p + nk, n_p + nk))
-    A[:, :n_p, :n_p] = Ap
-    A[:, n_p:, :n_p] = Bk @ Cp
-    A[:, n_p:, n_p:] = Ak
-    B = np.concatenate([Bp, Bk @ Dp], axis=1)
-    C = -np.concatenate([Dk @ Cp, Ck], axis=2)
-    D = -(Dk @ Dp)
-    return LoopStack(A, B, C, D, ts)
+    """``L = −K·P`` over a stack (:func:`~depth_design.system.loop_matrices.broken_at_input`);
+    the controller's arrays may be one controller's or a stack's."""
+    return LoopStack(*broken_at_input(Ak, Bk, Ck, Dk, *plant), ts)
 
 
 def _continuous(m: LoopModels, A: np.ndarray, Bu: np.ndarray) -> LoopStack:
@@ -428,42 +423,15 @@ def _continuous_law(m: LoopModels) -> tuple[str, tuple[Any, ...]]:
 
 
 def _discrete_plant(
-    A: np.ndarray, Bu: np.ndarray, ts: float, method: str, *, full_state: bool, m: LoopModels
+    A: np.ndarray, Bu: np.ndarray, ts: float, method: str, m: LoopModels
 ) -> tuple[np.ndarray, ...]:
-    """The discrete plants from ``delta_cmd`` to ``[z, θ, q]`` (or the whole state), as
-    :func:`control.c2d` discretises (Euler, ZOH; Tustin with
-    :func:`scipy.signal.cont2discrete`'s bilinear ``C`` and ``D``)."""
+    """The discrete plants from ``delta_cmd`` to ``[z, θ, q]``, discretised as
+    :func:`control.c2d` does (:func:`~depth_design.model.stacked.discretize_stack`; Euler
+    and ZOH, the scenario's methods, keep ``C`` and ``D``)."""
     N = A.shape[0]
+    Ad, Bd = discretize_stack(A, Bu, ts, method)
     Cy = np.asarray(m.plant_ss.C, dtype=float)
-    I4 = np.eye(4)
-    Ad: np.ndarray
-    Bd: np.ndarray
-    if method == "euler":
-        Ad, Bd = I4 + ts * A, ts * Bu
-        Cd, Dd = np.broadcast_to(Cy, (N, 3, 4)), np.zeros((N, 3, 1))
-    elif method == "zoh":
-        import scipy.linalg
-
-        block = np.zeros((N, 5, 5))
-        block[:, :4, :4] = A
-        block[:, :4, 4:] = Bu
-        phi = scipy.linalg.expm(ts * block)
-        Ad, Bd = phi[:, :4, :4], phi[:, :4, 4:]
-        Cd, Dd = np.broadcast_to(Cy, (N, 3, 4)), np.zeros((N, 3, 1))
-    elif method == "tustin":
-        ima = I4 - 0.5 * ts * A
-        Ad = np.linalg.solve(ima, I4 + 0.5 * ts * A)
-        Bd = np.linalg.solve(ima, ts * Bu)
-        Cd = np.swapaxes(np.linalg.solve(np.swapaxes(ima, 1, 2), np.broadcast_to(Cy.T, (N, 4, 3))),
-                         1, 2)  # fmt: skip
-        Dd = 0.5 * (Cy @ Bd)
-    else:
-        raise ConfigError(
-            f"scenario.discretization must be one of 'euler', 'zoh', 'tustin'; got {method!r}"
-        )
-    if full_state:
-        return Ad, Bd, np.broadcast_to(I4, (N, 4, 4)), np.zeros((N, 4, 1))
-    return Ad, Bd, Cd, Dd
+    return Ad, Bd, np.broadcast_to(Cy, (N, 3, 4)), np.zeros((N, 3, 1))
 
 
 def _filtered_controllers(

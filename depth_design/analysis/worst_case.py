@@ -188,6 +188,7 @@ class _Evaluator:
     def __init__(self, m: LoopModels, box: UncertainBox, scale: float, ppd: int) -> None:
         self.m, self.box, self.scale, self.ppd = m, box, scale, ppd
         self.count = 0
+        self._points: dict[tuple[str, int | None, bytes], StackedMargins] = {}
 
     def badness(self, loop: str, u: np.ndarray, poles_only: bool = False) -> np.ndarray:
         """``(len(_ALL), N)``: each criterion as a number to minimise (see the module
@@ -205,11 +206,15 @@ class _Evaluator:
             out[:, i : i + part.shape[0]] = _badness(sm)
         return out
 
-    def margins(self, loop: str, u: np.ndarray, ppd: int | None) -> StackedMargins:
-        self.count += u.shape[0]
-        return box_loops(self.m, self.box, u, self.scale, [loop])[loop].margins(
-            points_per_decade=ppd
-        )
+    def point_margins(self, loop: str, u: np.ndarray, ppd: int | None) -> StackedMargins:
+        """The margins of ``loop`` at the one point ``u`` on the grid ``ppd``, analysed once
+        (the criteria of a loop often share their worst point, and all share the nominal)."""
+        key = (loop, ppd, u.tobytes())
+        if key not in self._points:
+            self.count += 1
+            stack = box_loops(self.m, self.box, u[None, :], self.scale, [loop])[loop]
+            self._points[key] = stack.margins(points_per_decade=ppd)
+        return self._points[key]
 
 
 def _badness(sm: StackedMargins) -> np.ndarray:
@@ -256,11 +261,6 @@ def _compass(
     return x, fx, seen
 
 
-def _starts(u: np.ndarray, values: np.ndarray, k: int) -> np.ndarray:
-    order = np.argsort(values, kind="stable")[:k]
-    return u[order]
-
-
 def _search_loop(
     ev: _Evaluator, loop: str, seeds: list[np.ndarray], poles_only: bool
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -273,11 +273,13 @@ def _search_loop(
     best_u = np.zeros((len(_ALL), all_u.shape[1]))
     best_b = np.full(len(_ALL), np.inf)
     for r in rows:
-        starts = [
-            _starts(all_u[a:b], all_b[r, a:b], 2) for a, b in itertools.pairwise(offsets)
-        ]  # fmt: skip
-        S = np.unique(np.vstack(starts), axis=0)
-        f0 = ev.badness(loop, S, poles_only)[r]
+        # the worst two of each seed set start a search; their values are known already
+        picked = np.concatenate([
+            a + np.argsort(all_b[r, a:b], kind="stable")[:2]
+            for a, b in itertools.pairwise(offsets)
+        ])  # fmt: skip
+        S, first = np.unique(all_u[picked], axis=0, return_index=True)
+        f0 = all_b[r, picked[first]]
 
         def f(U: np.ndarray, r: int = r) -> np.ndarray:
             return ev.badness(loop, U, poles_only)[r]
@@ -601,7 +603,7 @@ def _unstable(key: str, criterion: str, w: WorstCase, threshold: float) -> Crite
 
 def _worst_point(ev: _Evaluator, loop: str, c: str, u: np.ndarray, ppd: int | None) -> WorstCase:
     """The criterion ``c`` of ``loop`` at the point ``u``, on the grid ``ppd``."""
-    sm = ev.margins(loop, u[None, :], ppd)
+    sm = ev.point_margins(loop, np.asarray(u, dtype=float), ppd)
     stable = bool(sm.stable[0])
     index = float(sm.stability_index[0])
     params = ev.box.parameters(u, ev.scale)

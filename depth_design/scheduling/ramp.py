@@ -355,8 +355,7 @@ def fly_ramp(
     Raises
     ------
     ConfigError
-        Without a schedule, on a vehicle that cannot trim at a speed of the ramp, or a
-        linear plant discretised otherwise than by Euler or ZOH.
+        Without a schedule, or on a vehicle that cannot trim at a speed of the ramp.
     SimulationDivergedError
         When a run leaves the floating-point range.
     """
@@ -412,12 +411,7 @@ def _fly(
     if config.plant.linear:
         from ..model.stacked import discretize_stack, vehicle_matrices, vehicle_params
 
-        method = config.scenario.discretization
-        if method not in ("euler", "zoh"):
-            raise ConfigError(
-                f"fly_ramp: the linear plant is discretised by 'euler' or 'zoh' "
-                f"sample by sample; got scenario.discretization = {method!r}"
-            )
+        method = config.scenario.discretization  # "euler" or "zoh": the scenario's methods
         rows = np.stack([vehicle_params(scale_vehicle(config.vehicle, float(s))) for s in u])
         A, B = vehicle_matrices(rows)
         Ad, Bd = discretize_stack(A, B[:, :, :1], ts, method)

@@ -52,7 +52,7 @@ from ..model.discretization import DiscreteModel
 from .loops import LOOP_KEYS, _checked_law, design_loop
 from .models import LoopModels, as_models
 
-__all__ = ["LoopMatrices", "loop_matrices"]
+__all__ = ["LoopMatrices", "broken_at_input", "loop_matrices"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -175,16 +175,28 @@ def _break_at_input(
 ) -> LoopMatrices:
     """``L = −K·P``: the series of the plant ``P`` and the controller ``K`` (its inputs the
     plant's outputs), negated, as python-control's ``-(K * P)`` forms it."""
-    Ap, Bp, Cp, Dp = plant
-    nk, n_p = Ak.shape[0], Ap.shape[0]
-    A = np.zeros((n_p + nk, n_p + nk))
-    A[:n_p, :n_p] = Ap
-    A[n_p:, :n_p] = Bk @ Cp
-    A[n_p:, n_p:] = Ak
-    B = np.vstack([Bp, Bk @ Dp])
-    C = -np.hstack([Dk @ Cp, Ck])
+    return LoopMatrices(*broken_at_input(Ak, Bk, Ck, Dk, *plant), ts)
+
+
+def broken_at_input(
+    Ak: np.ndarray, Bk: np.ndarray, Ck: np.ndarray, Dk: np.ndarray,
+    Ap: np.ndarray, Bp: np.ndarray, Cp: np.ndarray, Dp: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+    """``A, B, C, D`` of ``L = −K·P`` (states: the plant's, then the controller's), for one
+    loop or a stack of them: the arrays' leading axes broadcast (one controller on a stack
+    of plants, :mod:`depth_design.analysis.uncertainty`)."""
+    arrays = (Ak, Bk, Ck, Dk, Ap, Bp, Cp, Dp)
+    lead = np.broadcast_shapes(*(v.shape[:-2] for v in arrays))
+    Ak, Bk, Ck, Dk, Ap, Bp, Cp, Dp = (np.broadcast_to(v, lead + v.shape[-2:]) for v in arrays)
+    nk, n_p = Ak.shape[-1], Ap.shape[-1]
+    A = np.zeros((*lead, n_p + nk, n_p + nk))
+    A[..., :n_p, :n_p] = Ap
+    A[..., n_p:, :n_p] = Bk @ Cp
+    A[..., n_p:, n_p:] = Ak
+    B = np.concatenate([Bp, Bk @ Dp], axis=-2)
+    C = -np.concatenate([Dk @ Cp, Ck], axis=-1)
     D = -(Dk @ Dp)
-    return LoopMatrices(A, B, C, D, ts)
+    return A, B, C, D
 
 
 def _filtered_controller(
