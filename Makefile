@@ -6,9 +6,9 @@ STAMP  := $(VENV)/.installed
 EXTRAS := test,dev,docs,dask,notebook
 DEMO_OUT ?= results/paper
 
-.PHONY: setup browser demo test docs lint clean
+.PHONY: setup browser compiler demo test docs lint clean
 
-setup: $(STAMP) browser
+setup: $(STAMP) browser compiler
 
 # Debian's chromium, for the report's browser test (Playwright drives it; it downloads nothing)
 browser:
@@ -16,6 +16,13 @@ browser:
 	  echo "installing Debian's chromium for the browser test"; \
 	  { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium; } \
 	    >/dev/null 2>&1 || echo "warning: could not install chromium (not root?)"; }
+
+# a C compiler, for the exported controller's test (it is skipped, and says so, without one)
+compiler:
+	@command -v cc >/dev/null 2>&1 || command -v gcc >/dev/null 2>&1 || { \
+	  echo "installing gcc for the exported C controller's test"; \
+	  { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq gcc libc6-dev; } \
+	    >/dev/null 2>&1 || echo "warning: could not install gcc (not root?)"; }
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)

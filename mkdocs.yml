@@ -78,3 +78,4 @@ nav:
   - Use it as a CI gate: ci-gate.md
   - Worst-case margins and the robust gate: robust.md
   - Gain scheduling: scheduling.md
+  - From design to vehicle, the exported controller: export.md

@@ -34,7 +34,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("config",),
     ("system",),
     ("simulation",),
-    ("analysis", "identification"),
+    ("analysis", "identification", "export"),
     ("tuning", "campaigns"),
     ("scheduling",),
     ("reporting",),

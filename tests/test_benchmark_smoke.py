@@ -54,3 +54,24 @@ def test_margins_benchmark_times_both_paths_for_every_structure() -> None:
         assert line is not None, (structure, out.stdout)
         assert "design_margins one at a time" in line and "batched" in line
         assert line.count("ms/candidate") == 2 and "ratio" in line
+
+
+def test_export_benchmark_prints_each_figure() -> None:
+    from depth_design.export.check import c_compiler
+
+    if c_compiler() is None:
+        import pytest
+
+        pytest.skip("no C compiler on this machine (make setup installs gcc)")
+    out = subprocess.run(
+        [sys.executable, str(BENCH.with_name("bench_export.py")), "--quick"],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    lines = out.stdout.splitlines()
+    for start in ("compiler:", "replay, pid with faults:", "closed loop, pid with faults:",
+                  "step time, C double:", "step time, C float:",
+                  "step time, Python:"):  # fmt: skip
+        assert any(line.startswith(start) for line in lines), (start, out.stdout)
+    replay = next(line for line in lines if line.startswith("replay"))
+    assert "C double" in replay and "steady-state gain" in replay

@@ -9,8 +9,9 @@ refuses an unknown key in it), writes it back, simulates it with the reference
 loop and with the batch engine (which must agree to 1e-9, as every structure
 does), analyses its three loops and gates them, checks its continuous loop
 against ``(kd·s + kp)·G(s)`` written out here, flies a step through ``Design``,
-runs a short tuner search over its search space, and runs ``depth-design margins``
-on the file.
+runs a short tuner search over its search space, exports its controller (its law's
+``export_step``) and replays the simulation through it, and runs ``depth-design
+margins`` on the file.
 """
 
 from __future__ import annotations
@@ -67,6 +68,15 @@ out["with_gains"] = d.with_gains(kp=0.02).config.pd.kp
 res = tune(short, structure="pd", maxiter=1, popsize=3)
 out["tuned_structure"] = res.structure
 out["tuned_gains"] = sorted(res.gains())
+import pathlib, tempfile
+from depth_design.export import write_export
+from depth_design.export.check import check_export, load_python
+from depth_design.system import build_models
+models = build_models(short)
+folder = pathlib.Path(tempfile.mkdtemp()) / "export"
+write_export(models, "python", folder)
+step = load_python(folder / "depth_controller.py")
+out["export_difference"] = check_export(step, models).max_abs_diff
 print(json.dumps(out))
 """
 
@@ -97,6 +107,7 @@ def test_a_fourth_structure_is_one_module_and_one_registry_line(tmp_path: Path) 
     assert out["continuous_error"] < 1e-12
     assert out["step_settles"] and out["with_gains"] == 0.02
     assert out["tuned_structure"] == "pd" and out["tuned_gains"] == ["kd", "kp", "structure"]
+    assert out["export_difference"] < 1e-12  # its exported step: simulate's to round-off
     cfg = tmp_path / "pd.toml"
     cfg.write_text('[controller]\nstructure = "pd"\n[pd]\nkp = 0.016\nkd = 0.015\n')
     cli = subprocess.run(

@@ -18,6 +18,7 @@ from ..system.warnings import DepthDesignWarning
 from . import (
     compare,
     experiment,
+    export,
     identify,
     linearize,
     margins,
@@ -32,7 +33,7 @@ __all__ = ["main"]
 
 SUBCOMMANDS = [
     simulate, margins, report, montecarlo, tune, compare, linearize, experiment, identify,
-    schedule,
+    schedule, export,
 ]  # fmt: skip
 
 

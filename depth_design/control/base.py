@@ -39,10 +39,11 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar, Protocol
 
 import numpy as np
 
+from ..core.errors import ConfigError
 from ..core.validation import InstanceOf, Interval, checked
 from ..model.discretization import DiscreteModel
 from ..model.vehicle import Vehicle
@@ -59,7 +60,9 @@ __all__ = [
     "ControlLaw",
     "ControlStructure",
     "LawContext",
+    "LawSignals",
     "SearchSpace",
+    "StepWriter",
     "compiled_step",
     "initial_state",
     "law_step",
@@ -146,6 +149,59 @@ class LawContext:
     previous: ControlLaw | None = None
 
 
+class StepWriter(Protocol):
+    """What a law writes its step with, for the exported controller (:mod:`depth_design.export`).
+
+    A law's :meth:`ControlLaw.export_step` is written once, with these calls, and the
+    exporter renders it in each target language (C, Python). The values it handles are
+    expressions: they support ``+ − * /`` and unary minus with one another and with
+    Python floats, in Python's order of evaluation (left to right), which the
+    renderings keep with full parentheses, so that the exported step does the
+    reference loop's floating-point operations in the same order.
+    """
+
+    def const(self, name: str, value: float, unit: str, doc: str) -> Any:
+        """A named constant of the design (upper case); the same name twice must be the same
+        value."""
+
+    def matrix(self, name: str, value: np.ndarray, unit: str, doc: str) -> Any:
+        """A named constant vector or matrix; ``m[i]`` / ``m[i][j]`` are its elements."""
+
+    def state(self, name: str, unit: str, doc: str) -> Any:
+        """A state of the law (lower case, zero at ``init``): its value at the step's start."""
+
+    def let(self, name: str, value: Any) -> Any:
+        """A named intermediate value of the step (computed once, in this order)."""
+
+    def update(self, name: str, value: Any) -> None:
+        """The state ``name``'s value at the next step (every update is applied after the
+        step's values are computed, as a python-control ``dynamics`` call is)."""
+
+    def clip(self, value: Any, limit: Any) -> Any:
+        """``min(max(value, −limit), limit)``."""
+
+    def select(self, condition: Any, if_true: Any, if_false: Any) -> Any:
+        """``if_true`` where ``condition`` holds, else ``if_false``."""
+
+    def ne(self, a: Any, b: Any) -> Any:
+        """The condition ``a ≠ b``."""
+
+    def or_(self, a: Any, b: Any) -> Any:
+        """The condition ``a or b``."""
+
+
+@dataclass(frozen=True)
+class LawSignals:
+    """The inputs of a law's exported step: the reference and the fed-back signals
+    (expressions of a :class:`StepWriter`; ``delta_act`` is the filter's estimate)."""
+
+    z_ref: Any
+    z: Any
+    theta: Any
+    q: Any
+    delta_act: Any
+
+
 class ControlLaw(ABC):
     """One design's control law, built once (:meth:`ControlStructure.build`).
 
@@ -197,6 +253,19 @@ class ControlLaw(ABC):
         cycle under conditional integration (the describing-function analysis); ``None``
         when the law has no such form (its linear part is then taken as it is)."""
         return None
+
+    def export_step(self, w: StepWriter, signals: LawSignals) -> tuple[Any, Any]:
+        """Write the law's step, as its :meth:`controller` runs it, with the writer ``w``
+        (:class:`StepWriter`), for the exported controller.
+
+        Returns the command before saturation ``u`` and the saturated ``delta_cmd``; the
+        step declares its constants and states and gives every state's next value.
+        A structure that does not write one cannot be exported (this default says so).
+        """
+        raise ConfigError(
+            f"controller.structure {self.structure!r} has no exported step; the structures "
+            "that can be exported write ControlLaw.export_step"
+        )
 
     @abstractmethod
     def summary(self) -> str:

@@ -59,6 +59,8 @@ from .base import (
     CONTROL_LAW_INPUTS,
     BatchLaw,
     LawContext,
+    LawSignals,
+    StepWriter,
     compiled_step,
     relabel,
     saturation_block,
@@ -210,6 +212,29 @@ class CascadeLaw(ModelFollowingLaw):
             inputs=CONTROL_LAW_INPUTS, outputs=["delta_cmd", "u"], dt=ts, name="depth_cascade",
             ignore_outputs=["delta_m"],
         )  # fmt: skip
+
+    def export_step(self, w: StepWriter, signals: LawSignals) -> tuple[Any, Any]:
+        """The ``reference`` and ``cascade`` blocks' step (:func:`cascade_block`), in order."""
+        g = self.gains
+        xm, u_m = self.reference.export_step(w, signals.z_ref)
+        kz = w.const("KZ", g.kz, "rad/m", "outer proportional gain (cascade.kz)")
+        kiz = w.const("KIZ", g.kiz, "rad/(m·s)", "outer integral gain (cascade.kiz)")
+        ktheta = w.const("KTHETA", g.ktheta, "rad/rad", "inner pitch gain (cascade.ktheta)")
+        kq = w.const("KQ", g.kq, "rad·s/rad", "inner pitch-rate gain (cascade.kq)")
+        ts = w.const("TS", self.ts, "s", "sampling time (scenario.ts)")
+        theta_lim = w.const("THETA_LIMIT", math.radians(g.theta_limit_deg), "rad",
+                            "pitch-command limit (cascade.theta_limit_deg)")  # fmt: skip
+        lim = w.const("U_LIMIT", self.u_limit, "rad", "command limit (controller.u_limit_deg)")
+        integral = w.state("cascade_I", "m·s", "depth-error integral I_{k-1}")
+        e = w.let("e", xm[0] - signals.z)
+        raw = w.let("theta_raw", xm[1] + kz * e + kiz * (integral + e * ts))
+        theta_c = w.let("theta_c", w.clip(raw, theta_lim))
+        u = w.let("u", u_m + ktheta * (theta_c - signals.theta) + kq * (xm[2] - signals.q))
+        d = w.let("delta_cmd", w.clip(u, lim))
+        # conditional integration: held while the pitch command or the rudder is clipped
+        clipped = w.or_(w.ne(raw - theta_c, 0.0), w.ne(d, u))
+        w.update("cascade_I", w.select(clipped, integral, integral + e * ts))
+        return u, d
 
     def _feedback_ss(self) -> ct.StateSpace:
         """The feedback block's linear part (no limit active); state ``I``."""

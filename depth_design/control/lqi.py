@@ -52,6 +52,8 @@ from .base import (
     STATE_LAW_INPUTS,
     BatchLaw,
     LawContext,
+    LawSignals,
+    StepWriter,
     compiled_step,
     relabel,
     saturation_block,
@@ -235,6 +237,25 @@ class LqiLaw(ModelFollowingLaw):
             blocks, inplist=STATE_LAW_INPUTS, outlist=["delta_cmd", "u"],
             inputs=STATE_LAW_INPUTS, outputs=["delta_cmd", "u"], dt=ts, name="depth_lqi",
         )  # fmt: skip
+
+    def export_step(self, w: StepWriter, signals: LawSignals) -> tuple[Any, Any]:
+        """The ``reference`` and ``lqi`` blocks' step (:func:`lqi_block`), in order."""
+        xm, u_m = self.reference.export_step(w, signals.z_ref)
+        K = w.matrix("LQI_K", self.K, "", "[K_z, K_theta, K_q, K_delta, K_xi] (control.dlqr)")
+        ts = w.const("TS", self.ts, "s", "sampling time (scenario.ts)")
+        lim = w.const("U_LIMIT", self.u_limit, "rad", "command limit (controller.u_limit_deg)")
+        xi = w.state("lqi_xi", "m·s", "depth-error integral xi_k")
+        fed = (signals.z, signals.theta, signals.q, signals.delta_act)
+        dev = [
+            w.let(f"dev_{n}", f - m)
+            for n, f, m in zip(("z", "theta", "q", "delta"), fed, xm, strict=True)
+        ]
+        feedback = w.let("feedback", K[0] * dev[0] + K[1] * dev[1] + K[2] * dev[2] + K[3] * dev[3])
+        u = w.let("u", u_m - feedback - K[4] * xi)
+        d = w.let("delta_cmd", w.clip(u, lim))
+        # conditional integration: the integral is held while the command is clipped
+        w.update("lqi_xi", w.select(w.ne(d, u), xi, xi + ts * (xm[0] - signals.z)))
+        return u, d
 
     def _feedback_ss(self) -> ct.StateSpace:
         """The feedback block's linear part; state ``xi``."""

@@ -50,7 +50,9 @@ from .base import (
     ControlLaw,
     ControlStructure,
     LawContext,
+    LawSignals,
     SearchSpace,
+    StepWriter,
     compiled_step,
     initial_state,
     saturation_block,
@@ -205,6 +207,26 @@ class PidLaw(ControlLaw):
         """The PID with ``ki = 0``: conditional integration holds the integral while the
         command is clipped, nearly all of a large limit cycle."""
         return pid_law_ss(replace(self.gains, ki=0.0), self.ts)
+
+    def export_step(self, w: StepWriter, signals: LawSignals) -> tuple[Any, Any]:
+        """The ``pid`` block's step (:func:`pid_controller`), the same operations in order."""
+        kp = w.const("KP", self.kp, "rad/m", "proportional gain (controller.kp)")
+        ki = w.const("KI", self.ki, "rad/(m·s)", "integral gain (controller.ki)")
+        kd = w.const("KD", self.kd, "rad·s/m", "derivative gain (controller.kd)")
+        ts = w.const("TS", self.ts, "s", "sampling time (scenario.ts)")
+        lim = w.const("U_LIMIT", self.u_limit, "rad", "command limit (controller.u_limit_deg)")
+        integral = w.state("pid_I", "m·s", "depth-error integral I_{k-1}")
+        e_prev = w.state("pid_e_prev", "m", "previous depth error e_{k-1}")
+        primed = w.state("pid_primed", "1", "0 before the first step, then 1 (D_0 = 0)")
+        e = w.let("e", signals.z_ref - signals.z)
+        derivative = w.let("derivative", primed * (e - e_prev) / ts)
+        u = w.let("u", kp * e + ki * (integral + e * ts) + kd * derivative)
+        d = w.let("delta_cmd", w.clip(u, lim))
+        # conditional integration: the step's e·ts is kept only while the command is not clipped
+        w.update("pid_I", w.select(w.ne(d, u), integral, integral + e * ts))
+        w.update("pid_e_prev", e)
+        w.update("pid_primed", 1.0)
+        return u, d
 
     def summary(self) -> str:
         return f"kp {self.kp:g}, ki {self.ki:g}, kd {self.kd:g}"

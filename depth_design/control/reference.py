@@ -71,6 +71,7 @@ from .base import (
     ControlStructure,
     LawContext,
     SearchSpace,
+    StepWriter,
     laws_of,
 )
 
@@ -239,6 +240,42 @@ class ShapedReference:
             update, output, inputs=["z_ref"], outputs=REFERENCE_OUTPUTS,
             states=[*_STATES, "primed"], dt=ts, name="reference",
         )  # fmt: skip
+
+    def export_step(self, w: StepWriter, z_ref: Any) -> tuple[list[Any], Any]:
+        """The ``reference`` block's step (:meth:`block`) for the exported controller.
+
+        Returns the model's state ``x_m,k`` (four expressions) and its command ``u_m,k``;
+        the model's update ``x_m,k+1 = A_m x_m,k + B_m u_m,k`` is given to ``w``.
+        """
+        A = w.matrix("REF_A", self.model.A, "", "the model's state matrix (the filter's A_d)")
+        B = w.matrix(
+            "REF_B", self.model.B[:, 0], "", "the model's input matrix (the filter's B_d)"
+        )
+        K = w.matrix("REF_K", self.K, "", "the model's feedback [K0, K1, K2, K3] (control.place)")
+        kz = w.const("REF_KZ", self.kz, "rad/m", "the model's pitch-command gain K0/K1")
+        ts_u0 = w.const("REF_TS_U0", self.ts * self.u0, "m", "ts·u0, of the feed-forward pitch")
+        theta_lim = w.const("REF_THETA_LIMIT", self.theta_limit, "rad",
+                            "the model's pitch-command limit (reference.theta_limit_deg)",
+                            )  # fmt: skip
+        u_lim = w.const("REF_U_LIMIT", self.u_limit, "rad",
+                        "the model's command limit (reference.u_fraction · u_limit)")  # fmt: skip
+        names = ("ref_z_m", "ref_theta_m", "ref_q_m", "ref_delta_m")
+        units = ("m", "rad", "rad/s", "rad")
+        xm = [
+            w.state(n, u, "the shaped reference's state")
+            for n, u in zip(names, units, strict=True)
+        ]
+        prev = w.state("ref_z_ref_prev", "m", "the previous reference z_ref,k-1")
+        primed = w.state("ref_primed", "1", "0 before the first step, then 1 (Δz_ref,0 = 0)")
+        theta_ff = w.let("ref_theta_ff", primed * (z_ref - prev) / ts_u0)
+        theta_c = w.let("ref_theta_c", w.clip(theta_ff + kz * (z_ref - xm[0]), theta_lim))
+        u_m = w.let("u_m", w.clip(K[1] * (theta_c - xm[1]) - K[2] * xm[2] - K[3] * xm[3], u_lim))
+        for i, name in enumerate(names):
+            w.update(name, A[i][0] * xm[0] + A[i][1] * xm[1] + A[i][2] * xm[2] + A[i][3] * xm[3]
+                     + B[i] * u_m)  # fmt: skip
+        w.update("ref_z_ref_prev", z_ref)
+        w.update("ref_primed", 1.0)
+        return xm, u_m
 
     def ss(self) -> ct.StateSpace:
         """The reference model without its limits (and primed) as a discrete state space.

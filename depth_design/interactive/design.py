@@ -44,6 +44,7 @@ from ..core.errors import ConfigError
 from ..core.files import check_output_dir
 from ..core.html import html_table
 from ..core.validation import suggest
+from ..export import WrittenExport, write_export
 from ..reporting.design_report import design_report, write_design_report
 from ..reporting.report import Report
 from ..reporting.vehicle_check import VehicleCheck, check_on_vehicle
@@ -289,6 +290,34 @@ class Design:
         if path is not None:
             write_design_report(report, self.config, Path(path), force=force)
         return report
+
+    def export(
+        self,
+        path: str | Path,
+        fmt: str = "c",
+        *,
+        check: bool = False,
+        force: bool = False,
+        single: bool = False,
+        steady_state_gain: bool = False,
+    ) -> WrittenExport:
+        """The design's controller as ``fmt`` (``"c"``, ``"python"``, ``"json"``) in the folder
+        ``path``, whole or not at all (:func:`~depth_design.export.write_export`, as
+        ``depth-design export``); with ``check``, replayed against ``simulate`` first.
+
+        Examples
+        --------
+        >>> import tempfile, pathlib
+        >>> import depth_design as dd
+        >>> d = dd.Design.paper().with_gains(kp=0.016, ki=0.001, kd=0.015)
+        >>> out = d.export(pathlib.Path(tempfile.mkdtemp()) / "py", "python", check=True)
+        >>> [p.name for p in out.files], out.check.max_abs_diff < 1e-12
+        (['depth_controller.py'], True)
+        """
+        return write_export(
+            self.models, fmt, Path(path), force=force, single=single,
+            steady_state_gain=steady_state_gain, check=check,
+        )  # fmt: skip
 
     # ------------------------------------------------------------------ display
 

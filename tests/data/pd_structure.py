@@ -25,7 +25,9 @@ from .base import (
     ControlLaw,
     ControlStructure,
     LawContext,
+    LawSignals,
     SearchSpace,
+    StepWriter,
     compiled_step,
     saturation_block,
 )
@@ -84,6 +86,20 @@ class PdLaw(ControlLaw):
     def continuous_loop(self, plant: ct.StateSpace, depth: ct.TransferFunction) -> ct.LTI:
         L = self.error_law()[0] * depth
         return ct.tf(L.num, L.den, name="L_continuous", inputs="e", outputs="z")
+
+    def export_step(self, w: StepWriter, signals: LawSignals) -> tuple[Any, Any]:
+        kp = w.const("KP", self.gains.kp, "rad/m", "proportional gain (pd.kp)")
+        kd = w.const("KD", self.gains.kd, "rad·s/m", "derivative gain (pd.kd)")
+        ts = w.const("TS", self.ts, "s", "sampling time (scenario.ts)")
+        lim = w.const("U_LIMIT", self.u_limit, "rad", "command limit (controller.u_limit_deg)")
+        e_prev = w.state("pd_e_prev", "m", "previous depth error")
+        primed = w.state("pd_primed", "1", "0 before the first step, then 1")
+        e = w.let("e", signals.z_ref - signals.z)
+        u = w.let("u", kp * e + kd * primed * (e - e_prev) / ts)
+        d = w.let("delta_cmd", w.clip(u, lim))
+        w.update("pd_e_prev", e)
+        w.update("pd_primed", 1.0)
+        return u, d
 
     def summary(self) -> str:
         return f"PD kp {self.gains.kp:g}, kd {self.gains.kd:g}"

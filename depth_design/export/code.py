@@ -1,0 +1,250 @@
+"""Statements in C and in Python, so that the exported step is written once (:mod:`.step`).
+
+An :class:`Emitter` collects the lines of one function body. Its methods write
+the few statement forms the step needs (declarations, assignments, counted loops,
+conditions) in its language; expressions are strings in the syntax the two
+languages share (arithmetic, indexing, calls, ``!=``), with a state field written
+``@name`` (``s->name`` in C, ``s.name`` in Python) and literals from
+:meth:`Emitter.lit`.
+
+Examples
+--------
+>>> for e in (CEmitter(), PythonEmitter()):
+...     e.declare("acc", init=e.lit(0.0))
+...     with e.loop("j", 4):
+...         e.add("acc", "KF_H[0][j] * @x[j]")
+...     print("\\n".join(e.lines))
+real acc = 0.0;
+for (int j = 0; j < 4; ++j) {
+    acc += KF_H[0][j] * s->x[j];
+}
+acc = 0.0
+for j in range(4):
+    acc += KF_H[0][j] * s.x[j]
+"""
+
+from __future__ import annotations
+
+import contextlib
+import re
+from abc import ABC, abstractmethod
+from collections.abc import Iterator
+
+from .program import C_DOUBLE, C_FLOAT, PYTHON, Dialect
+
+__all__ = ["CEmitter", "Emitter", "PythonEmitter"]
+
+_FIELD = re.compile(r"@([A-Za-z_][A-Za-z0-9_]*)")
+
+
+class Emitter(ABC):
+    """The lines of one function body in a target language."""
+
+    dialect: Dialect
+    indent_unit = "    "
+
+    def __init__(self, level: int = 0) -> None:
+        self.lines: list[str] = []
+        self.level = level
+
+    # ------------------------------------------------------------------ expressions
+    def lit(self, value: float) -> str:
+        """A float literal."""
+        return self.dialect.literal(value)
+
+    def x(self, text: str) -> str:
+        """``text`` with its ``@field`` state reads in this language."""
+        return _FIELD.sub(lambda m: self.dialect.state.format(m.group(1)), text)
+
+    def eq_index(self, i: str, j: str) -> str:
+        """The literal 1 when ``i == j``, else 0 (of ``real`` type)."""
+        return f"({i} == {j} ? {self.lit(1.0)} : {self.lit(0.0)})"
+
+    @abstractmethod
+    def isfinite(self, value: str) -> str:
+        """The condition that ``value`` is finite."""
+
+    @abstractmethod
+    def not_(self, cond: str) -> str:
+        """The negation of ``cond``."""
+
+    @abstractmethod
+    def or_(self, a: str, b: str) -> str:
+        """``a`` or ``b``."""
+
+    @abstractmethod
+    def and_(self, a: str, b: str) -> str:
+        """``a`` and ``b``."""
+
+    # ------------------------------------------------------------------ statements
+    def line(self, text: str) -> None:
+        """One line at the current indentation."""
+        self.lines.append(self.indent_unit * self.level + text)
+
+    @abstractmethod
+    def comment(self, text: str) -> None:
+        """A comment line."""
+
+    @abstractmethod
+    def declare(
+        self, name: str, shape: tuple[int, ...] = (), init: str | None = None, const: bool = False
+    ) -> None:
+        """A ``real`` local: an array of ``shape`` (zero), or a scalar with ``init``."""
+
+    @abstractmethod
+    def declare_int(self, name: str, init: str) -> None:
+        """An integer local."""
+
+    @abstractmethod
+    def assign(self, lhs: str, rhs: str) -> None:
+        """``lhs = rhs``."""
+
+    @abstractmethod
+    def add(self, lhs: str, rhs: str) -> None:
+        """``lhs += rhs``."""
+
+    @abstractmethod
+    def loop(self, var: str, n: int) -> contextlib.AbstractContextManager[None]:
+        """The block of a loop of ``var`` over ``0 … n−1``."""
+
+    @abstractmethod
+    def if_(self, cond: str) -> contextlib.AbstractContextManager[None]:
+        """The block run when ``cond`` holds."""
+
+    @abstractmethod
+    def else_(self) -> None:
+        """Right after an :meth:`if_` block: open its ``else`` block."""
+
+    @abstractmethod
+    def end_else(self) -> None:
+        """Close the ``else`` block."""
+
+
+class CEmitter(Emitter):
+    """C99: ``real`` is the generated file's floating type (``double`` or ``float``)."""
+
+    def __init__(self, level: int = 0, single: bool = False) -> None:
+        super().__init__(level)
+        self.dialect = C_FLOAT if single else C_DOUBLE
+
+    def isfinite(self, value: str) -> str:
+        return f"isfinite({value})"
+
+    def not_(self, cond: str) -> str:
+        return f"!({cond})"
+
+    def or_(self, a: str, b: str) -> str:
+        return f"({a} || {b})"
+
+    def and_(self, a: str, b: str) -> str:
+        return f"({a} && {b})"
+
+    def declare_int(self, name: str, init: str) -> None:
+        self.line(f"int {name} = {init};")
+
+    def comment(self, text: str) -> None:
+        self.line(f"/* {text} */")
+
+    def declare(
+        self, name: str, shape: tuple[int, ...] = (), init: str | None = None, const: bool = False
+    ) -> None:
+        dims = "".join(f"[{n}]" for n in shape)
+        value = "" if init is None else f" = {self.x(init)}"
+        self.line(f"{'const ' if const else ''}real {name}{dims}{value};")
+
+    def assign(self, lhs: str, rhs: str) -> None:
+        self.line(f"{self.x(lhs)} = {self.x(rhs)};")
+
+    def add(self, lhs: str, rhs: str) -> None:
+        self.line(f"{self.x(lhs)} += {self.x(rhs)};")
+
+    @contextlib.contextmanager
+    def loop(self, var: str, n: int) -> Iterator[None]:
+        self.line(f"for (int {var} = 0; {var} < {n}; ++{var}) {{")
+        self.level += 1
+        yield
+        self.level -= 1
+        self.line("}")
+
+    @contextlib.contextmanager
+    def if_(self, cond: str) -> Iterator[None]:
+        self.line(f"if ({self.x(cond)}) {{")
+        self.level += 1
+        yield
+        self.level -= 1
+        self.line("}")
+
+    def else_(self) -> None:
+        # the closing brace of the if_ block above is replaced by "} else {"
+        last = self.lines.pop()
+        self.lines.append(last[: len(last) - 1] + "} else {")
+        self.level += 1
+
+    def end_else(self) -> None:
+        self.level -= 1
+        self.line("}")
+
+
+class PythonEmitter(Emitter):
+    """Python: plain floats and lists (the generated module imports ``math`` alone)."""
+
+    dialect = PYTHON
+
+    def isfinite(self, value: str) -> str:
+        return f"math.isfinite({value})"
+
+    def not_(self, cond: str) -> str:
+        return f"not ({cond})"
+
+    def or_(self, a: str, b: str) -> str:
+        return f"({a} or {b})"
+
+    def and_(self, a: str, b: str) -> str:
+        return f"({a} and {b})"
+
+    def declare_int(self, name: str, init: str) -> None:
+        self.line(f"{name} = {init}")
+
+    def eq_index(self, i: str, j: str) -> str:
+        return f"({self.lit(1.0)} if {i} == {j} else {self.lit(0.0)})"
+
+    def comment(self, text: str) -> None:
+        self.line(f"# {text}")
+
+    def declare(
+        self, name: str, shape: tuple[int, ...] = (), init: str | None = None, const: bool = False
+    ) -> None:
+        if shape:
+            value = f"[{self.lit(0.0)}] * {shape[-1]}"
+            for n in reversed(shape[:-1]):
+                value = f"[{value} for _ in range({n})]"
+            self.line(f"{name} = {value}")
+        else:
+            self.line(f"{name} = {self.x(init) if init is not None else self.lit(0.0)}")
+
+    def assign(self, lhs: str, rhs: str) -> None:
+        self.line(f"{self.x(lhs)} = {self.x(rhs)}")
+
+    def add(self, lhs: str, rhs: str) -> None:
+        self.line(f"{self.x(lhs)} += {self.x(rhs)}")
+
+    @contextlib.contextmanager
+    def loop(self, var: str, n: int) -> Iterator[None]:
+        self.line(f"for {var} in range({n}):")
+        self.level += 1
+        yield
+        self.level -= 1
+
+    @contextlib.contextmanager
+    def if_(self, cond: str) -> Iterator[None]:
+        self.line(f"if {self.x(cond)}:")
+        self.level += 1
+        yield
+        self.level -= 1
+
+    def else_(self) -> None:
+        self.line("else:")
+        self.level += 1
+
+    def end_else(self) -> None:
+        self.level -= 1

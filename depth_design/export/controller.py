@@ -1,0 +1,222 @@
+"""The controller a design exports: its filter's numbers and its law's step, from its models.
+
+:func:`exported_controller` takes a design's :class:`~depth_design.system.models.LoopModels`
+and gives a :class:`ControllerExport`, what the renderers of :mod:`.c_code`,
+:mod:`.python_code` and :mod:`.json_data` write. The exported step is the
+reference loop's (:func:`~depth_design.simulation.loop.simulate`) steps 2, 3 and 5:
+
+1. the Kalman update with ``y_k`` when every reading is valid and finite (else
+   prediction only, a dropout's path), gated by ``faults.nis_gate`` as
+   :func:`~depth_design.estimation.kalman.update_filter` gates it, in filterpy's
+   Joseph form from the filter's covariance — or, with ``steady_state_gain``, with the
+   converged gain of :func:`~depth_design.estimation.kalman.steady_state_kalman_gain`
+   and no covariance;
+2. the control law of the design's structure on the fed-back signals (the estimate,
+   or under ``feedback = "measurement"`` the last valid measurement), its shaped
+   reference included, and the saturation;
+3. the filter's prediction with the saturated command.
+
+Examples
+--------
+>>> from depth_design.config import Config
+>>> from depth_design.system import build_models
+>>> ex = exported_controller(build_models(Config()))
+>>> ex.structure, ex.feedback, sorted(ex.law.states)
+('pid', 'estimate', ['pid_I', 'pid_e_prev', 'pid_primed'])
+>>> ex.constants["KF_F"].value.shape
+(4, 4)
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..control.base import LawSignals
+from ..core.errors import ConfigError
+from ..core.validation import Flag, InstanceOf, Optional, PathLike, checked
+from ..core.version import __version__
+from ..estimation.kalman import steady_state_kalman_gain
+from ..system.models import LoopModels
+from .program import Constant, Expr, LawProgram
+
+__all__ = ["ControllerExport", "exported_controller"]
+
+#: The fed-back signals of the exported step, by the law's input name.
+FED_BACK = {"z": "fb_z", "theta": "fb_theta", "q": "fb_q", "delta_act": "fb_delta_act"}
+
+
+@dataclass(frozen=True)
+class ControllerExport:
+    """A design's controller as it is exported.
+
+    Attributes
+    ----------
+    structure : str
+        ``[controller] structure``.
+    feedback : str
+        ``"estimate"`` or ``"measurement"`` (what the law is fed).
+    ts : float
+        Sampling time [s]: the step must be called once every ``ts``.
+    steady_state_gain : bool
+        Whether the filter updates with the converged gain (no covariance).
+    nis_gate : float or None
+        ``faults.nis_gate``, the NIS above which a reading is rejected.
+    max_rejections : int or None
+        ``faults.gate_max_rejections``.
+    filter_names : tuple of str
+        The filter's constants among :attr:`constants`: ``TS``, ``KF_F``, ``KF_B``,
+        ``KF_H``, ``KF_X0``, then ``KF_Q``, ``KF_R`` and ``KF_P0`` (diagonals) — or, with
+        the steady-state gain, ``KF_M`` and, with the gate, ``KF_SI`` (the inverse of the
+        converged innovation covariance) — and ``NIS_GATE``.
+    law : LawProgram
+        The law's step (:meth:`~depth_design.control.base.ControlLaw.export_step`), its
+        constants after the filter's.
+    u, delta_cmd : Expr
+        The law's command before saturation and the saturated one.
+    parameters : dict
+        The law's parameters (:meth:`~depth_design.control.base.ControlLaw.parameters`).
+    source : str
+        The configuration it came from (its path, or the paper's defaults).
+    source_sha256 : str or None
+        The SHA-256 of that file.
+    version : str
+        The toolkit's version.
+    """
+
+    structure: str
+    feedback: str
+    ts: float
+    steady_state_gain: bool
+    nis_gate: float | None
+    max_rejections: int | None
+    filter_names: tuple[str, ...]
+    law: LawProgram
+    u: Expr
+    delta_cmd: Expr
+    parameters: dict[str, Any]
+    source: str
+    source_sha256: str | None
+    version: str
+
+    @property
+    def constants(self) -> dict[str, Constant]:
+        """Every constant: the filter's, then the law's."""
+        return self.law.constants
+
+    def header_lines(self) -> list[str]:
+        """What the generated files say about where their numbers come from."""
+        src = self.source + (f" (sha256 {self.source_sha256[:16]})" if self.source_sha256 else "")
+        filt = (
+            "the converged (steady-state) Kalman gain"
+            if self.steady_state_gain
+            else "the Kalman filter's covariance recursion, as depth-design simulate runs it"
+        )
+        gate = "none" if self.nis_gate is None else f"NIS > {self.nis_gate:g} rejected"
+        if self.nis_gate is not None and self.max_rejections is not None:
+            gate += f", taken after {self.max_rejections} rejections in a row"
+        return [
+            f"Generated by depth_design {self.version} (depth-design export) from {src}.",
+            f"Structure: {self.structure}; fed back: {self.feedback}; filter: {filt}.",
+            f"NIS gate: {gate}.",
+            f"Call the step once every {self.ts:g} s (the design's sampling time).",
+        ]
+
+
+_MODELS = InstanceOf(LoopModels, "LoopModels")
+
+
+@checked(
+    models=_MODELS, source=Optional(PathLike()), steady_state_gain=Flag(),
+)  # fmt: skip
+def exported_controller(
+    models: LoopModels, source: Path | None = None, steady_state_gain: bool = False
+) -> ControllerExport:
+    """The controller of ``models``'s design, as it is exported.
+
+    Parameters
+    ----------
+    models : LoopModels
+        The design's models, built once (:func:`~depth_design.system.build_models`).
+    source : path, optional
+        The configuration file they came from (named, with its hash, in the output).
+    steady_state_gain : bool
+        Update the filter with its converged gain instead of the covariance recursion
+        the reference loop runs.
+
+    Raises
+    ------
+    ConfigError
+        ``feedback = "truth"`` (no vehicle computer knows the true state), a
+        ``[schedule]`` (a gain schedule is not exported), or a structure whose law
+        writes no exported step.
+    """
+    config = models.config
+    feedback = config.controller.feedback
+    if feedback == "truth":
+        raise ConfigError(
+            "controller.feedback must be 'estimate' or 'measurement' to export the controller; "
+            "got 'truth' (the vehicle's computer has no true state to feed back)"
+        )
+    if config.schedule.active:
+        raise ConfigError(
+            "schedule: a gain schedule cannot be exported; got "
+            f"{len(config.schedule.points or ())} design points (allowed: a design at one speed, "
+            "without [schedule])"
+        )
+    law = models.law
+    law.validate()
+    filt = models.filter_model
+    kal = config.kalman
+    w = LawProgram()
+    w.const("TS", models.ts, "s", "sampling time (scenario.ts): one step every TS")
+    w.matrix("KF_F", filt.A, "", "the filter's state matrix A_d (its discrete model)")
+    w.matrix("KF_B", filt.B[:, 0], "", "the filter's input matrix B_d (rudder command)")
+    w.matrix("KF_H", filt.C, "", "the measurement matrix C (z, theta, q)")
+    if not steady_state_gain:
+        w.matrix("KF_Q", np.asarray(kal.q_diag), "state units²", "diagonal of Q (kalman.q_diag)")
+        w.matrix(
+            "KF_R", np.asarray(kal.r_diag), "m², rad², rad²/s²", "diagonal of R (kalman.r_diag)"
+        )
+    w.matrix(
+        "KF_X0",
+        np.asarray(kal.x0),
+        "m, rad, rad/s, rad",
+        "the prior estimate at k = 0 (kalman.x0)",
+    )
+    if steady_state_gain:
+        M, P_prior = steady_state_kalman_gain(kal, filt)
+        S = filt.C @ P_prior @ filt.C.T + np.diag(kal.r_diag)
+        w.matrix("KF_M", M, "", "the converged update gain M = P⁻Cᵀ(CP⁻Cᵀ + R)⁻¹ (control.dlqe)")
+    else:
+        w.matrix(
+            "KF_P0", np.asarray(kal.p0_diag), "state units²", "diagonal of P0 (kalman.p0_diag)"
+        )
+    gate = config.faults.nis_gate
+    if gate is not None:
+        if steady_state_gain:
+            w.matrix("KF_SI", np.linalg.inv(S), "", "(CP⁻Cᵀ + R)⁻¹, the converged S⁻¹")
+        w.const("NIS_GATE", gate, "1", "NIS above which a reading is rejected (faults.nis_gate)")
+    filter_names = tuple(w.constants)
+    signals = LawSignals(w.input("z_ref"), *(w.input(v) for v in FED_BACK.values()))
+    u, d = law.export_step(w, signals)
+    w.check_complete()
+    sha = None
+    if source is not None:
+        try:
+            sha = hashlib.sha256(Path(source).read_bytes()).hexdigest()
+        except OSError as exc:
+            raise ConfigError(f"cannot read config file {str(source)!r}: {exc.strerror}") from None
+    return ControllerExport(
+        structure=law.structure, feedback=feedback, ts=float(models.ts),
+        steady_state_gain=steady_state_gain, nis_gate=gate,
+        max_rejections=config.faults.gate_max_rejections if gate is not None else None,
+        filter_names=filter_names, law=w, u=u, delta_cmd=d,
+        parameters=law.parameters(),
+        source=str(source) if source is not None else "the paper's defaults",
+        source_sha256=sha, version=__version__,
+    )  # fmt: skip
