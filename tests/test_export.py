@@ -224,6 +224,22 @@ def test_generated_c_is_self_contained_and_the_flags_are_live(tmp_path: Path) ->
     clip_body = source[source.index("static real clip") :].split("}", 1)[0]
     assert clip_body.count("clip(") == 1
     assert "-Werror" in C_FLAGS and "-Wpedantic" in C_FLAGS and "-std=c99" in C_FLAGS
+    # clean under a stricter set too, which an autopilot's build may use (double and float)
+    import subprocess
+
+    cc = c_compiler()
+    assert cc is not None
+    stricter = ["-Wconversion", "-Wdouble-promotion", "-Wshadow", "-Wstrict-prototypes",
+                "-Wmissing-prototypes", "-Wcast-qual", "-Wundef"]  # fmt: skip
+    for single in (False, True):
+        h, c = export_files(models, "c", single=single).values()
+        (tmp_path / "depth_controller.h").write_text(h)
+        (tmp_path / "depth_controller.c").write_text(c)
+        done = subprocess.run(
+            [cc, *C_FLAGS, *stricter, "-c", str(tmp_path / "depth_controller.c"),
+             "-o", str(tmp_path / "depth_controller.o")], capture_output=True, text=True,
+        )  # fmt: skip
+        assert done.returncode == 0, done.stderr
     # the flags are enforced: one unused variable fails the compile
     (tmp_path / "depth_controller.h").write_text(header)
     (tmp_path / "depth_controller.c").write_text(
@@ -346,6 +362,12 @@ def test_cli_a_failed_check_writes_nothing(
     assert main(["export", "--format", "python", "--out", str(out), "--check"]) == 1
     assert "differs from simulate by" in capsys.readouterr().err
     assert not out.exists() and list(tmp_path.iterdir()) == []
+    # over an older export, with --force: the old folder is kept whole
+    out.mkdir()
+    (out / "depth_controller.py").write_text("# the old export\n")
+    assert main(["export", "--format", "python", "--out", str(out), "--check", "--force"]) == 1
+    assert [p.name for p in tmp_path.iterdir()] == ["out"]
+    assert (out / "depth_controller.py").read_text() == "# the old export\n"
 
 
 # ------------------------------------------------------------------ the step's program

@@ -21,6 +21,8 @@ with an :class:`~.code.Emitter`, in the order of the reference loop
 
 from __future__ import annotations
 
+import contextlib
+
 from .code import Emitter
 from .controller import FED_BACK, ControllerExport
 from .program import used_names
@@ -44,6 +46,21 @@ def state_fields(ex: ControllerExport) -> list[tuple[str, tuple[int, ...], str]]
     return fields
 
 
+def _sum(
+    e: Emitter, target: str, shape: tuple[int, ...], n: int, term: str, result: str = "kf_acc"
+) -> None:
+    """``target[i]`` (or ``target[i][j]`` for a 2-d ``shape``) ``= result``, with ``kf_acc``
+    the sum over ``k < n`` (``j < n`` for a vector) of ``term``, from 0 in that order."""
+    index, var = ("[i][j]", "k") if len(shape) == 2 else ("[i]", "j")
+    with contextlib.ExitStack() as loops:
+        for name, size in zip(("i", "j"), shape, strict=False):
+            loops.enter_context(e.loop(name, size))
+        e.declare("kf_acc", init=e.lit(0.0))
+        with e.loop(var, n):
+            e.add("kf_acc", term)
+        e.assign(target + index, result)
+
+
 def write_init(ex: ControllerExport, e: Emitter) -> None:
     """The state at k = 0: the prior ``x0``, ``P0``, and every law state zero."""
     with e.loop("i", 4):
@@ -55,11 +72,7 @@ def write_init(ex: ControllerExport, e: Emitter) -> None:
         e.assign("@kf_rejections", "0")
     if ex.feedback == "measurement":
         e.comment("fed back before the first valid reading: the prior's, H x0")
-        with e.loop("i", 3):
-            e.declare("kf_acc", init=e.lit(0.0))
-            with e.loop("j", 4):
-                e.add("kf_acc", "KF_H[i][j] * KF_X0[j]")
-            e.assign("@y_held[i]", "kf_acc")
+        _sum(e, "@y_held", (3,), 4, "KF_H[i][j] * KF_X0[j]")
     for name in ex.law.states:
         e.assign(f"@{name}", e.lit(0.0))
 
@@ -68,28 +81,17 @@ def _update(ex: ControllerExport, e: Emitter) -> None:
     zero = e.lit(0.0)
     e.comment("the innovation r = y - H x")
     e.declare("kf_r", (3,))
-    with e.loop("i", 3):
-        e.declare("kf_acc", init=zero)
-        with e.loop("j", 4):
-            e.add("kf_acc", "KF_H[i][j] * @x[j]")
-        e.assign("kf_r[i]", "y[i] - kf_acc")
+    _sum(e, "kf_r", (3,), 4, "KF_H[i][j] * @x[j]", "y[i] - kf_acc")
     if ex.steady_state_gain:
         gain, si = "KF_M", "KF_SI"
     else:
         gain, si = "kf_k", "kf_si"
         e.comment("P H', S = H (P H') + R and its inverse by the adjugate")
         e.declare("kf_pht", (4, 3))
-        with e.loop("i", 4), e.loop("j", 3):
-            e.declare("kf_acc", init=zero)
-            with e.loop("k", 4):
-                e.add("kf_acc", "@P[i][k] * KF_H[j][k]")
-            e.assign("kf_pht[i][j]", "kf_acc")
+        _sum(e, "kf_pht", (4, 3), 4, "@P[i][k] * KF_H[j][k]")
         e.declare("kf_s", (3, 3))
-        with e.loop("i", 3), e.loop("j", 3):
-            e.declare("kf_acc", init=zero)
-            with e.loop("k", 4):
-                e.add("kf_acc", "KF_H[i][k] * kf_pht[k][j]")
-            e.assign("kf_s[i][j]", f"kf_acc + ({e.eq_index('i', 'j')}) * KF_R[i]")
+        _sum(e, "kf_s", (3, 3), 4, "KF_H[i][k] * kf_pht[k][j]",
+             f"kf_acc + ({e.eq_index('i', 'j')}) * KF_R[i]")  # fmt: skip
         a, b, c = "kf_s[0][0]", "kf_s[0][1]", "kf_s[0][2]"
         d, f, g = "kf_s[1][0]", "kf_s[1][1]", "kf_s[1][2]"
         h, i, j = "kf_s[2][0]", "kf_s[2][1]", "kf_s[2][2]"
@@ -128,31 +130,16 @@ def _update(ex: ControllerExport, e: Emitter) -> None:
     if not ex.steady_state_gain:
         e.comment("K = (P H') S^-1, x += K r, P = (I - K H) P (I - K H)' + (K R) K'")
         e.declare("kf_k", (4, 3))
-        with e.loop("i", 4), e.loop("j", 3):
-            e.declare("kf_acc", init=zero)
-            with e.loop("k", 3):
-                e.add("kf_acc", "kf_pht[i][k] * kf_si[k][j]")
-            e.assign("kf_k[i][j]", "kf_acc")
+        _sum(e, "kf_k", (4, 3), 3, "kf_pht[i][k] * kf_si[k][j]")
     else:
         e.comment("x += M r (the converged gain)")
-    with e.loop("i", 4):
-        e.declare("kf_acc", init=zero)
-        with e.loop("j", 3):
-            e.add("kf_acc", f"{gain}[i][j] * kf_r[j]")
-        e.assign("@x[i]", "@x[i] + kf_acc")
+    _sum(e, "@x", (4,), 3, f"{gain}[i][j] * kf_r[j]", "@x[i] + kf_acc")
     if not ex.steady_state_gain:
         e.declare("kf_ikh", (4, 4))
-        with e.loop("i", 4), e.loop("j", 4):
-            e.declare("kf_acc", init=zero)
-            with e.loop("k", 3):
-                e.add("kf_acc", "kf_k[i][k] * KF_H[k][j]")
-            e.assign("kf_ikh[i][j]", f"({e.eq_index('i', 'j')}) - kf_acc")
+        _sum(e, "kf_ikh", (4, 4), 3, "kf_k[i][k] * KF_H[k][j]",
+             f"({e.eq_index('i', 'j')}) - kf_acc")  # fmt: skip
         e.declare("kf_t", (4, 4))
-        with e.loop("i", 4), e.loop("j", 4):
-            e.declare("kf_acc", init=zero)
-            with e.loop("k", 4):
-                e.add("kf_acc", "kf_ikh[i][k] * @P[k][j]")
-            e.assign("kf_t[i][j]", "kf_acc")
+        _sum(e, "kf_t", (4, 4), 4, "kf_ikh[i][k] * @P[k][j]")
         with e.loop("i", 4), e.loop("j", 4):
             e.declare("kf_acc", init=zero)
             e.declare("kf_acc2", init=zero)
@@ -168,8 +155,8 @@ def _update(ex: ControllerExport, e: Emitter) -> None:
 
 
 def write_step(ex: ControllerExport, e: Emitter) -> None:
-    """The step: update, fed-back signals, law and saturation, prediction; it ends with
-    the saturated command in ``delta_cmd``'s rendering (:func:`command_name`)."""
+    """The step: update, fed-back signals, law and saturation, prediction. The caller
+    returns the saturated command (``ex.delta_cmd`` rendered), which the law named."""
     d = e.dialect
     e.comment("1. the readings are used only when all three are valid and finite")
     e.declare_int("kf_ok", "1")
@@ -199,22 +186,11 @@ def write_step(ex: ControllerExport, e: Emitter) -> None:
     cmd = d.render(ex.delta_cmd)
     e.comment("4. the prediction with the saturated command")
     e.declare("kf_xp", (4,))
-    with e.loop("i", 4):
-        e.declare("kf_acc", init=e.lit(0.0))
-        with e.loop("j", 4):
-            e.add("kf_acc", "KF_F[i][j] * @x[j]")
-        e.assign("kf_xp[i]", f"kf_acc + KF_B[i] * {cmd}")
+    _sum(e, "kf_xp", (4,), 4, "KF_F[i][j] * @x[j]", f"kf_acc + KF_B[i] * {cmd}")
     with e.loop("i", 4):
         e.assign("@x[i]", "kf_xp[i]")
     if not ex.steady_state_gain:
         e.declare("kf_fp", (4, 4))
-        with e.loop("i", 4), e.loop("j", 4):
-            e.declare("kf_acc", init=e.lit(0.0))
-            with e.loop("k", 4):
-                e.add("kf_acc", "KF_F[i][k] * @P[k][j]")
-            e.assign("kf_fp[i][j]", "kf_acc")
-        with e.loop("i", 4), e.loop("j", 4):
-            e.declare("kf_acc", init=e.lit(0.0))
-            with e.loop("k", 4):
-                e.add("kf_acc", "kf_fp[i][k] * KF_F[j][k]")
-            e.assign("@P[i][j]", f"kf_acc + ({e.eq_index('i', 'j')}) * KF_Q[i]")
+        _sum(e, "kf_fp", (4, 4), 4, "KF_F[i][k] * @P[k][j]")
+        _sum(e, "@P", (4, 4), 4, "kf_fp[i][k] * KF_F[j][k]",
+             f"kf_acc + ({e.eq_index('i', 'j')}) * KF_Q[i]")  # fmt: skip
