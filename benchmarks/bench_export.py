@@ -12,7 +12,8 @@ Prints, all measured in this run:
 3. the closed loop: each export flown against the plant, the largest difference of
    its true state from ``simulate``'s;
 4. the generated code's size (lines and bytes of each file);
-5. the time of one step: the C (double, float) from a timing harness compiled beside it
+5. the time of one step of the paper's PID (every reading valid: the whole update and
+   prediction each step): the C (double, float) from a timing harness compiled beside it
    (one million steps in C, no Python in the loop), the Python module from Python; each
    repeated, best / median / largest of the repeats (the machine is shared), and as a
    share of the 20 ms period.
@@ -150,8 +151,8 @@ def main() -> None:
                     text = (d / sub / f).read_text()
                     sizes.append(f"{sub}/{f} {text.count(chr(10))} lines {len(text)} B")
             print(f"size, {tag}: " + "; ".join(sizes))
-    # the time of one step, the paper's PID with faults (the gate's path) and the LQI
-    models = build_models(replace(Config(), faults=FAULTS))
+    # the time of one step: the paper's PID, no gate, so every step runs the whole update
+    models = build_models(Config())
     d = root / "timing"
     n = 200_000 if args.quick else 1_000_000
     for single in (False, True):
