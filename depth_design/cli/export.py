@@ -53,8 +53,8 @@ def run(args: argparse.Namespace) -> int:
 
     models = models_from_args(args)
     check_output_dir(args.out, args.force)  # fail before the work, not after it
-    from ..export import write_export
     from ..export.check import ExportMismatchError, tolerance
+    from ..export.writer import write_export
 
     try:
         written = write_export(

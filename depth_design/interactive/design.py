@@ -44,7 +44,7 @@ from ..core.errors import ConfigError
 from ..core.files import check_output_dir
 from ..core.html import html_table
 from ..core.validation import suggest
-from ..export import WrittenExport, write_export
+from ..export.writer import WrittenExport, write_export
 from ..reporting.design_report import design_report, write_design_report
 from ..reporting.report import Report
 from ..reporting.vehicle_check import VehicleCheck, check_on_vehicle
