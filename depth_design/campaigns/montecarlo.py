@@ -57,8 +57,9 @@ from ..estimation.gains import FilterGains
 from ..model.stacked import VEHICLE_FIELDS, vehicle_params
 from ..simulation.batch import prepare_batch
 from ..system.models import LoopModels, as_models
+from .checkpoint import Checkpoint, campaign_key
 from .chunks import ENGINES, ChunkResult, ChunkTask, run_chunk
-from .dask import run_dask
+from .dask import SCHEDULER_TIMEOUT_S, SchedulerLostError, run_dask
 from .results import MetricSummary, MonteCarloResult
 from .sampling import VaryItem, parse_vary, run_seeds, sample_parameters, truth_rows
 
@@ -128,6 +129,9 @@ def run_montecarlo(
     tail_bound_m: float = 1.0,
     confidence: float = 0.95,
     cluster_options: dict[str, Any] | None = None,
+    checkpoint: Checkpoint | None = None,
+    resume: bool = False,
+    scheduler_timeout: float = SCHEDULER_TIMEOUT_S,
 ) -> MonteCarloResult:
     """Run a Monte Carlo campaign of ``n`` runs of ``config``.
 
@@ -156,6 +160,15 @@ def run_montecarlo(
         Two-sided confidence level of the NEES/NIS intervals.
     cluster_options : dict, optional
         Keyword arguments of ``dask.distributed.LocalCluster`` (``scheduler="local"``).
+    checkpoint : Checkpoint, optional
+        Keep each chunk's result there as it finishes (:mod:`.checkpoint`).
+    resume : bool
+        Take the chunks ``checkpoint`` holds (of the same campaign: checked) and run the
+        others only; the result is the same as the uninterrupted campaign's, bit for bit,
+        but for ``elapsed_s`` and the resumed counts.
+    scheduler_timeout : float
+        On Dask, how long [s] a lost scheduler may stay away before the campaign stops
+        (a :class:`~.dask.SchedulerLostError`; the checkpoint keeps the finished chunks).
 
     Returns
     -------
@@ -173,6 +186,10 @@ def run_montecarlo(
         raise ConfigError(f"n must be an integer ≥ 2; got {n!r}")
     if engine not in ENGINES:
         raise ConfigError(f"engine must be one of {', '.join(map(repr, ENGINES))}; got {engine!r}")
+    if not (isinstance(scheduler_timeout, int | float) and scheduler_timeout > 0):
+        raise ConfigError(
+            f"scheduler_timeout must be a float in the range (0, inf); got {scheduler_timeout!r}"
+        )
     if not isinstance(chunk_size, int) or isinstance(chunk_size, bool) or chunk_size < 1:
         raise ConfigError(f"chunk_size must be an integer ≥ 1; got {chunk_size!r}")
     if not (isinstance(tail_bound_m, int | float) and math.isfinite(tail_bound_m)) or (
@@ -199,10 +216,24 @@ def run_montecarlo(
     sample_every = max(1, math.ceil(n_steps / FAN_POINTS))
     truth = truth_rows(config, samples, n)
     tasks = _tasks(models, engine, seeds, plant, gains, chunk_size, sample_every, truth)
+    kept: dict[int, ChunkResult] = {}
+    if checkpoint is not None:
+        key = campaign_key(config, [i.describe() for i in items], n, chunk_size, engine)
+        kept = checkpoint.start(key, resume)
+        if set(kept) - {t.start for t in tasks}:
+            raise ConfigError(f"--resume: {checkpoint.path} holds chunks of no such campaign")
+    elif resume:
+        raise ConfigError("resume needs a checkpoint (depth-design montecarlo --out DIR)")
+    todo = [t for t in tasks if t.start not in kept]
+    resumed_runs = sum(len(p.tail_max_error) for p in kept.values())
 
     bar = _progress(progress, n)
+    if bar is not None and resumed_runs:
+        bar.update(resumed_runs)
 
     def done(res: ChunkResult) -> None:
+        if checkpoint is not None:
+            checkpoint.save(res)
         if bar is not None:
             bar.update(len(res.tail_max_error))
 
@@ -210,17 +241,34 @@ def run_montecarlo(
         prepare_batch(models)  # set-up: the compiled loop loaded, before the clock starts
     try:
         t0 = time.perf_counter()
+        recomputed: int | None = None
         if scheduler is None:
-            parts = run_local(tasks, done)
+            parts = run_local(todo, done)
             elapsed = time.perf_counter() - t0
-        else:  # another process builds the models of its chunks
-            remote = [replace(t, models=None) for t in tasks]
-            parts, elapsed = run_dask(remote, scheduler, done, cluster_options)
+        elif todo:  # another process builds the models of its chunks
+            remote = [replace(t, models=None) for t in todo]
+            try:
+                parts, elapsed, recomputed = run_dask(
+                    remote, scheduler, done, cluster_options, scheduler_timeout
+                )
+            except SchedulerLostError as exc:
+                if checkpoint is None:
+                    raise
+                raise SchedulerLostError(
+                    f"{exc}; {checkpoint.finished()} of {len(tasks)} chunks are kept in "
+                    f"{checkpoint.path}: run the same command with --resume"
+                ) from None
+        else:
+            parts, elapsed = [], 0.0
     finally:
         if bar is not None:
             bar.close()
-    return _merge(models, n, engine, items, elapsed, seeds, samples, plant, gains, parts,
-                  tail_bound_m, confidence, chunk_size, scheduler, sample_every)  # fmt: skip
+    result = _merge(models, n, engine, items, elapsed, seeds, samples, plant, gains,
+                    [*kept.values(), *parts], tail_bound_m, confidence, chunk_size, scheduler,
+                    sample_every)  # fmt: skip
+    return replace(
+        result, resumed_chunks=len(kept), resumed_runs=resumed_runs, recomputed_chunks=recomputed
+    )
 
 
 def _merge(

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -126,6 +128,12 @@ class MonteCarloResult:
     chunk_size : int
     scheduler : str or None
         The Dask scheduler used, if any.
+    resumed_chunks, resumed_runs : int
+        Chunks (and their runs) taken from the checkpoint of an interrupted campaign
+        rather than run (``--resume``); ``elapsed_s`` is the time of the others.
+    recomputed_chunks : int or None
+        On Dask, chunks run more than once because their worker was lost (None without
+        Dask, or when the scheduler could not count them).
     """
 
     config: Config
@@ -147,6 +155,9 @@ class MonteCarloResult:
     depth_samples: np.ndarray
     chunk_size: int
     scheduler: str | None = None
+    resumed_chunks: int = 0
+    resumed_runs: int = 0
+    recomputed_chunks: int | None = None
 
     @property
     def stable_fraction(self) -> float:
@@ -196,8 +207,10 @@ class MonteCarloResult:
         return {
             "n": self.n,
             "elapsed_s": self.elapsed_s,
+            "resumed": {"chunks": self.resumed_chunks, "runs": self.resumed_runs},
             "engine": self.engine,
             "scheduler": self.scheduler,
+            "recomputed_chunks": self.recomputed_chunks,
             "chunk_size": self.chunk_size,
             "seed": self.config.sensor.seed,
             "vary": [i.describe() for i in self.vary],
@@ -239,22 +252,39 @@ class MonteCarloResult:
         ]
         return out + html_table(["", "value"], checks)
 
-    def runs_table(self) -> tuple[list[str], np.ndarray]:
-        """Column names and an (n, columns) array: run, seed, sampled values, metrics."""
+    def runs_table(self, start: int = 0, stop: int | None = None) -> tuple[list[str], np.ndarray]:
+        """Column names and a (runs, columns) array of runs ``start … stop−1`` (all by
+        default): run, seed, sampled values, metrics."""
+        rows = slice(start, self.n if stop is None else stop)
         names = ["run", "seed", *self.samples, *self.per_run]
-        cols = [np.arange(self.n), self.seeds.astype(float), *self.samples.values()]
-        cols += list(self.per_run.values())
+        cols = [np.arange(self.n)[rows], self.seeds[rows].astype(float)]
+        cols += [v[rows] for v in self.samples.values()]
+        cols += [v[rows] for v in self.per_run.values()]
         return names, np.column_stack(cols)
+
+    def _csv_blocks(self, rows: int = 10_000) -> Iterator[str]:
+        """The CSV text of :meth:`runs_csv`, a block of ``rows`` runs at a time (so that a
+        large campaign's table is never held whole, in memory or as text)."""
+        names = ["run", "seed", *self.samples, *self.per_run]
+        yield ",".join(names) + "\n"
+        for start in range(0, self.n, rows):
+            _, data = self.runs_table(start, start + rows)
+            lines = []
+            for row in data:
+                cells = [str(int(row[0])), str(int(self.seeds[int(row[0])]))]
+                cells += ["" if not math.isfinite(v) else repr(float(v)) for v in row[2:]]
+                lines.append(",".join(cells))
+            yield "\n".join(lines) + "\n"
 
     def runs_csv(self) -> str:
         """:meth:`runs_table` as CSV text (empty cells where a metric is undefined)."""
-        names, data = self.runs_table()
-        lines = [",".join(names)]
-        for row in data:
-            cells = [str(int(row[0])), str(int(self.seeds[int(row[0])]))]
-            cells += ["" if not math.isfinite(v) else repr(float(v)) for v in row[2:]]
-            lines.append(",".join(cells))
-        return "\n".join(lines) + "\n"
+        return "".join(self._csv_blocks())
+
+    def write_runs_csv(self, path: Path) -> None:
+        """:meth:`runs_csv` written to ``path`` block by block (the same bytes)."""
+        with open(path, "w", encoding="utf-8", newline="") as fh:
+            for block in self._csv_blocks():
+                fh.write(block)
 
     def plot(self) -> dict[str, Figure]:
         """The campaign's figures: histograms, the fan of depth responses, margins, NEES/NIS."""

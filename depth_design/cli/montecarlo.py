@@ -12,6 +12,7 @@ import numpy as np
 
 from ..campaigns.engines import ENGINES
 from ..config.toml import config_to_toml
+from ..core.errors import ConfigError, OutputExistsError
 from ..core.files import check_output_dir, staged_output_dir, write_bytes_atomic, write_text_atomic
 from ._common import add_config_argument, models_from_args
 
@@ -64,6 +65,14 @@ def add_parser(sub: Any) -> None:
         help="run the chunks on Dask: 'local' starts a LocalCluster, else a scheduler address",
     )
     p.add_argument(
+        "--scheduler-timeout",
+        type=float,
+        default=30.0,
+        metavar="SECONDS",
+        help="with --scheduler: how long a lost scheduler may stay away before the campaign "
+        "stops, its finished chunks kept for --resume (default 30)",
+    )
+    p.add_argument(
         "--chunk-size",
         type=_positive_int,
         default=1000,
@@ -94,6 +103,12 @@ def add_parser(sub: Any) -> None:
         help="write montecarlo.json, runs.csv, the figures and config.toml",
     )
     p.add_argument("--force", action="store_true", help="replace a non-empty output folder")
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the campaign interrupted while writing to --out from its finished "
+        "chunks (the same config, --vary, -n, seed, chunk size and engine)",
+    )
     p.set_defaults(run=run)
 
 
@@ -104,6 +119,12 @@ def summary(result: MonteCarloResult) -> str:
     lines = [
         f"{result.n} runs ({vary}), engine {result.engine}"
         + (f" on Dask ({result.scheduler})" if result.scheduler else "")
+        + (
+            f", {result.recomputed_chunks} chunks recomputed (a lost worker's)"
+            if result.recomputed_chunks
+            else ""
+        )
+        + (f", {result.resumed_runs} runs resumed" if result.resumed_runs else "")
         + f", {result.elapsed_s:.2f} s of simulation",
     ]
     for name in (
@@ -157,7 +178,7 @@ def write_outputs(result: MonteCarloResult, out: Path, *, force: bool = False) -
     with staged_output_dir(out, force=force) as stage:
         text = json.dumps(result.to_dict(), indent=2, allow_nan=False) + "\n"
         write_text_atomic(stage / "montecarlo.json", text)
-        write_text_atomic(stage / "runs.csv", result.runs_csv())
+        result.write_runs_csv(stage / "runs.csv")  # the staged folder is put in place whole
         for name, fig in result.plot().items():
             write_bytes_atomic(stage / f"{name}.png", figure_png(fig))
         write_text_atomic(stage / "config.toml", config_to_toml(result.config))
@@ -165,22 +186,49 @@ def write_outputs(result: MonteCarloResult, out: Path, *, force: bool = False) -
 
 def run(args: argparse.Namespace) -> int:
     models = models_from_args(args)
+    from ..campaigns.checkpoint import Checkpoint
+
+    checkpoint = None
+    if args.resume and args.out is None:
+        raise ConfigError("--resume needs --out DIR, the folder of the interrupted campaign")
     if args.out is not None:
         check_output_dir(args.out, args.force)  # fail before the campaign, not after it
+        checkpoint = Checkpoint(args.out)
+        if checkpoint.exists() and not (args.resume or args.force):
+            raise OutputExistsError(
+                f"an interrupted campaign for --out {str(args.out)!r} is kept in "
+                f"{checkpoint.path}; pass --resume to continue it, or --force to start again"
+            )
     from ..campaigns.montecarlo import run_montecarlo
 
-    result = run_montecarlo(
-        models,
-        args.runs,
-        vary=args.vary,
-        engine=args.engine,
-        scheduler=args.scheduler,
-        chunk_size=args.chunk_size,
-        progress=args.progress,
-        tail_bound_m=args.tail_bound,
-    )
+    try:
+        result = run_montecarlo(
+            models,
+            args.runs,
+            vary=args.vary,
+            engine=args.engine,
+            scheduler=args.scheduler,
+            chunk_size=args.chunk_size,
+            progress=args.progress,
+            tail_bound_m=args.tail_bound,
+            checkpoint=checkpoint,
+            resume=args.resume,
+            scheduler_timeout=args.scheduler_timeout,
+        )
+    except KeyboardInterrupt:
+        if checkpoint is None:
+            raise
+        chunks = -(-args.runs // args.chunk_size)
+        sys.stderr.write(
+            f"depth-design montecarlo: interrupted; {checkpoint.finished()} of {chunks} chunks "
+            f"are kept in {checkpoint.path}: run the same command with --resume to finish "
+            "the campaign\n"
+        )
+        return 130
     if args.out is not None:
         write_outputs(result, args.out, force=args.force)
+        assert checkpoint is not None
+        checkpoint.discard()
     if args.json:
         sys.stdout.write(json.dumps(result.to_dict(), indent=2, allow_nan=False) + "\n")
     else:
