@@ -75,3 +75,16 @@ def test_export_benchmark_prints_each_figure() -> None:
         assert any(line.startswith(start) for line in lines), (start, out.stdout)
     replay = next(line for line in lines if line.startswith("replay"))
     assert "C double" in replay and "steady-state gain" in replay
+
+
+def test_soak_benchmark_prints_throughput_and_memory() -> None:
+    out = subprocess.run(
+        [sys.executable, str(BENCH.with_name("bench_soak.py")), "--quick"],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    lines = out.stdout.splitlines()
+    for n in ("2000", "20000"):
+        soak = next(line for line in lines if line.startswith(f"soak {n} runs"))
+        memory = next(line for line in lines if line.startswith(f"memory {n} runs"))
+        assert "throughput per tenth" in soak and "peak" in memory and "runs.csv" in memory

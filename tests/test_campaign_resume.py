@@ -186,3 +186,15 @@ def test_resume_without_a_checkpoint_or_an_out_folder(
     assert "--resume needs --out DIR" in capsys.readouterr().err
     assert main(["montecarlo", "-n", "10", "--out", str(tmp_path / "o"), "--resume"]) == 2
     assert "no interrupted campaign" in capsys.readouterr().err
+
+
+def test_a_damaged_checkpoint_is_a_one_line_error(
+    interrupted: tuple[Path, list[str]], capsys: pytest.CaptureFixture[str]
+) -> None:
+    out, args = interrupted
+    capsys.readouterr()
+    first = sorted(checkpoint_dir(out).glob("chunk-*.npz"))[0]
+    first.write_bytes(first.read_bytes()[:100])  # cut short, as a full disk would leave it
+    assert main([*args, "--resume"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "cannot be read" in err and first.name in err and len(err.splitlines()) == 1

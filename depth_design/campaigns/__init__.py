@@ -6,7 +6,8 @@
 * :mod:`.montecarlo` — :func:`run_montecarlo`: the chunks, merged in order, and their
   statistics;
 * :mod:`.results` — :class:`MonteCarloResult`;
-* :mod:`.dask` — the chunks on a Dask cluster.
+* :mod:`.dask` — the chunks on a Dask cluster;
+* :mod:`.checkpoint` — the finished chunks kept on disk as a campaign runs, to resume it.
 """
 
 from typing import TYPE_CHECKING
@@ -14,6 +15,7 @@ from typing import TYPE_CHECKING
 from ..core.lazy import lazy_exports
 
 if TYPE_CHECKING:
+    from .checkpoint import Checkpoint, campaign_key, checkpoint_dir
     from .chunks import ChunkResult, ChunkTask, run_chunk
     from .engines import ENGINES
     from .montecarlo import run_local, run_montecarlo
@@ -23,11 +25,14 @@ if TYPE_CHECKING:
 __all__ = [
     "ENGINES",
     "VARY_FIELDS",
+    "Checkpoint",
     "ChunkResult",
     "ChunkTask",
     "MetricSummary",
     "MonteCarloResult",
     "VaryItem",
+    "campaign_key",
+    "checkpoint_dir",
     "parse_vary",
     "run_chunk",
     "run_local",
@@ -39,6 +44,7 @@ __all__ = [
 __getattr__, __dir__ = lazy_exports(
     __name__,
     {
+        ".checkpoint": ("Checkpoint", "campaign_key", "checkpoint_dir"),
         ".chunks": ("ChunkResult", "ChunkTask", "run_chunk"),
         ".engines": ("ENGINES",),
         ".montecarlo": ("run_local", "run_montecarlo"),

@@ -40,6 +40,7 @@ import hashlib
 import io
 import json
 import shutil
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -182,7 +183,7 @@ def _load(path: Path) -> ChunkResult:
             meta = json.loads(bytes(data["meta"]).decode("utf-8"))
             metrics = {name: data[f"metric_{i}"] for i, name in enumerate(meta["metrics"])}
             fields = {f: data[f] for f in _FIELDS}
-    except (OSError, ValueError, KeyError) as exc:
+    except (OSError, ValueError, KeyError, zipfile.BadZipFile) as exc:
         raise ConfigError(
             f"--resume: the checkpoint file {path} cannot be read ({exc}); run the campaign "
             "again with --force"
