@@ -66,8 +66,12 @@ def _interrupt(campaign: dict[str, Any], out: Path, sig: int, seed: int) -> tupl
     wait_for = int(rng.integers(1, CHUNKS - 4))
     extra = float(rng.uniform(0.0, 0.05))
     cp = checkpoint_dir(out)
-    proc = subprocess.Popen(_command(campaign["config"], out), stderr=subprocess.PIPE, text=True,
-                            stdout=subprocess.DEVNULL)  # fmt: skip
+    # SIGINT at its default in the child: a shell's background job inherits it ignored, and
+    # Python then installs no KeyboardInterrupt handler
+    proc = subprocess.Popen(
+        _command(campaign["config"], out), stderr=subprocess.PIPE, text=True,
+        stdout=subprocess.DEVNULL, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )  # fmt: skip
     deadline = time.monotonic() + 120
     while len(list(cp.glob("chunk-*.npz"))) < wait_for and proc.poll() is None:
         assert time.monotonic() < deadline, "the campaign kept no chunk in 120 s"

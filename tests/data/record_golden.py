@@ -144,7 +144,9 @@ def _batch(cfg: dd.Config) -> dict[str, Any]:
 
 
 def _without_timings(d: dict[str, Any]) -> dict[str, Any]:
-    drop = {"elapsed_s", "wall_time_s", "runs_per_s"}
+    # the timings, and how a campaign ran (resumed chunks, a lost worker's recomputed ones):
+    # not its results
+    drop = {"elapsed_s", "wall_time_s", "runs_per_s", "resumed", "recomputed_chunks"}
     out = {}
     for k, v in d.items():
         if k in drop:
