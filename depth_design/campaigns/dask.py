@@ -179,7 +179,7 @@ def run_dask(
                 raise ConfigError(
                     f"cannot reach the Dask scheduler {scheduler!r}: {exc}"
                 ) from None
-        lost = False
+        gave_up = False
         try:
             counted = True
             try:
@@ -222,14 +222,14 @@ def run_dask(
                 runs = client.run_on_scheduler(_runs_of, prefix=prefix)
                 recomputed = max(0, int(runs) - len(keys))
         except SchedulerLostError:
-            lost = True
+            gave_up = True
             raise
         finally:
             # the client's reconnection, cut short by close(), logs its traceback: the
             # campaign's one-line error says what happened
             log = logging.getLogger("distributed.client")
             level = log.level
-            if lost:
+            if gave_up:
                 log.setLevel(logging.CRITICAL)
             try:
                 client.close()
