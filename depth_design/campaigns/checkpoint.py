@@ -105,7 +105,6 @@ class Checkpoint:
     def __init__(self, out: Path) -> None:
         self.out = Path(out)
         self.path = checkpoint_dir(self.out)
-        self.saved = 0
 
     def exists(self) -> bool:
         """Whether an interrupted campaign left its checkpoint here."""
@@ -165,7 +164,6 @@ class Checkpoint:
         buf = io.BytesIO()
         np.savez(buf, allow_pickle=False, **arrays)
         write_bytes_atomic(self.path / f"chunk-{part.start:012d}.npz", buf.getvalue())
-        self.saved += 1
 
     def discard(self) -> None:
         """Remove the checkpoint (the campaign finished, or starts again)."""

@@ -219,9 +219,7 @@ def run_montecarlo(
     kept: dict[int, ChunkResult] = {}
     if checkpoint is not None:
         key = campaign_key(config, [i.describe() for i in items], n, chunk_size, engine)
-        kept = checkpoint.start(key, resume)
-        if set(kept) - {t.start for t in tasks}:
-            raise ConfigError(f"--resume: {checkpoint.path} holds chunks of no such campaign")
+        kept = checkpoint.start(key, resume)  # n and chunk_size in the key: the same chunks
     elif resume:
         raise ConfigError("resume needs a checkpoint (depth-design montecarlo --out DIR)")
     todo = [t for t in tasks if t.start not in kept]

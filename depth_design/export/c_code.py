@@ -22,7 +22,7 @@ from __future__ import annotations
 
 from .code import CEmitter
 from .controller import ControllerExport
-from .program import Constant
+from .program import Constant, walk
 from .step import state_fields, write_init, write_step
 
 __all__ = ["C_FLAGS", "c_files"]
@@ -109,7 +109,7 @@ def c_files(ex: ControllerExport, single: bool = False) -> tuple[str, str]:
     )
     e = CEmitter(level=1, single=single)
     consts = "\n".join(_constant(c, e) for c in ex.constants.values())
-    uses_clip = "clip(" in "".join(e.dialect.render(x) for _, x in [*ex.law.lets, *ex.law.updates])
+    uses_clip = any(x.op == "clip" for x in walk([x for _, x in [*ex.law.lets, *ex.law.updates]]))
     clip = (
         "\n/* min(max(x, -limit), limit) */\n"
         "static real clip(real x, real limit)\n{\n"

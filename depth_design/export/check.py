@@ -117,11 +117,10 @@ def c_compiler() -> str | None:
 
 
 class _CStep:
-    def __init__(self, lib: ctypes.CDLL, single: bool, path: Path) -> None:
+    def __init__(self, lib: ctypes.CDLL, single: bool) -> None:
         real = ctypes.c_float if single else ctypes.c_double
         self._lib, self._real = lib, real
         self.label = f"C ({'float' if single else 'double'})"
-        self.path = path
         lib.depth_controller_state_size.restype = ctypes.c_ulong
         self._state = ctypes.create_string_buffer(int(lib.depth_controller_state_size()))
         lib.depth_controller_init.argtypes = [ctypes.c_void_p]
@@ -173,14 +172,13 @@ def compile_c(source_dir: Path, single: bool = False, build_dir: Path | None = N
         lines = done.stderr.strip().splitlines() or ["(no message)"]
         first = next((line for line in lines if "error" in line), lines[0])
         raise ConfigError(f"the C compiler rejected the exported code: {first}")
-    return _CStep(ctypes.CDLL(str(lib)), single, lib)
+    return _CStep(ctypes.CDLL(str(lib)), single)
 
 
 class _PythonStep:
-    def __init__(self, module: Any, path: Path) -> None:
+    def __init__(self, module: Any) -> None:
         self._module = module
         self.label = "Python"
-        self.path = path
         self.init()
 
     def init(self) -> None:
@@ -199,7 +197,7 @@ def load_python(path: Path) -> _PythonStep:
         raise ConfigError(f"cannot import the exported module {str(path)!r}")
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
-    return _PythonStep(module, path)
+    return _PythonStep(module)
 
 
 def replay(controller: ExportedStep, result: SimulationResult) -> np.ndarray:

@@ -27,7 +27,7 @@ from __future__ import annotations
 import keyword
 import math
 import re
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -347,14 +347,19 @@ C_FLOAT = Dialect("c", "s->{}", single=True)
 PYTHON = Dialect("python", "s.{}")
 
 
-def used_names(exprs: Sequence[Expr], op: str) -> set[str]:
-    """The names of kind ``op`` (``"const"``, ``"index"``, ``"state"`` …) ``exprs`` read."""
-    out: set[str] = set()
+_LEAVES = ("lit", "const", "local", "input", "state", "index")
+
+
+def walk(exprs: Sequence[Expr]) -> Iterator[Expr]:
+    """Every node of ``exprs``, operations and their operands."""
     stack = list(exprs)
     while stack:
         e = stack.pop()
-        if e.op == op:
-            out.add(e.args[0])
-        elif e.op not in ("lit", "const", "local", "input", "state", "index"):
+        yield e
+        if e.op not in _LEAVES:
             stack.extend(e.args)
-    return out
+
+
+def used_names(exprs: Sequence[Expr], op: str) -> set[str]:
+    """The names of kind ``op`` (``"const"``, ``"index"``, ``"state"`` …) ``exprs`` read."""
+    return {e.args[0] for e in walk(exprs) if e.op == op}
