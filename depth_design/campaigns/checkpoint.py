@@ -13,7 +13,10 @@ bit for bit, as one that was never interrupted. A run killed while writing leave
 at most a temporary file, which the next run removes.
 
 One file per chunk rather than one merged file rewritten as chunks finish: each
-write is then the size of a chunk, not of the campaign so far.
+write is then the size of a chunk, not of the campaign so far. The files are also
+the campaign's table of runs (:mod:`.runs`): a :class:`StoredChunk` reads one
+array of a file when it is asked for, so a campaign with a checkpoint holds one
+chunk, or one column, in memory at a time, however many runs it has.
 
 Examples
 --------
@@ -27,8 +30,11 @@ Examples
 >>> part = ChunkResult(start=2, metrics={"a": np.array([1.0, 2.0])}, nees_step_sum=np.zeros(3),
 ...                    nis_step_sum=np.zeros(3), nees_available=True,
 ...                    tail_max_error=np.zeros(2), depth_samples=np.zeros((2, 1)),
-...                    filter_settled_step=1)
->>> cp.save(part)
+...                    filter_settled_step=1, seeds=np.array([7, 8]), samples={},
+...                    stable=np.array([True, False]), margins={})
+>>> kept = cp.save(part)
+>>> kept.size, kept.array("metric:a").tolist()
+(2, [1.0, 2.0])
 >>> sorted(cp.start(key, resume=True))
 [2]
 """
@@ -40,7 +46,9 @@ import hashlib
 import io
 import json
 import shutil
+import struct
 import zipfile
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -52,10 +60,13 @@ from ..core.errors import ConfigError
 from ..core.files import write_bytes_atomic, write_text_atomic
 from .chunks import ChunkResult
 
-__all__ = ["Checkpoint", "campaign_key", "checkpoint_dir"]
+__all__ = ["FORMAT", "Checkpoint", "StoredChunk", "campaign_key", "checkpoint_dir"]
 
 _KEY_FILE = "campaign.json"
-_FIELDS = ("nees_step_sum", "nis_step_sum", "tail_max_error", "depth_samples")
+
+#: The layout of the chunk files (in the campaign key: a checkpoint of another layout is
+#: not resumed).
+FORMAT = 2
 
 
 def checkpoint_dir(out: Path) -> Path:
@@ -76,6 +87,7 @@ def campaign_key(
     """
     text = config_to_toml(config)
     return {
+        "checkpoint_format": FORMAT,
         "config_sha256": hashlib.sha256(text.encode("utf-8")).hexdigest(),
         "seed": config.sensor.seed,
         "vary": list(vary),
@@ -110,8 +122,9 @@ class Checkpoint:
         """Whether an interrupted campaign left its checkpoint here."""
         return (self.path / _KEY_FILE).is_file()
 
-    def start(self, key: dict[str, Any], resume: bool) -> dict[int, ChunkResult]:
-        """Open the checkpoint for the campaign ``key``; the finished chunks, by start.
+    def start(self, key: dict[str, Any], resume: bool) -> dict[int, StoredChunk]:
+        """Open the checkpoint for the campaign ``key``; the finished chunks, by start
+        (their files' descriptions: the arrays stay on disk).
 
         Without ``resume`` a new checkpoint is begun (an old one is removed: the
         caller has checked that it may be); with it, the campaign must be the same.
@@ -146,24 +159,28 @@ class Checkpoint:
                 )
         for stale in self.path.glob(".*.tmp"):  # a write cut short by a kill
             stale.unlink()
-        return {part.start: part for part in map(_load, sorted(self.path.glob("chunk-*.npz")))}
+        kept = map(StoredChunk.open, sorted(self.path.glob("chunk-*.npz")))
+        return {part.start: part for part in kept}
 
-    def save(self, part: ChunkResult) -> None:
-        """Keep one finished chunk (written whole, then renamed into place)."""
-        arrays: dict[str, np.ndarray] = {f: getattr(part, f) for f in _FIELDS}
-        names = list(part.metrics)
-        for i, name in enumerate(names):
-            arrays[f"metric_{i}"] = part.metrics[name]
+    def save(self, part: ChunkResult) -> StoredChunk:
+        """Keep one finished chunk (written whole, then renamed into place); its file."""
+        values = part.arrays()
+        names = list(values)
+        # members by position: a metric's dotted name is not a file name
+        arrays = {f"a{i}": values[name] for i, name in enumerate(names)}
         meta = {
             "start": part.start,
-            "metrics": names,
+            "size": part.size,
+            "arrays": names,
             "nees_available": part.nees_available,
             "filter_settled_step": part.filter_settled_step,
         }
         arrays["meta"] = np.frombuffer(json.dumps(meta).encode("utf-8"), dtype=np.uint8)
         buf = io.BytesIO()
         np.savez(buf, allow_pickle=False, **arrays)
-        write_bytes_atomic(self.path / f"chunk-{part.start:012d}.npz", buf.getvalue())
+        path = self.path / f"chunk-{part.start:012d}.npz"
+        write_bytes_atomic(path, buf.getvalue())
+        return StoredChunk.open(path)
 
     def discard(self) -> None:
         """Remove the checkpoint (the campaign finished, or starts again)."""
@@ -175,18 +192,79 @@ class Checkpoint:
         return len(list(self.path.glob("chunk-*.npz"))) if self.path.is_dir() else 0
 
 
-def _load(path: Path) -> ChunkResult:
+class StoredChunk:
+    """A finished chunk's file: its description at hand, each array read when asked for.
+
+    It answers as a :class:`~depth_design.campaigns.chunks.ChunkResult` does
+    (``start``, ``size``, ``names``, ``array(name)``, ``nees_available``,
+    ``filter_settled_step``), for the table of runs (:mod:`.runs`).
+    """
+
+    def __init__(self, path: Path, meta: dict[str, Any], offsets: np.ndarray) -> None:
+        self.path = path
+        self.start = int(meta["start"])
+        self.size = int(meta["size"])
+        self.names = [str(n) for n in meta["arrays"]]
+        self.nees_available = bool(meta["nees_available"])
+        self.filter_settled_step = int(meta["filter_settled_step"])
+        self._index = {name: i for i, name in enumerate(self.names)}
+        self._offsets = offsets
+
+    @classmethod
+    def open(cls, path: Path) -> StoredChunk:
+        """Read a chunk file's description and where each array starts in it (a damaged
+        file is a :class:`ConfigError`)."""
+        with _reading(path), zipfile.ZipFile(path) as zf, open(path, "rb") as fh:
+            meta = json.loads(bytes(_read_member(fh, _data_offset(zf, fh, "meta.npy"))))
+            names = meta["arrays"]
+            offsets = np.array([_data_offset(zf, fh, f"a{i}.npy") for i in range(len(names))])
+        return cls(path, meta, offsets)
+
+    def array(self, name: str) -> np.ndarray:
+        """One array of the chunk, read from its file."""
+        offset = int(self._offsets[self._index[name]])
+        with _reading(self.path), open(self.path, "rb") as fh:
+            return _read_member(fh, offset)
+
+    def __repr__(self) -> str:
+        return f"StoredChunk({str(self.path)!r}, start={self.start}, size={self.size})"
+
+
+def _data_offset(zf: zipfile.ZipFile, fh: Any, member: str) -> int:
+    """Where a stored (uncompressed, as ``np.savez`` writes) member's bytes start.
+
+    ``np.load`` of an ``.npz`` parses the whole zip directory at each call (about 1 ms
+    for a chunk's 80 arrays); a column of a campaign is one array of every chunk, so the
+    offsets are found once, here, from the member's local header (zip format: 30 bytes,
+    then the name and the extra field, whose lengths end the header).
+    """
+    info = zf.getinfo(member)
+    if info.compress_type != zipfile.ZIP_STORED:
+        raise ValueError(f"{member} is compressed")
+    fh.seek(info.header_offset)
+    header = fh.read(30)
+    if len(header) != 30 or header[:4] != b"PK\x03\x04":
+        raise ValueError(f"no local header for {member}")
+    name_len, extra_len = struct.unpack("<HH", header[26:30])
+    return info.header_offset + 30 + name_len + extra_len
+
+
+def _read_member(fh: Any, offset: int) -> np.ndarray:
+    fh.seek(offset)
+    return np.lib.format.read_array(fh, allow_pickle=False)
+
+
+@contextlib.contextmanager
+def _reading(path: Path) -> Iterator[None]:
     try:
-        with np.load(path) as data:
-            meta = json.loads(bytes(data["meta"]).decode("utf-8"))
-            metrics = {name: data[f"metric_{i}"] for i, name in enumerate(meta["metrics"])}
-            fields = {f: data[f] for f in _FIELDS}
+        yield
     except (OSError, ValueError, KeyError, zipfile.BadZipFile) as exc:
+        if not path.exists():
+            raise ConfigError(
+                f"the campaign's table of runs was kept in {path.parent}, which is gone "
+                "(the checkpoint was discarded)"
+            ) from None
         raise ConfigError(
             f"--resume: the checkpoint file {path} cannot be read ({exc}); run the campaign "
             "again with --force"
         ) from None
-    return ChunkResult(
-        start=int(meta["start"]), metrics=metrics, nees_available=bool(meta["nees_available"]),
-        filter_settled_step=int(meta["filter_settled_step"]), **fields,
-    )  # fmt: skip

@@ -13,9 +13,11 @@ from __future__ import annotations
 import math
 import warnings
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 
+from ..analysis.batch_margins import batch_margins, law_loop_stable
 from ..config.config import Config
 from ..core.errors import SimulationDivergedError
 from ..estimation.kalman import kalman_filter
@@ -29,7 +31,15 @@ from ..simulation.streamed import flatten_metrics, metric_names
 from ..system.models import LoopModels, build_models
 from .engines import ENGINES
 
-__all__ = ["ENGINES", "FAN_RUNS", "ChunkResult", "ChunkTask", "run_chunk"]
+__all__ = [
+    "CHUNK_ARRAYS",
+    "ENGINES",
+    "FAN_RUNS",
+    "MARGIN_FIELDS",
+    "ChunkResult",
+    "ChunkTask",
+    "run_chunk",
+]
 
 #: Runs whose sampled depth a campaign keeps for the fan of depth responses (the first
 #: ones): its percentiles need no more, and the campaign's memory then does not grow with N.
@@ -61,6 +71,8 @@ class ChunkTask:
     truth : ndarray, shape (m, k), optional
         Each run's nonlinear truth plant as its row of numbers, when ``config.plant`` is
         not the linear model (``plant`` is then the design model only).
+    samples : dict of str to ndarray
+        The runs' sampled values (given back with the result, for the table of runs).
     """
 
     config: Config
@@ -72,6 +84,7 @@ class ChunkTask:
     sample_every: int
     models: LoopModels | None = field(default=None, compare=False, repr=False)
     truth: np.ndarray | None = None
+    samples: dict[str, np.ndarray] = field(default_factory=dict)
 
     def _models(self) -> LoopModels:
         return self.models if self.models is not None else build_models(self.config)
@@ -79,7 +92,32 @@ class ChunkTask:
 
 @dataclass(frozen=True)
 class ChunkResult:
-    """What a chunk sends back: per-run metrics and the ensemble sums of NEES/NIS."""
+    """What a chunk sends back: its runs' columns and the ensemble sums of NEES/NIS.
+
+    Attributes
+    ----------
+    start : int
+        Index of the chunk's first run in the campaign.
+    metrics : dict of str to ndarray
+        Every metric of each run (dotted names).
+    nees_step_sum, nis_step_sum : ndarray, shape (n_steps,)
+        Sums over the chunk's runs, step by step.
+    nees_available : bool
+    tail_max_error : ndarray
+        ``max |z_ref − z|`` of each run over its last quarter [m].
+    depth_samples : ndarray
+        Sampled depth of the chunk's runs among the campaign's first :data:`FAN_RUNS`.
+    filter_settled_step : int
+    seeds : ndarray of int64
+    samples : dict of str to ndarray
+        Each run's sampled values.
+    stable : ndarray of bool
+        Each run's linear discrete loop stable (see :mod:`.montecarlo`).
+    margins : dict of str to ndarray
+        The continuous loop's ``gm, pm_deg, wpc, wgc, stable, pole_max`` of each run
+        (:class:`~depth_design.analysis.batch_margins.MarginsBatch`'s fields), for the
+        PID; empty for another structure.
+    """
 
     start: int
     metrics: dict[str, np.ndarray]
@@ -89,13 +127,80 @@ class ChunkResult:
     tail_max_error: np.ndarray
     depth_samples: np.ndarray
     filter_settled_step: int
+    seeds: np.ndarray
+    samples: dict[str, np.ndarray]
+    stable: np.ndarray
+    margins: dict[str, np.ndarray]
+
+    @property
+    def size(self) -> int:
+        """Runs in the chunk."""
+        return int(self.seeds.size)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """Every array of the chunk by its name in a campaign's table of runs
+        (:mod:`.runs`): the fields, ``metric:<name>``, ``sample:<name>`` and
+        ``margin:<name>``."""
+        out = {f: getattr(self, f) for f in CHUNK_ARRAYS}
+        out.update({f"metric:{k}": v for k, v in self.metrics.items()})
+        out.update({f"sample:{k}": v for k, v in self.samples.items()})
+        out.update({f"margin:{k}": v for k, v in self.margins.items()})
+        return out
+
+    @property
+    def names(self) -> list[str]:
+        """The names of :meth:`arrays`."""
+        return list(self.arrays())
+
+    def array(self, name: str) -> np.ndarray:
+        """One array of :meth:`arrays`."""
+        group, _, key = name.partition(":")
+        if key:
+            return {"metric": self.metrics, "sample": self.samples, "margin": self.margins}[group][
+                key
+            ]
+        return np.asarray(getattr(self, name))
+
+
+#: The array fields of a :class:`ChunkResult` (beside its metrics, samples and margins).
+CHUNK_ARRAYS = ("seeds", "tail_max_error", "stable", "nees_step_sum", "nis_step_sum",
+                "depth_samples")  # fmt: skip
+
+#: The fields of :class:`~depth_design.analysis.batch_margins.MarginsBatch` a chunk keeps.
+MARGIN_FIELDS = ("gm", "pm_deg", "wpc", "wgc", "stable", "pole_max")
 
 
 def run_chunk(task: ChunkTask) -> ChunkResult:
-    """Simulate one chunk with its engine (a pure function of the task)."""
-    if task.engine == "batch":
-        return _batch_chunk(task)
-    return _reference_chunk(task)
+    """Simulate one chunk with its engine, and check each run's linear loop (a pure
+    function of the task)."""
+    if task.models is None:  # a chunk sent to another process builds its models once
+        task = replace(task, models=build_models(task.config))
+    return _batch_chunk(task) if task.engine == "batch" else _reference_chunk(task)
+
+
+def _run_columns(task: ChunkTask) -> dict[str, Any]:
+    """The chunk's seeds and samples, each run's linear discrete loop stable, and the
+    PID's continuous-loop margins.
+
+    Runs of the same plant and gains share one loop (without ``vary``, the chunk's
+    runs are one loop); each loop's numbers do not depend on the others computed
+    with it, so a campaign gives the same values whatever its chunks.
+    """
+    cfg, models = task.config, task._models()
+    ts, method = cfg.scenario.ts, cfg.scenario.discretization
+    columns: dict[str, Any] = {"seeds": task.seeds, "samples": task.samples}
+    if models.structure.pid_gains:  # the PID's loops, vectorised: stability and margins
+        uniq, inv = np.unique(np.hstack([task.plant, task.gains[:, :3]]), axis=0,
+                              return_inverse=True)  # fmt: skip
+        inv = inv.reshape(-1)
+        disc = batch_margins(uniq[:, :5], uniq[:, 5:], loop=method, ts=ts)
+        cont = batch_margins(uniq[:, :5], uniq[:, 5:], loop="continuous")
+        margins = {f: getattr(cont, f)[inv] for f in MARGIN_FIELDS}
+        return {**columns, "stable": disc.stable[inv], "margins": margins}
+    # any other structure: its law as designed, on each run's plant
+    uniq, inv = np.unique(task.plant, axis=0, return_inverse=True)
+    stable = law_loop_stable(models.law_ss(), uniq, ts, method)[inv.reshape(-1)]
+    return {**columns, "stable": stable, "margins": {}}
 
 
 def _batch_chunk(task: ChunkTask) -> ChunkResult:
@@ -122,6 +227,7 @@ def _batch_chunk(task: ChunkTask) -> ChunkResult:
         tail_max_error=r.tail_max_error,
         depth_samples=r.depth_samples[: _fan_rows(task)].copy(),
         filter_settled_step=r.filter_settled_step,
+        **_run_columns(task),
     )
 
 
@@ -194,4 +300,5 @@ def _reference_chunk(task: ChunkTask) -> ChunkResult:
         tail_max_error=tail,
         depth_samples=depth[: _fan_rows(task)].copy(),
         filter_settled_step=0,
+        **_run_columns(task),
     )

@@ -2,10 +2,10 @@
 
 :func:`run_dask` sends each :class:`~depth_design.campaigns.chunks.ChunkTask` to a
 worker as one task running :func:`~depth_design.campaigns.chunks.run_chunk`, the
-same function the local path runs, and hands the results back in chunk order;
-:func:`~depth_design.campaigns.montecarlo.run_montecarlo` merges them as it merges local
-ones, so a campaign gives the same numbers, bit for bit, on a cluster as in
-one process (a test).
+same function the local path runs, and hands each result on as it arrives;
+:func:`~depth_design.campaigns.montecarlo.run_montecarlo` merges them in chunk order as
+it merges local ones, so a campaign gives the same numbers, bit for bit, on a cluster
+as in one process (a test).
 
 ``scheduler="local"`` starts a ``LocalCluster`` for the call (worker processes
 as :func:`default_cluster_options` says; pass ``cluster_options`` to change
@@ -119,12 +119,12 @@ def _wait_for_scheduler(
 def run_dask(
     tasks: Sequence[ChunkTask],
     scheduler: str,
-    on_done: Callable[[ChunkResult], None] | None = None,
+    on_done: Callable[[ChunkResult], None],
     cluster_options: dict[str, Any] | None = None,
     scheduler_timeout: float = SCHEDULER_TIMEOUT_S,
-) -> tuple[list[ChunkResult], float, int | None]:
-    """Run the chunks on Dask; returns their results in chunk order, the wall time [s] and
-    how many chunks were recomputed.
+) -> tuple[float, int | None]:
+    """Run the chunks on Dask, handing each result to ``on_done`` as it arrives; returns
+    the wall time [s] and how many chunks were recomputed.
 
     Each chunk is one pure task keyed by the campaign and the chunk's first run, so
     that Dask recomputes the chunk of a lost worker (its retries) and nothing else; a
@@ -136,8 +136,9 @@ def run_dask(
     tasks : sequence of ChunkTask
     scheduler : str
         ``"local"`` or the address of a Dask scheduler.
-    on_done : callable, optional
-        Called with each chunk's result as it arrives (the checkpoint, the progress bar).
+    on_done : callable
+        Called with each chunk's result as it arrives (the table of runs, the checkpoint,
+        the progress bar); the results are not kept here.
     cluster_options : dict, optional
         Keyword arguments of ``LocalCluster`` (``scheduler="local"`` only),
         over :func:`default_cluster_options`.
@@ -146,7 +147,6 @@ def run_dask(
 
     Returns
     -------
-    results : list of ChunkResult
     elapsed_s : float
         From the first submission to the last result (the cluster's start-up
         is not included).
@@ -190,8 +190,6 @@ def run_dask(
             keys = [f"{prefix}{t.start}" for t in tasks]
             t0 = time.perf_counter()
             todo = {key: task for key, task in zip(keys, tasks, strict=True)}
-            index = {key: i for i, key in enumerate(keys)}
-            results: list[Any] = [None] * len(keys)
             pending = set(client.map(run_chunk, list(todo.values()), key=list(todo), pure=True))
             while pending:
                 try:
@@ -206,11 +204,9 @@ def run_dask(
                         lost = True
                         continue
                     res = fut.result()
-                    results[index[fut.key]] = res
                     todo.pop(fut.key)
                     fut.release()
-                    if on_done is not None:
-                        on_done(res)
+                    on_done(res)
                 if lost:
                     # wait for the scheduler, then send the unfinished chunks again
                     _wait_for_scheduler(client, scheduler, scheduler_timeout, len(todo), len(keys))
@@ -238,4 +234,4 @@ def run_dask(
     finally:
         if cluster is not None:
             cluster.close()
-    return results, elapsed, recomputed
+    return elapsed, recomputed

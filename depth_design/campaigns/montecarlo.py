@@ -43,56 +43,28 @@ from __future__ import annotations
 import math
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import replace
 from typing import Any
 
 import numpy as np
 
-from ..analysis.batch_margins import MarginsBatch, batch_margins, law_loop_stable
 from ..config.config import Config
 from ..core.errors import ConfigError
 from ..estimation.consistency import ensemble_test
 from ..estimation.gains import FilterGains
-from ..model.stacked import VEHICLE_FIELDS, vehicle_params
+from ..model.stacked import vehicle_params
 from ..simulation.batch import prepare_batch
 from ..system.models import LoopModels, as_models
-from .checkpoint import Checkpoint, campaign_key
-from .chunks import ENGINES, ChunkResult, ChunkTask, run_chunk
+from .checkpoint import Checkpoint, StoredChunk, campaign_key
+from .chunks import ENGINES, FAN_RUNS, ChunkResult, ChunkTask, run_chunk
 from .dask import SCHEDULER_TIMEOUT_S, SchedulerLostError, run_dask
+from .plan import FAN_POINTS, CampaignPlan
 from .results import MetricSummary, MonteCarloResult
-from .sampling import VaryItem, parse_vary, run_seeds, sample_parameters, truth_rows
+from .runs import ChunkPart, RunTable
+from .sampling import VaryItem, parse_vary
 
 __all__ = ["FAN_POINTS", "run_local", "run_montecarlo"]
-
-#: Steps of the depth samples kept for the fan of responses (at most).
-FAN_POINTS = 400
-
-
-def _tasks(
-    models: LoopModels,
-    engine: str,
-    seeds: np.ndarray,
-    plant: np.ndarray,
-    gains: np.ndarray,
-    chunk_size: int,
-    sample_every: int,
-    truth: np.ndarray | None = None,
-) -> list[ChunkTask]:
-    return [
-        ChunkTask(
-            config=models.config,
-            models=models,
-            engine=engine,
-            start=s,
-            seeds=seeds[s : s + chunk_size],
-            plant=plant[s : s + chunk_size],
-            gains=gains[s : s + chunk_size],
-            sample_every=sample_every,
-            truth=None if truth is None else truth[s : s + chunk_size],
-        )
-        for s in range(0, len(seeds), chunk_size)
-    ]
 
 
 def _progress(enabled: bool | None, total: int) -> Any:
@@ -104,17 +76,11 @@ def _progress(enabled: bool | None, total: int) -> Any:
     return tqdm(total=total, unit="run", desc="montecarlo", file=sys.stderr)
 
 
-def run_local(
-    tasks: Sequence[ChunkTask], on_done: Callable[[ChunkResult], None] | None = None
-) -> list[ChunkResult]:
-    """Run the chunks one after the other in this process."""
-    out = []
+def run_local(tasks: Iterable[ChunkTask], on_done: Callable[[ChunkResult], None]) -> None:
+    """Run the chunks one after the other in this process, handing each result to
+    ``on_done``."""
     for task in tasks:
-        res = run_chunk(task)
-        if on_done is not None:
-            on_done(res)
-        out.append(res)
-    return out
+        on_done(run_chunk(task))
 
 
 def run_montecarlo(
@@ -201,39 +167,26 @@ def run_montecarlo(
     items = (
         tuple(vary) if vary is not None and not isinstance(vary, str) else parse_vary(vary, config)
     )
-    seeds = run_seeds(config.sensor.seed, n)
-    samples = sample_parameters(config, n, items)
-    plant = np.tile(vehicle_params(config.vehicle), (n, 1))
-    for j, name in enumerate(VEHICLE_FIELDS):
-        if name in samples:
-            plant[:, j] = samples[name]
-    c = config.controller
-    gains = np.tile([c.kp, c.ki, c.kd, c.u_limit_deg], (n, 1))
-    for j, name in enumerate(("kp", "ki", "kd", "u_limit_deg")):
-        if name in samples:
-            gains[:, j] = samples[name]
-    n_steps = config.n_steps
-    sample_every = max(1, math.ceil(n_steps / FAN_POINTS))
-    truth = truth_rows(config, samples, n)
-    tasks = _tasks(models, engine, seeds, plant, gains, chunk_size, sample_every, truth)
-    kept: dict[int, ChunkResult] = {}
+    plan = CampaignPlan(models, n, items, engine, chunk_size)
+    kept: dict[int, StoredChunk] = {}
     if checkpoint is not None:
         key = campaign_key(config, [i.describe() for i in items], n, chunk_size, engine)
         kept = checkpoint.start(key, resume)  # n and chunk_size in the key: the same chunks
     elif resume:
         raise ConfigError("resume needs a checkpoint (depth-design montecarlo --out DIR)")
-    todo = [t for t in tasks if t.start not in kept]
-    resumed_runs = sum(len(p.tail_max_error) for p in kept.values())
+    todo = [s for s in plan.starts if s not in kept]
+    resumed_runs = sum(p.size for p in kept.values())
+    parts: list[ChunkPart] = list(kept.values())
 
     bar = _progress(progress, n)
     if bar is not None and resumed_runs:
         bar.update(resumed_runs)
 
     def done(res: ChunkResult) -> None:
-        if checkpoint is not None:
-            checkpoint.save(res)
+        # with a checkpoint, the table reads the chunk's file: nothing is held here
+        parts.append(res if checkpoint is None else checkpoint.save(res))
         if bar is not None:
-            bar.update(len(res.tail_max_error))
+            bar.update(res.size)
 
     if scheduler is None and engine == "batch":
         prepare_batch(models)  # set-up: the compiled loop loaded, before the clock starts
@@ -241,29 +194,27 @@ def run_montecarlo(
         t0 = time.perf_counter()
         recomputed: int | None = None
         if scheduler is None:
-            parts = run_local(todo, done)
+            run_local(plan.tasks(todo), done)  # each chunk's inputs made as it starts
             elapsed = time.perf_counter() - t0
         elif todo:  # another process builds the models of its chunks
-            remote = [replace(t, models=None) for t in todo]
+            remote = [replace(t, models=None) for t in plan.tasks(todo)]
             try:
-                parts, elapsed, recomputed = run_dask(
+                elapsed, recomputed = run_dask(
                     remote, scheduler, done, cluster_options, scheduler_timeout
                 )
             except SchedulerLostError as exc:
                 if checkpoint is None:
                     raise
                 raise SchedulerLostError(
-                    f"{exc}; {checkpoint.finished()} of {len(tasks)} chunks are kept in "
+                    f"{exc}; {checkpoint.finished()} of {len(plan.starts)} chunks are kept in "
                     f"{checkpoint.path}: run the same command with --resume"
                 ) from None
         else:
-            parts, elapsed = [], 0.0
+            elapsed = 0.0
     finally:
         if bar is not None:
             bar.close()
-    result = _merge(models, n, engine, items, elapsed, seeds, samples, plant, gains,
-                    [*kept.values(), *parts], tail_bound_m, confidence, chunk_size, scheduler,
-                    sample_every)  # fmt: skip
+    result = _merge(models, plan, RunTable(parts), elapsed, tail_bound_m, confidence, scheduler)
     return replace(
         result, resumed_chunks=len(kept), resumed_runs=resumed_runs, recomputed_chunks=recomputed
     )
@@ -271,33 +222,25 @@ def run_montecarlo(
 
 def _merge(
     models: LoopModels,
-    n: int,
-    engine: str,
-    items: tuple[VaryItem, ...],
+    plan: CampaignPlan,
+    table: RunTable,
     elapsed: float,
-    seeds: np.ndarray,
-    samples: dict[str, np.ndarray],
-    plant: np.ndarray,
-    gains: np.ndarray,
-    parts: list[ChunkResult],
     tail_bound_m: float,
     confidence: float,
-    chunk_size: int,
     scheduler: str | None,
-    sample_every: int,
 ) -> MonteCarloResult:
-    config = models.config
-    parts = sorted(parts, key=lambda p: p.start)
-    per_run = {k: np.concatenate([p.metrics[k] for p in parts]) for k in parts[0].metrics}
-    nees_sum = np.zeros_like(parts[0].nees_step_sum)
-    nis_sum = np.zeros_like(parts[0].nis_step_sum)
+    """The campaign's statistics, read from its table a column (or a chunk) at a time, so
+    that nothing here grows with the number of runs but one column."""
+    config, n = models.config, plan.n
+    parts = table.parts
+    nees_sum = np.zeros(config.n_steps)
+    nis_sum = np.zeros(config.n_steps)
     for p in parts:  # in chunk order, so the sums do not depend on where chunks ran
-        nees_sum += p.nees_step_sum
-        nis_sum += p.nis_step_sum
-    tail = np.concatenate([p.tail_max_error for p in parts])
-    depth = np.concatenate([p.depth_samples for p in parts])
+        nees_sum += p.array("nees_step_sum")
+        nis_sum += p.array("nis_step_sum")
+    depth = np.concatenate([p.array("depth_samples") for p in parts if p.start < FAN_RUNS])
     settled = max(p.filter_settled_step for p in parts)
-    if engine == "reference":
+    if plan.engine == "reference":
         k = config.kalman
         fg = FilterGains(
             vehicle_params(config.vehicle, a2=config.a2_est)[None, :],
@@ -317,41 +260,38 @@ def _merge(
         consistency["nis"] = ensemble_test(
             "nis", nis_sum, runs=n, dof=3, confidence=confidence, first_step=settled
         )
-    ts = config.scenario.ts
-    method = config.scenario.discretization
-    margins: MarginsBatch | None = None
-    if models.structure.pid_gains:  # the PID's loops, vectorised: stability and margins
-        uniq, inv = np.unique(np.hstack([plant, gains[:, :3]]), axis=0, return_inverse=True)
-        inv = inv.reshape(-1)
-        disc = batch_margins(uniq[:, :5], uniq[:, 5:], loop=method, ts=ts)
-        cont = batch_margins(uniq[:, :5], uniq[:, 5:], loop="continuous")
-        margins = MarginsBatch(
-            loop="continuous",
-            gm=cont.gm[inv], pm_deg=cont.pm_deg[inv], wpc=cont.wpc[inv], wgc=cont.wgc[inv],
-            stable=cont.stable[inv], pole_max=cont.pole_max[inv],
-        )  # fmt: skip
-        stable = disc.stable[inv]
-    else:  # any other structure: its law as designed, on each run's plant
-        uniq, inv = np.unique(plant, axis=0, return_inverse=True)
-        stable = law_loop_stable(models.law_ss(), uniq, ts, method)[inv.reshape(-1)]
+    metrics = {k: MetricSummary.of(v) for k, v in table.group("metric").items()}
+    margins: dict[str, Any] | None = None
+    if "margin:gm" in table.names:  # the PID's continuous loops
+        gm = table.column("margin:gm")
+        no_phase_crossover = int(np.sum(~np.isfinite(gm)))
+        with np.errstate(divide="ignore"):
+            gm_db = MetricSummary.of(20.0 * np.log10(gm))
+        del gm
+        pm = table.column("margin:pm_deg")
+        margins = {
+            "gm_db": gm_db,
+            "pm_deg": MetricSummary.of(pm),
+            "no_phase_crossover": no_phase_crossover,
+            "no_gain_crossover": int(np.sum(~np.isfinite(pm))),
+            "continuous_stable_fraction": float(np.mean(table.column("margin:stable"))),
+        }
     return MonteCarloResult(
         config=config,
         n=n,
-        engine=engine,
-        vary=items,
+        engine=plan.engine,
+        vary=plan.items,
         elapsed_s=elapsed,
-        seeds=seeds,
-        samples=samples,
-        per_run=per_run,
-        metrics={k: MetricSummary.of(v) for k, v in per_run.items()},
-        stable=stable,
-        bounded=tail <= tail_bound_m,
+        runs=table,
+        metrics=metrics,
+        stable_fraction=float(np.mean(table.column("stable"))),
+        bounded_fraction=float(np.mean(table.column("tail_max_error") <= tail_bound_m)),
         tail_bound_m=tail_bound_m,
-        margins=margins,
+        margin_summary=margins,
         consistency=consistency,
         signals=models.signals,
-        sample_index=np.arange(0, config.n_steps, sample_every),
+        sample_index=np.arange(0, config.n_steps, plan.sample_every),
         depth_samples=depth,
-        chunk_size=chunk_size,
+        chunk_size=plan.chunk_size,
         scheduler=scheduler,
     )

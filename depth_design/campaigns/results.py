@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -17,6 +17,8 @@ from ..config.config import Config
 from ..core.html import Mark, html_table
 from ..estimation.consistency import ConsistencyTest
 from ..model.scenario import ScenarioSignals
+from .chunks import MARGIN_FIELDS
+from .runs import Columns, RunTable
 from .sampling import VaryItem
 
 __all__ = ["CI_LEVEL", "MetricSummary", "MonteCarloResult"]
@@ -85,9 +87,17 @@ def _json(x: float) -> float | None:
     return float(x) if math.isfinite(x) else None
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class MonteCarloResult:
     """A Monte Carlo campaign and its statistics.
+
+    The statistics are computed when the campaign ends; every run's numbers stay in its
+    table of runs (:class:`~depth_design.campaigns.runs.RunTable`: in memory, or the
+    checkpoint's files on disk when the campaign kept one), and the per-run attributes
+    (``per_run``, ``seeds``, ``samples``, ``stable``, ``bounded``, ``margins``) read
+    their columns from it when they are asked for. A table kept on disk is gone once
+    its checkpoint is discarded (``depth-design montecarlo --out`` does so once the
+    outputs are written).
 
     Attributes
     ----------
@@ -99,22 +109,20 @@ class MonteCarloResult:
     vary : tuple of VaryItem
         The sampled parameters.
     elapsed_s : float
-        Wall time of the simulations themselves (chunks run and merged; not the
-        set-up, the margins or the figures) [s].
-    seeds : ndarray of int64, shape (n,)
-    samples : dict of str to ndarray
-        The sampled parameter values, per run.
-    per_run : dict of str to ndarray
-        Every metric of every run (dotted names).
+        Wall time of the chunks themselves (their inputs made, their runs simulated and
+        their loops checked; not the set-up, the merge or the figures) [s].
+    runs : RunTable
+        Every run's seed, samples, metrics and loop checks.
     metrics : dict of str to MetricSummary
-    stable : ndarray of bool, shape (n,)
-        Linear discrete loop of each run stable (see the module notes).
-    bounded : ndarray of bool, shape (n,)
-        ``|z_ref − z| ≤ tail_bound_m`` over the last quarter of the run.
+    stable_fraction : float
+        Fraction of runs whose linear discrete loop is stable (see the module notes).
+    bounded_fraction : float
+        Fraction of runs that kept ``|z_ref − z| ≤ tail_bound_m`` over the last quarter.
     tail_bound_m : float
-    margins : MarginsBatch or None
-        Continuous-loop margins of each run's plant and gains, for the PID (the
-        vectorised margins are those of its loop; None for another structure).
+    margin_summary : dict or None
+        For the PID: ``gm_db`` and ``pm_deg`` (:class:`MetricSummary`), the counts of
+        loops without a phase (``no_phase_crossover``) or gain crossover, and the
+        continuous loops' ``continuous_stable_fraction``; None for another structure.
     consistency : dict of str to ConsistencyTest
         ``"nees"`` (when available: always from the batch engine, from the
         reference engine without faults) and ``"nis"`` (without faults: with
@@ -141,14 +149,12 @@ class MonteCarloResult:
     engine: str
     vary: tuple[VaryItem, ...]
     elapsed_s: float
-    seeds: np.ndarray
-    samples: dict[str, np.ndarray]
-    per_run: dict[str, np.ndarray]
+    runs: RunTable = field(repr=False)
     metrics: dict[str, MetricSummary]
-    stable: np.ndarray
-    bounded: np.ndarray
+    stable_fraction: float
+    bounded_fraction: float
     tail_bound_m: float
-    margins: MarginsBatch | None
+    margin_summary: dict[str, Any] | None
     consistency: dict[str, ConsistencyTest]
     signals: ScenarioSignals
     sample_index: np.ndarray
@@ -160,18 +166,43 @@ class MonteCarloResult:
     recomputed_chunks: int | None = None
 
     @property
-    def stable_fraction(self) -> float:
-        """Fraction of runs whose linear discrete loop is stable."""
-        return float(np.mean(self.stable))
+    def per_run(self) -> Columns:
+        """Every metric of every run (dotted names → arrays of shape (n,), each read from
+        the table when it is looked up)."""
+        return self.runs.group("metric")
 
     @property
-    def bounded_fraction(self) -> float:
-        """Fraction of runs that kept the depth error within ``tail_bound_m`` at the end."""
-        return float(np.mean(self.bounded))
+    def samples(self) -> dict[str, np.ndarray]:
+        """The sampled parameter values, per run."""
+        return dict(self.runs.group("sample"))
+
+    @property
+    def seeds(self) -> np.ndarray:
+        """Each run's ``sensor.seed`` (int64, shape (n,))."""
+        return self.runs.column("seeds")
+
+    @property
+    def stable(self) -> np.ndarray:
+        """Each run's linear discrete loop stable (bool, shape (n,))."""
+        return self.runs.column("stable")
+
+    @property
+    def bounded(self) -> np.ndarray:
+        """Each run kept ``|z_ref − z| ≤ tail_bound_m`` over its last quarter (bool)."""
+        return self.runs.column("tail_max_error") <= self.tail_bound_m
+
+    @property
+    def margins(self) -> MarginsBatch | None:
+        """Continuous-loop margins of each run's plant and gains, for the PID (the
+        vectorised margins are those of its loop; None for another structure)."""
+        if self.margin_summary is None:
+            return None
+        fields = {f: self.runs.column(f"margin:{f}") for f in MARGIN_FIELDS}
+        return MarginsBatch(loop="continuous", **fields)
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON of ``depth-design montecarlo --json`` (NaN and inf as null)."""
-        m, sc = self.margins, self.config.scenario
+        m, sc = self.margin_summary, self.config.scenario
         structure = self.config.controller.structure
         if m is None:
             loop = (
@@ -194,16 +225,16 @@ class MonteCarloResult:
         else:
             margins = {
                 "loop": "continuous: (kp + ki/s + kd s) G(s)",
-                "gm_db": MetricSummary.of(m.gm_db).to_dict(),
-                "pm_deg": MetricSummary.of(m.pm_deg).to_dict(),
-                "no_phase_crossover": int(np.sum(~np.isfinite(m.gm))),
-                "no_gain_crossover": int(np.sum(~np.isfinite(m.pm_deg))),
+                "gm_db": m["gm_db"].to_dict(),
+                "pm_deg": m["pm_deg"].to_dict(),
+                "no_phase_crossover": m["no_phase_crossover"],
+                "no_gain_crossover": m["no_gain_crossover"],
             }
             definition = (
                 "linear closed loop (PID law, no saturation) on each run's plant, "
                 f"{sc.discretization} at ts = {sc.ts:g} s, poles inside the unit circle"
             )
-            continuous = float(np.mean(m.stable))
+            continuous = m["continuous_stable_fraction"]
         return {
             "n": self.n,
             "elapsed_s": self.elapsed_s,
@@ -255,24 +286,33 @@ class MonteCarloResult:
     def runs_table(self, start: int = 0, stop: int | None = None) -> tuple[list[str], np.ndarray]:
         """Column names and a (runs, columns) array of runs ``start … stop−1`` (all by
         default): run, seed, sampled values, metrics."""
-        rows = slice(start, self.n if stop is None else stop)
-        names = ["run", "seed", *self.samples, *self.per_run]
-        cols = [np.arange(self.n)[rows], self.seeds[rows].astype(float)]
-        cols += [v[rows] for v in self.samples.values()]
-        cols += [v[rows] for v in self.per_run.values()]
-        return names, np.column_stack(cols)
+        stop = self.n if stop is None else stop
+        names, blocks = self._columns(), []
+        for first, cols in self.runs.blocks(names):
+            lo, hi = max(start, first), min(stop, first + cols[0].size)
+            if lo < hi:
+                run = np.arange(lo, hi, dtype=float)
+                block = [c[lo - first : hi - first].astype(float) for c in cols]
+                blocks.append(np.column_stack([run, *block]))
+        data = np.vstack(blocks) if blocks else np.zeros((0, len(names) + 1))
+        return ["run", "seed", *self.runs.group("sample"), *self.per_run], data
+
+    def _columns(self) -> list[str]:
+        """The table's columns of :meth:`runs_table` but the run index."""
+        return ["seeds", *(f"sample:{k}" for k in self.runs.group("sample")),
+                *(f"metric:{k}" for k in self.per_run)]  # fmt: skip
 
     def _csv_blocks(self, rows: int = 10_000) -> Iterator[str]:
-        """The CSV text of :meth:`runs_csv`, a block of ``rows`` runs at a time (so that a
-        large campaign's table is never held whole, in memory or as text)."""
-        names = ["run", "seed", *self.samples, *self.per_run]
-        yield ",".join(names) + "\n"
-        for start in range(0, self.n, rows):
-            _, data = self.runs_table(start, start + rows)
+        """The CSV text of :meth:`runs_csv`, a block of at most ``rows`` runs at a time
+        (a chunk's columns read once), so that a campaign's table is never held whole, in
+        memory or as text."""
+        yield ",".join(["run", "seed", *self.runs.group("sample"), *self.per_run]) + "\n"
+        for first, cols in self.runs.blocks(self._columns(), rows):
+            seeds, values = cols[0], np.column_stack([c.astype(float) for c in cols[1:]])
             lines = []
-            for row in data:
-                cells = [str(int(row[0])), str(int(self.seeds[int(row[0])]))]
-                cells += ["" if not math.isfinite(v) else repr(float(v)) for v in row[2:]]
+            for i, row in enumerate(values):
+                cells = [str(first + i), str(int(seeds[i]))]
+                cells += ["" if not math.isfinite(v) else repr(float(v)) for v in row]
                 lines.append(",".join(cells))
             yield "\n".join(lines) + "\n"
 
@@ -289,11 +329,21 @@ class MonteCarloResult:
     def plot(self) -> dict[str, Figure]:
         """The campaign's figures: histograms, the fan of depth responses, margins, NEES/NIS."""
         figs = {"histograms": self._histograms(), "fan": self._fan()}
-        if self.margins is not None:
-            figs["margins"] = self.margins.plot()
+        if self.margin_summary is not None:
+            figs["margins"] = self._margins_figure()
         for name, test in self.consistency.items():
             figs[f"consistency_{name}"] = test.plot(self.signals.t)
         return figs
+
+    def _margins_figure(self) -> Figure:
+        """:meth:`MarginsBatch.plot` of the runs' loops, from the three columns it draws
+        (the crossover frequencies and poles, which it does not draw, are not read)."""
+        unused = np.broadcast_to(np.nan, (self.n,))  # a view: no memory
+        return MarginsBatch(
+            loop="continuous", gm=self.runs.column("margin:gm"),
+            pm_deg=self.runs.column("margin:pm_deg"), wpc=unused, wgc=unused,
+            stable=self.runs.column("margin:stable"), pole_max=unused,
+        ).plot()  # fmt: skip
 
     def _histograms(self) -> Figure:
         names = [

@@ -189,28 +189,64 @@ def _range(item: VaryItem, config: Config) -> tuple[float, float]:
     return item.bounds(_nominal(item.name, config))
 
 
-def run_seeds(seed: int, n: int) -> np.ndarray:
-    """The ``n`` runs' seeds derived from ``seed`` (see the module notes).
+def run_seeds(seed: int, n: int, start: int = 0, stop: int | None = None) -> np.ndarray:
+    """The seeds of runs ``start … stop−1`` (all ``n`` by default) derived from ``seed``
+    (see the module notes); a campaign's chunk takes its own without the others'.
 
     Examples
     --------
     >>> s = run_seeds(0, 3)
     >>> s.dtype, bool(np.array_equal(s, run_seeds(0, 3))), len(set(s.tolist()))
     (dtype('int64'), True, 3)
+    >>> bool(np.array_equal(run_seeds(0, 3, 1, 3), s[1:]))
+    True
     """
-    noise_root = np.random.SeedSequence(seed).spawn(2)[0]
-    words = [child.generate_state(1, np.uint64)[0] for child in noise_root.spawn(n)]
+    stop = n if stop is None else stop
+    root = np.random.SeedSequence(seed).spawn(2)[0]
+    # the children root.spawn(n)[start:stop] would be, made directly (each is its spawn key)
+    words = [
+        np.random.SeedSequence(
+            root.entropy, spawn_key=(*root.spawn_key, i), pool_size=root.pool_size
+        ).generate_state(1, np.uint64)[0]
+        for i in range(start, stop)
+    ]
     return (np.array(words, dtype=np.uint64) >> np.uint64(1)).astype(np.int64)
 
 
-def sample_parameters(config: Config, n: int, items: Sequence[VaryItem]) -> dict[str, np.ndarray]:
-    """The sampled values of the varied parameters, ``name → (n,)`` (see the module notes)."""
+def sample_parameters(
+    config: Config,
+    n: int,
+    items: Sequence[VaryItem],
+    start: int = 0,
+    stop: int | None = None,
+) -> dict[str, np.ndarray]:
+    """The sampled values of the varied parameters of runs ``start … stop−1`` (all ``n`` by
+    default), ``name → (stop − start,)`` (see the module notes).
+
+    A chunk's values are those of the whole campaign's draw: the generator is advanced
+    past the draws of the runs before it (one 64-bit word per uniform), so a campaign's
+    chunks need not hold each other's samples.
+
+    Examples
+    --------
+    >>> items = parse_vary("a2=±20%")
+    >>> whole = sample_parameters(Config(), 10, items)["a2"]
+    >>> bool(np.array_equal(sample_parameters(Config(), 10, items, 4, 7)["a2"], whole[4:7]))
+    True
+    """
+    stop = n if stop is None else stop
     param_root = np.random.SeedSequence(config.sensor.seed).spawn(2)[1]
-    rng = np.random.default_rng(param_root)
-    u = rng.uniform(-1.0, 1.0, (n, len(VARY_FIELDS)))
+    k = len(VARY_FIELDS)
+
+    def uniforms(skip: int, shape: tuple[int, int]) -> np.ndarray:
+        bits = np.random.PCG64(param_root)  # default_rng's, made here to be advanced
+        bits.advance(skip)
+        return np.random.Generator(bits).uniform(-1.0, 1.0, shape)
+
+    u = uniforms(k * start, (stop - start, k))
     own = truth_fields(config.plant.model)
-    if own and any(item.name in own for item in items):
-        u = np.hstack([u, rng.uniform(-1.0, 1.0, (n, len(own)))])
+    if own and any(item.name in own for item in items):  # after the campaign's (n, k)
+        u = np.hstack([u, uniforms(k * n + len(own) * start, (stop - start, len(own)))])
     columns = (*VARY_FIELDS, *own)
     out: dict[str, np.ndarray] = {}
     for item in items:

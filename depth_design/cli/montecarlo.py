@@ -225,14 +225,15 @@ def run(args: argparse.Namespace) -> int:
             "the campaign\n"
         )
         return 130
+    # the summary reads the table of runs, which is the checkpoint's files: before they go
+    text = (
+        json.dumps(result.to_dict(), indent=2, allow_nan=False) if args.json else summary(result)
+    )
     if args.out is not None:
         write_outputs(result, args.out, force=args.force)
         assert checkpoint is not None
         checkpoint.discard()
-    if args.json:
-        sys.stdout.write(json.dumps(result.to_dict(), indent=2, allow_nan=False) + "\n")
-    else:
-        print(summary(result))
-        if args.out is not None:
-            print(f"wrote {args.out}")
+    print(text)
+    if args.out is not None and not args.json:
+        print(f"wrote {args.out}")
     return 0

@@ -66,6 +66,10 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--budget", type=float, default=None, metavar="SECONDS",
                    help="stop the search after SECONDS and keep the best feasible design "
                         "found so far (default: no limit)")  # fmt: skip
+    p.add_argument("--resume", action="store_true",
+                   help="go on with the interrupted search of the same command (its state is "
+                        "kept beside --write-config after each generation) and give the design "
+                        "the uninterrupted search gives")  # fmt: skip
     p.add_argument("--uncertain", metavar="SPEC",
                    help="a box of true-plant and filter parameters ('a2=±20%%,b1=±20%%', the "
                         "syntax of montecarlo --vary): the margins must hold over its worst "
@@ -184,6 +188,21 @@ def run(args: argparse.Namespace) -> int:
         raise OutputExistsError(
             f"--write-config {str(args.write_config)!r} exists; pass --force to replace it"
         )
+    from ..tuning.checkpoint import SearchCheckpoint
+
+    checkpoint = None
+    if args.resume and (args.write_config is None or analytic or args.budget is not None):
+        raise ConfigError(
+            "--resume needs the search of --write-config OUT.toml, without --budget (a "
+            "wall-time budget cannot be repeated) and without --crossover/--target-pm"
+        )
+    if args.write_config is not None and not analytic and args.budget is None:
+        checkpoint = SearchCheckpoint(args.write_config)
+        if checkpoint.exists() and not (args.resume or args.force):
+            raise OutputExistsError(
+                f"an interrupted search for --write-config {str(args.write_config)!r} is kept "
+                f"in {checkpoint.path}; pass --resume to continue it, or --force to start again"
+            )
     config = config_from_args(args)  # its gains are replaced: its warnings do not apply
     # the bar: forced by --progress, else on a terminal unless --quiet or --json
     progress = True if args.progress else (False if args.quiet or args.json else None)
@@ -214,15 +233,27 @@ def run(args: argparse.Namespace) -> int:
                 options["time_domain"] = StepRequirements()
             result = tune(
                 config, args.min_gm_db, args.min_pm_deg, args.max_ms, args.min_disk_margin,
-                structure=args.structure, **options,
+                structure=args.structure, checkpoint=checkpoint, resume=args.resume, **options,
             )  # fmt: skip
     except InfeasibleTuningError as exc:
         sys.stderr.write(f"depth-design tune: infeasible: {exc}\n")
+        if checkpoint is not None:
+            checkpoint.discard()  # the search ended: there is nothing to resume
         return 1
+    except KeyboardInterrupt:
+        if checkpoint is None or not checkpoint.exists():
+            raise
+        sys.stderr.write(
+            f"depth-design tune: interrupted; the search's last finished generation is kept "
+            f"in {checkpoint.path}: run the same command with --resume to finish it\n"
+        )
+        return 130
     # printed when the command ends
     args.design_warnings = design_warnings(result.models or result.config)
     if args.write_config is not None:
         write_text_atomic(args.write_config, _header(args, result) + config_to_toml(result.config))
+        if checkpoint is not None:
+            checkpoint.discard()  # the design is written
     if args.json:
         print(json.dumps(result.to_dict(), indent=2, allow_nan=False))
     else:

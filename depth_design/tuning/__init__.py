@@ -4,6 +4,8 @@
 * :mod:`.evaluation` — the 10 m step, the hold run and the scenario a design is judged by;
 * :mod:`.cost` — the time-domain cost the search minimises;
 * :mod:`.search` — differential evolution over a structure's search space;
+* :mod:`.resumable` — scipy's differential evolution a generation at a time, with its state;
+* :mod:`.checkpoint` — an interrupted search's state kept on disk, to resume it;
 * :mod:`.progress` — what a search shows while it runs (a progress bar, or lines);
 * :mod:`.analytic` — the PID of a given crossover and phase margin, in closed form;
 * :mod:`.result` — :class:`TuningResult`, a design measured;
@@ -11,6 +13,7 @@
 """
 
 from .analytic import pid_from_crossover
+from .checkpoint import SearchCheckpoint
 from .compare import Comparison, compare_designs, default_designs
 from .cost import COST_RUNS, W_SAT, design_cost
 from .evaluation import StepReport, StepResponse, step_config, step_report, step_response
@@ -26,6 +29,7 @@ __all__ = [
     "Comparison",
     "InfeasibleTuningError",
     "MarginRequirements",
+    "SearchCheckpoint",
     "StepReport",
     "StepResponse",
     "TuningResult",

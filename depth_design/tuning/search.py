@@ -47,7 +47,7 @@ from dataclasses import fields, replace
 from typing import Any, TypeVar
 
 import numpy as np
-from scipy.optimize import NonlinearConstraint, differential_evolution
+from scipy.optimize import NonlinearConstraint
 from threadpoolctl import threadpool_limits  # type: ignore[import-untyped]
 
 from ..analysis.stacked_margins import stack_margins, stacked_margins
@@ -70,6 +70,7 @@ from ..model.faults import Faults
 from ..model.truth import PlantSettings
 from ..system.loop_matrices import LoopMatrices, loop_matrices
 from ..system.models import LoopModels, build_models
+from .checkpoint import KeptSearch, SearchCheckpoint, search_key
 from .cost import ScenarioBatch, design_cost, scenario_batch
 from .evaluation import STEP_SIZES_M, HoldBatch, SweepBatch, hold_batch, sweep_batch
 from .progress import SearchProgress
@@ -84,6 +85,7 @@ from .requirements import (
     step_requirements,
 )
 from .result import TuningResult, finish
+from .resumable import SearchState, evolve
 
 __all__ = [
     "SEARCH_POINTS_PER_DECADE",
@@ -346,6 +348,7 @@ def _tune(
     config: Config, structure: str, req: MarginRequirements, seed: int, maxiter: int,
     popsize: int, progress: bool | Callable[[str], None] | None, budget_s: float | None,
     time_domain: StepRequirements | None = None, uncertain: str | None = None,
+    checkpoint: SearchCheckpoint | None = None, resume: bool = False,
 ) -> TuningResult:  # fmt: skip
     t0 = time.perf_counter()
     # designed on the design model: a nonlinear truth plant ([plant]) is what the design is
@@ -362,30 +365,66 @@ def _tune(
     generations = 0
     stopped_by_budget = False
     shown = SearchProgress(progress, maxiter, f"tune {structure}")
+    search_id: dict[str, Any] = {}
+    kept: KeptSearch | None = None
+    if checkpoint is not None:
+        if budget_s is not None:
+            raise ConfigError(
+                "a search with a wall-time budget is not kept for --resume: the budget "
+                "stops it at a time a resumed search cannot repeat (drop --budget)"
+            )
+        search_id = search_key(
+            config, structure=structure, requirements=req.describe(),
+            time_domain=step_req.describe(), seed=seed, maxiter=maxiter, popsize=popsize,
+            uncertain=None if box is None else box.describe(),
+        )  # fmt: skip
+        if resume:
+            kept = checkpoint.load(search_id)
+            problem.plants, generations = kept.plants, kept.generations
+            problem.n_candidates, problem.n_simulated = kept.n_candidates, kept.n_simulated
+            problem.cache = dict(kept.cache)
+    elif resume:
+        raise ConfigError("resume needs a checkpoint (depth-design tune --write-config OUT)")
+    resumed = generations
+    round_ = 1
 
-    def callback(intermediate_result: Any) -> bool:
+    def keep(state: SearchState | None) -> None:
+        if checkpoint is not None:
+            checkpoint.save(search_id, KeptSearch(
+                round_, problem.plants, rounds, generations, problem.n_candidates,
+                problem.n_simulated, state, problem.cache,
+            ))  # fmt: skip
+
+    def on_generation(state: SearchState, intermediate_result: Any) -> bool:
         nonlocal generations, stopped_by_budget
         generations += 1
+        keep(state)  # the generation is kept before anything else is done with it
         fun = float(intermediate_result.fun)  # a feasible candidate's cost, else inf
         feasible = np.isfinite(fun) and float(getattr(intermediate_result, "maxcv", 0.0)) <= 0
         shown.update(generations, fun if feasible else None, problem.n_candidates)
         if budget_s is not None and time.perf_counter() - t0 >= budget_s:
             stopped_by_budget = True
-            return True  # differential_evolution stops and returns the best so far
+            return True  # the search stops and returns the best so far
         return False
 
     # one BLAS thread: the search solves many small matrices (Riccati equations, loops of
     # a few states), where more threads only add their start-up (measured: a candidate's
     # margins 24 ms on one thread, 73 ms on two on a busy 2-core machine)
     blas = threadpool_limits(limits=1, user_api="blas")
-    rounds: list[dict[str, Any]] = []
+    rounds: list[dict[str, Any]] = [] if kept is None else kept.rounds
     wc: WorstCaseMargins | None = None
+    first = 1 if kept is None else kept.round
     try:
-        for round_ in range(1, (ROBUST_ROUNDS if box is not None else 1) + 1):
-            res = differential_evolution(
+        for round_ in range(first, (ROBUST_ROUNDS if box is not None else 1) + 1):
+            state = kept.state if kept is not None and round_ == kept.round else None
+            if state is None:
+                keep(None)  # the round begins
+            # differential_evolution, a generation at a time (.resumable), so that each
+            # generation's state can be kept
+            res = evolve(
                 problem.objective, space.bounds, constraints=con, rng=seed, maxiter=maxiter,
-                popsize=popsize, tol=0.01, polish=False, updating="deferred", vectorized=True,
-                workers=1, init="latinhypercube", callback=callback,
+                popsize=popsize, tol=0.01, updating="deferred", vectorized=True, workers=1,
+                init="latinhypercube", state=state, on_generation=on_generation,
             )  # fmt: skip
             if box is None or np.any(problem.violations(res.x) > 0):
                 break
@@ -420,6 +459,7 @@ def _tune(
         "parameters": list(space.names), "lower": list(space.lower), "upper": list(space.upper),
         "best_x": [float(v) for v in res.x], "message": str(res.message),
         "budget_s": budget_s, "stopped_by_budget": stopped_by_budget,
+        "resumed_generations": resumed,
     }  # fmt: skip
     if box is not None and wc is not None:
         settings["uncertain"] = box.describe()
@@ -618,6 +658,8 @@ def tune(
     budget_s: float | None = None,
     time_domain: StepRequirements | None = None,
     uncertain: str | None = None,
+    checkpoint: SearchCheckpoint | None = None,
+    resume: bool = False,
 ) -> TuningResult:
     """Tune the design's structure ``structure`` (any structure of the registry).
 
@@ -625,10 +667,28 @@ def tune(
     <depth_design.control.base.SearchSpace.popsize>`: 10 for the PID, 8 for the
     others, as :func:`tune_pid`, :func:`tune_cascade` and :func:`tune_lqi` take).
     See :func:`tune_pid` for the parameters, the result and the errors.
+
+    With ``checkpoint``, the search's state is kept there after each generation
+    (:mod:`.checkpoint`; not with ``budget_s``, which a resumed search cannot
+    repeat), and removed by the caller once the design is written; ``resume`` goes
+    on from it, after checking it is the same search, and gives the design the
+    uninterrupted search gives, bit for bit (``settings["resumed_generations"]``
+    says how many generations were taken from it).
     """
     space = search_space(structure)  # a one-line error for a name the registry does not list
     pop = space.popsize if popsize is None else popsize
     req = MarginRequirements(min_gm_db, min_pm_deg, max_ms, min_disk_margin)
     return _tune(
-        config, structure, req, seed, maxiter, pop, progress, budget_s, time_domain, uncertain
+        config,
+        structure,
+        req,
+        seed,
+        maxiter,
+        pop,
+        progress,
+        budget_s,
+        time_domain,
+        uncertain,
+        checkpoint,
+        resume,
     )
