@@ -149,6 +149,7 @@ def test_a_worker_killed_while_it_holds_chunks_changes_nothing() -> None:
         killer.join(timeout=10)
     assert killed, "no worker was caught running a chunk"
     assert remote.recomputed_chunks is not None and remote.recomputed_chunks >= 1
+    print(f"lost worker: {remote.recomputed_chunks} of 6 chunks recomputed")  # (pytest -s)
     for k in local.per_run:
         np.testing.assert_array_equal(remote.per_run[k], local.per_run[k], err_msg=k)
     a, b = remote.to_dict(), local.to_dict()

@@ -4,8 +4,8 @@ A campaign with a checkpoint keeps its runs in the checkpoint's files, and its m
 must not grow with the number of runs: measured here with ``tracemalloc`` (numpy's
 arrays are traced) on campaigns of 2,000 and 6,000 runs (both past the fan's
 :data:`~depth_design.campaigns.chunks.FAN_RUNS`, which a campaign keeps whatever its
-size), against the same campaigns held in memory (which do grow, by the table's 560 B
-or so a run: the check can fail).
+size), against campaigns of 2,000 and 4,000 runs held in memory (which do grow, by the
+table's 600 B or so a run: the check can fail).
 """
 
 from __future__ import annotations
@@ -117,7 +117,7 @@ def test_a_campaign_with_a_checkpoint_holds_one_chunk_whatever_its_runs(tmp_path
     per_run_disk = (large - small) / 4000
     # in memory: the table's ~70 columns of 8 B a run; on disk, one column (and its
     # copies in a percentile) at a time, which stays below a chunk's working memory here
-    # (measured: 35 to 53 B a run, against 630 in memory)
+    # (measured: -13 to 60 B a run, against 600 to 640 in memory)
     print(f"per run: {per_run_mem:.0f} B in memory, {per_run_disk:.1f} B on disk")
     assert per_run_mem > 400, (small_mem, large_mem)
     assert per_run_disk < per_run_mem / 5, (small, large)

@@ -54,18 +54,20 @@ def _vectorised_rosen(x: np.ndarray) -> np.ndarray:
 def test_evolve_is_differential_evolution_and_resumes_from_every_generation(
     options: dict[str, Any],
 ) -> None:
-    kw: dict[str, Any] = {"rng": 3, "maxiter": 25, "popsize": 5, "tol": 0.01, **options}
+    kw: dict[str, Any] = {"maxiter": 25, "popsize": 5, "tol": 0.01, **options}
     func = _vectorised_rosen if kw.get("vectorized") else rosen
-    ref = differential_evolution(func, BOUNDS, polish=False, **kw)
+    ref = differential_evolution(func, BOUNDS, rng=3, polish=False, **kw)
+    maxiter = kw.pop("maxiter")
     kept: list[SearchState] = []
-    res = evolve(func, BOUNDS, on_generation=lambda s, _: kept.append(s) or False, **kw)
+    res = evolve(func, BOUNDS, rng=3, maxiter=maxiter, options=kw,
+                 on_generation=lambda s, _: kept.append(s) or False)  # fmt: skip
     assert np.array_equal(res.x, ref.x) and res.fun == ref.fun
     assert (res.nit, res.nfev, res.message, res.success) == (
         ref.nit, ref.nfev, ref.message, ref.success,
     )  # fmt: skip
     assert [s.generation for s in kept] == list(range(1, ref.nit + 1))
     for state in kept:
-        again = evolve(func, BOUNDS, state=state, **kw)
+        again = evolve(func, BOUNDS, rng=3, maxiter=maxiter, options=kw, state=state)
         assert np.array_equal(again.x, ref.x) and again.fun == ref.fun
         assert (again.nit, again.nfev, again.message) == (ref.nit, ref.nfev, ref.message)
 

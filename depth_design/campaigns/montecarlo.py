@@ -6,9 +6,10 @@ its own noise seed and, with ``vary``, its own sampled vehicle or gains
 ``metrics.json``, how many runs stay stable, the spread of the gain and phase
 margins over the sampled parameters and the filter's NEES/NIS consistency
 (:mod:`depth_design.estimation.consistency`). The runs are cut into chunks of
-``chunk_size`` (:mod:`.chunks`); the chunks are simulated one after the other
-(or on Dask, :mod:`.dask`) and merged in order, so the same campaign gives the
-same numbers wherever it runs.
+``chunk_size`` (:mod:`.chunks`), each made when it starts (:mod:`.plan`); the
+chunks are simulated one after the other (or on Dask, :mod:`.dask`) and merged in
+order, a column of the table of runs at a time (:mod:`.runs`), so the same campaign
+gives the same numbers wherever it runs.
 
 Stability. ``stable_fraction`` is the fraction of runs whose linear closed
 loop is stable: the run's PID law (:func:`~depth_design.control.pid.pid_law_ss`,
@@ -127,7 +128,10 @@ def run_montecarlo(
     cluster_options : dict, optional
         Keyword arguments of ``dask.distributed.LocalCluster`` (``scheduler="local"``).
     checkpoint : Checkpoint, optional
-        Keep each chunk's result there as it finishes (:mod:`.checkpoint`).
+        Keep each chunk's result there as it finishes (:mod:`.checkpoint`); the result's
+        table of runs is then those files, read a column at a time (the campaign holds one
+        chunk in memory, whatever ``n``), until the checkpoint is discarded. Without one,
+        the table stays in memory (about 600 bytes a run).
     resume : bool
         Take the chunks ``checkpoint`` holds (of the same campaign: checked) and run the
         others only; the result is the same as the uninterrupted campaign's, bit for bit,

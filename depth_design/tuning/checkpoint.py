@@ -46,9 +46,9 @@ from .resumable import SearchState
 __all__ = ["KeptSearch", "SearchCheckpoint", "search_key"]
 
 
-def search_key(config: Config, **settings: Any) -> dict[str, Any]:
+def search_key(config: Config, settings: dict[str, Any]) -> dict[str, Any]:
     """What makes two searches the same one: the configuration's TOML (by its SHA-256)
-    and the search's settings (JSON values)."""
+    and the search's ``settings`` (JSON values, by name)."""
     digest = hashlib.sha256(config_to_toml(config).encode("utf-8")).hexdigest()
     return {"config_sha256": digest, **settings}
 

@@ -24,13 +24,14 @@ Examples
 >>> import numpy as np
 >>> from scipy.optimize import differential_evolution, rosen
 >>> kept = []
->>> res = evolve(rosen, [(0, 2), (0, 2)], rng=1, maxiter=30, popsize=6, tol=0.01,
+>>> options = {"popsize": 6, "tol": 0.01}
+>>> res = evolve(rosen, [(0, 2), (0, 2)], rng=1, maxiter=30, options=options,
 ...              on_generation=lambda state, _: kept.append(state) or False)
 >>> ref = differential_evolution(rosen, [(0, 2), (0, 2)], rng=1, maxiter=30, popsize=6,
 ...                              tol=0.01, polish=False)
 >>> bool(np.array_equal(res.x, ref.x)), res.nit == ref.nit == kept[-1].generation
 (True, True)
->>> again = evolve(rosen, [(0, 2), (0, 2)], rng=1, maxiter=30, popsize=6, tol=0.01,
+>>> again = evolve(rosen, [(0, 2), (0, 2)], rng=1, maxiter=30, options=options,
 ...                state=kept[3])  # from the end of generation 4
 >>> bool(np.array_equal(again.x, ref.x)), again.nit
 (True, 30)
@@ -38,7 +39,7 @@ Examples
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -88,22 +89,24 @@ def evolve(
     *,
     rng: int,
     maxiter: int,
+    options: Mapping[str, Any] | None = None,
     state: SearchState | None = None,
     on_generation: Callable[[SearchState, OptimizeResult], bool] | None = None,
-    **options: Any,
 ) -> OptimizeResult:
     """``differential_evolution(func, bounds, rng=rng, maxiter=maxiter, polish=False,
     **options)``, a generation at a time (see the module notes).
 
     Parameters
     ----------
-    func, bounds, options
-        As :func:`scipy.optimize.differential_evolution` takes them (no ``callback``,
-        no ``polish``: ``on_generation`` is the callback).
+    func, bounds
+        As :func:`scipy.optimize.differential_evolution` takes them.
     rng : int
         Seed of the search's generator.
     maxiter : int
         Generations at most (those of ``state`` included).
+    options : mapping, optional
+        The other keyword arguments of ``differential_evolution`` (not ``callback``,
+        nor ``polish``: ``on_generation`` is the callback, and there is no polishing).
     state : SearchState, optional
         Go on from this state (of the same search) rather than from the first generation.
     on_generation : callable, optional
@@ -117,7 +120,7 @@ def evolve(
     """
     generator = np.random.default_rng(rng)  # as differential_evolution makes it from a seed
     with DifferentialEvolutionSolver(
-        func, bounds, rng=generator, maxiter=maxiter, polish=False, **options
+        func, bounds, rng=generator, maxiter=maxiter, polish=False, **dict(options or {})
     ) as solver:
         if state is None:
             # solve()'s first step: the initial population's feasibility and energies

@@ -373,11 +373,11 @@ def _tune(
                 "a search with a wall-time budget is not kept for --resume: the budget "
                 "stops it at a time a resumed search cannot repeat (drop --budget)"
             )
-        search_id = search_key(
-            config, structure=structure, requirements=req.describe(),
-            time_domain=step_req.describe(), seed=seed, maxiter=maxiter, popsize=popsize,
-            uncertain=None if box is None else box.describe(),
-        )  # fmt: skip
+        search_id = search_key(config, {
+            "structure": structure, "requirements": req.describe(),
+            "time_domain": step_req.describe(), "seed": seed, "maxiter": maxiter,
+            "popsize": popsize, "uncertain": None if box is None else box.describe(),
+        })  # fmt: skip
         if resume:
             kept = checkpoint.load(search_id)
             problem.plants, generations = kept.plants, kept.generations
@@ -422,9 +422,10 @@ def _tune(
             # differential_evolution, a generation at a time (.resumable), so that each
             # generation's state can be kept
             res = evolve(
-                problem.objective, space.bounds, constraints=con, rng=seed, maxiter=maxiter,
-                popsize=popsize, tol=0.01, updating="deferred", vectorized=True, workers=1,
-                init="latinhypercube", state=state, on_generation=on_generation,
+                problem.objective, space.bounds, rng=seed, maxiter=maxiter, options={
+                    "constraints": con, "popsize": popsize, "tol": 0.01, "updating": "deferred",
+                    "vectorized": True, "workers": 1, "init": "latinhypercube",
+                }, state=state, on_generation=on_generation,
             )  # fmt: skip
             if box is None or np.any(problem.violations(res.x) > 0):
                 break
