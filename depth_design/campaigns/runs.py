@@ -30,6 +30,8 @@ Examples
 (3, [0.1, 0.2, 0.3])
 >>> dict(table.group("metric"))["rmse"].tolist()
 [0.1, 0.2, 0.3]
+>>> table.group("metric")
+<1 columns of 3 runs: rmse>
 """
 
 from __future__ import annotations
@@ -132,4 +134,5 @@ class Columns(Mapping[str, np.ndarray]):
         return key in self._keys
 
     def __repr__(self) -> str:
-        return f"<{len(self)} columns of {self._table.n} runs: {', '.join(self._keys[:4])}…>"
+        more = "…" if len(self._keys) > 4 else ""
+        return f"<{len(self)} columns of {self._table.n} runs: {', '.join(self._keys[:4])}{more}>"
