@@ -127,6 +127,7 @@ def _valid_arguments(tmp: Path) -> dict[str, dict[str, Any]]:
         "config.toml.load_config": {"path": tmp / "c.toml"},
         "config.toml.config_to_dict": {"config": cfg},
         "config.toml.config_to_toml": {"config": cfg},
+        "config.toml.config_sha256": {"config": cfg},
         "config.toml.save_config": {"config": cfg, "path": tmp / "c.toml"},
         "model.vehicle.vehicle_ss": {"vehicle": Vehicle(), "a2": 1.0, "name": "v"},
         "model.vehicle.depth_tf": {"vehicle": Vehicle()},

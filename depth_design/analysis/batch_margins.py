@@ -80,8 +80,10 @@ __all__ = [
     "MarginsBatch",
     "batch_margins",
     "config_margins",
+    "gain_margin_db",
     "law_loop_stable",
     "loop_polynomials",
+    "margins_figure",
     "reference_margins",
 ]
 
@@ -125,8 +127,7 @@ class MarginsBatch:
     @property
     def gm_db(self) -> np.ndarray:
         """Gain margin in dB, ``20·log10(gm)``."""
-        with np.errstate(divide="ignore"):
-            return 20.0 * np.log10(self.gm)
+        return gain_margin_db(self.gm)
 
     def __len__(self) -> int:
         return int(self.gm.size)
@@ -148,21 +149,35 @@ class MarginsBatch:
 
     def plot(self) -> Figure:
         """Histograms of the gain margin [dB] and phase margin [deg]."""
-        fig = Figure(figsize=(9, 3.6), layout="constrained")
-        ax_gm, ax_pm = fig.subplots(1, 2)
-        for ax, values, label in (
-            (ax_gm, self.gm_db, "gain margin [dB]"),
-            (ax_pm, self.pm_deg, "phase margin [deg]"),
-        ):
-            finite = values[np.isfinite(values)]
-            if finite.size:
-                ax.hist(finite, bins=min(50, max(5, finite.size // 20)), color="C0")
-            ax.axvline(0.0, color="k", lw=0.8)
-            ax.set(xlabel=label, ylabel="loops")
-            ax.grid(True, alpha=0.3)
-        stable = float(np.mean(self.stable)) if len(self) else math.nan
-        fig.suptitle(f"Margins of {len(self)} {self.loop} loops (stable fraction {stable:.3f})")
-        return fig
+        return margins_figure(self.loop, self.gm_db, self.pm_deg, self.stable)
+
+
+def gain_margin_db(gm: np.ndarray) -> np.ndarray:
+    """Gain margins in dB, ``20·log10(gm)`` (``inf`` where there is no phase crossover)."""
+    with np.errstate(divide="ignore"):
+        return 20.0 * np.log10(gm)
+
+
+def margins_figure(loop: str, gm_db: np.ndarray, pm_deg: np.ndarray, stable: np.ndarray) -> Figure:
+    """Histograms of the gain margin [dB] and phase margin [deg] of N loops
+    (:meth:`MarginsBatch.plot`; from the three columns it draws, for a campaign that reads
+    them one at a time)."""
+    fig = Figure(figsize=(9, 3.6), layout="constrained")
+    ax_gm, ax_pm = fig.subplots(1, 2)
+    for ax, values, label in (
+        (ax_gm, gm_db, "gain margin [dB]"),
+        (ax_pm, pm_deg, "phase margin [deg]"),
+    ):
+        finite = values[np.isfinite(values)]
+        if finite.size:
+            ax.hist(finite, bins=min(50, max(5, finite.size // 20)), color="C0")
+        ax.axvline(0.0, color="k", lw=0.8)
+        ax.set(xlabel=label, ylabel="loops")
+        ax.grid(True, alpha=0.3)
+    n = int(gm_db.size)
+    fraction = float(np.mean(stable)) if n else math.nan
+    fig.suptitle(f"Margins of {n} {loop} loops (stable fraction {fraction:.3f})")
+    return fig
 
 
 def _summary(values: np.ndarray) -> dict[str, float | int]:

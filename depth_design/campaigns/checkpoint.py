@@ -42,7 +42,6 @@ Examples
 from __future__ import annotations
 
 import contextlib
-import hashlib
 import io
 import json
 import shutil
@@ -55,9 +54,10 @@ from typing import Any
 import numpy as np
 
 from ..config.config import Config
-from ..config.toml import config_to_toml
+from ..config.toml import config_sha256
 from ..core.errors import ConfigError
 from ..core.files import write_bytes_atomic, write_text_atomic
+from ..core.resume import check_same_key, json_array, json_from_array
 from .chunks import ChunkResult
 
 __all__ = ["FORMAT", "Checkpoint", "StoredChunk", "campaign_key", "checkpoint_dir"]
@@ -85,24 +85,15 @@ def campaign_key(
     included); the scheduler does not enter (a chunk's result does not depend on where
     it ran).
     """
-    text = config_to_toml(config)
     return {
         "checkpoint_format": FORMAT,
-        "config_sha256": hashlib.sha256(text.encode("utf-8")).hexdigest(),
+        "config_sha256": config_sha256(config),
         "seed": config.sensor.seed,
         "vary": list(vary),
         "n": n,
         "chunk_size": chunk_size,
         "engine": engine,
     }
-
-
-def _describe(field: str, value: Any) -> str:
-    if field == "config_sha256":
-        return f"a configuration of SHA-256 {str(value)[:12]}…"
-    if field == "vary":
-        return repr(",".join(value)) if value else "no --vary"
-    return repr(value)
 
 
 class Checkpoint:
@@ -149,14 +140,7 @@ class Checkpoint:
             old = json.loads((self.path / _KEY_FILE).read_text(encoding="utf-8"))
         except (OSError, ValueError) as exc:
             raise ConfigError(f"--resume: cannot read {self.path / _KEY_FILE}: {exc}") from None
-        for field, value in key.items():
-            if old.get(field) != value:
-                raise ConfigError(
-                    f"--resume: the interrupted campaign in {str(self.out)!r} has "
-                    f"{field} {_describe(field, old.get(field))}, this one "
-                    f"{_describe(field, value)} (allowed: the same {field}, or run it again "
-                    "with --force and without --resume)"
-                )
+        check_same_key(old, key, f"campaign in {str(self.out)!r}")
         for stale in self.path.glob(".*.tmp"):  # a write cut short by a kill
             stale.unlink()
         kept = map(StoredChunk.open, sorted(self.path.glob("chunk-*.npz")))
@@ -175,12 +159,12 @@ class Checkpoint:
             "nees_available": part.nees_available,
             "filter_settled_step": part.filter_settled_step,
         }
-        arrays["meta"] = np.frombuffer(json.dumps(meta).encode("utf-8"), dtype=np.uint8)
+        arrays["meta"] = json_array(meta)
         buf = io.BytesIO()
         np.savez(buf, allow_pickle=False, **arrays)
         path = self.path / f"chunk-{part.start:012d}.npz"
         write_bytes_atomic(path, buf.getvalue())
-        return StoredChunk.open(path)
+        return StoredChunk.read(path, buf)  # described from the bytes written, not read back
 
     def discard(self) -> None:
         """Remove the checkpoint (the campaign finished, or starts again)."""
@@ -214,8 +198,14 @@ class StoredChunk:
     def open(cls, path: Path) -> StoredChunk:
         """Read a chunk file's description and where each array starts in it (a damaged
         file is a :class:`ConfigError`)."""
-        with _reading(path), zipfile.ZipFile(path) as zf, open(path, "rb") as fh:
-            meta = json.loads(bytes(_read_member(fh, _data_offset(zf, fh, "meta.npy"))))
+        with _reading(path), open(path, "rb") as fh:
+            return cls.read(path, fh)
+
+    @classmethod
+    def read(cls, path: Path, fh: Any) -> StoredChunk:
+        """The description of the chunk file ``path`` whose bytes ``fh`` reads."""
+        with zipfile.ZipFile(fh) as zf:
+            meta = json_from_array(_read_member(fh, _data_offset(zf, fh, "meta.npy")))
             names = meta["arrays"]
             offsets = np.array([_data_offset(zf, fh, f"a{i}.npy") for i in range(len(names))])
         return cls(path, meta, offsets)

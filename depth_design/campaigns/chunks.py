@@ -154,12 +154,7 @@ class ChunkResult:
 
     def array(self, name: str) -> np.ndarray:
         """One array of :meth:`arrays`."""
-        group, _, key = name.partition(":")
-        if key:
-            return {"metric": self.metrics, "sample": self.samples, "margin": self.margins}[group][
-                key
-            ]
-        return np.asarray(getattr(self, name))
+        return self.arrays()[name]
 
 
 #: The array fields of a :class:`ChunkResult` (beside its metrics, samples and margins).

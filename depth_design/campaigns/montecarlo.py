@@ -50,6 +50,7 @@ from typing import Any
 
 import numpy as np
 
+from ..analysis.batch_margins import gain_margin_db
 from ..config.config import Config
 from ..core.errors import ConfigError
 from ..estimation.consistency import ensemble_test
@@ -269,8 +270,7 @@ def _merge(
     if "margin:gm" in table.names:  # the PID's continuous loops
         gm = table.column("margin:gm")
         no_phase_crossover = int(np.sum(~np.isfinite(gm)))
-        with np.errstate(divide="ignore"):
-            gm_db = MetricSummary.of(20.0 * np.log10(gm))
+        gm_db = MetricSummary.of(gain_margin_db(gm))
         del gm
         pm = table.column("margin:pm_deg")
         margins = {

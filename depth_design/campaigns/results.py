@@ -12,7 +12,7 @@ import numpy as np
 from matplotlib.figure import Figure
 from scipy import stats
 
-from ..analysis.batch_margins import MarginsBatch
+from ..analysis.batch_margins import MarginsBatch, gain_margin_db, margins_figure
 from ..config.config import Config
 from ..core.html import Mark, html_table
 from ..estimation.consistency import ConsistencyTest
@@ -336,14 +336,11 @@ class MonteCarloResult:
         return figs
 
     def _margins_figure(self) -> Figure:
-        """:meth:`MarginsBatch.plot` of the runs' loops, from the three columns it draws
-        (the crossover frequencies and poles, which it does not draw, are not read)."""
-        unused = np.broadcast_to(np.nan, (self.n,))  # a view: no memory
-        return MarginsBatch(
-            loop="continuous", gm=self.runs.column("margin:gm"),
-            pm_deg=self.runs.column("margin:pm_deg"), wpc=unused, wgc=unused,
-            stable=self.runs.column("margin:stable"), pole_max=unused,
-        ).plot()  # fmt: skip
+        """:meth:`MarginsBatch.plot` of the runs' loops, from the three columns it draws."""
+        return margins_figure(
+            "continuous", gain_margin_db(self.runs.column("margin:gm")),
+            self.runs.column("margin:pm_deg"), self.runs.column("margin:stable"),
+        )  # fmt: skip
 
     def _histograms(self) -> Figure:
         names = [

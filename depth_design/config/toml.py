@@ -22,6 +22,7 @@ depth_design.core.errors.ConfigError: unknown section [controler]; ... did you m
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import tomllib
 from collections.abc import Mapping
 from pathlib import Path
@@ -39,6 +40,7 @@ from .schedule import schedule_columns
 __all__ = [
     "config_from_dict",
     "config_from_toml",
+    "config_sha256",
     "config_to_dict",
     "config_to_toml",
     "load_config",
@@ -139,6 +141,13 @@ def config_to_toml(config: Config) -> str:
         columns = schedule_columns(config.controller.structure)
         header += f"# schedule.points columns: speed [m/s], {', '.join(columns)}\n"
     return header + tomli_w.dumps(config_to_dict(config))
+
+
+@checked(config=_CONFIG)
+def config_sha256(config: Config) -> str:
+    """The SHA-256 of :func:`config_to_toml`'s text: every key, the seed included (what
+    makes two runs of a resumable command the same configuration)."""
+    return hashlib.sha256(config_to_toml(config).encode("utf-8")).hexdigest()
 
 
 @checked(config=_CONFIG, path=PathLike())

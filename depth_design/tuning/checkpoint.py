@@ -27,9 +27,7 @@ Examples
 from __future__ import annotations
 
 import contextlib
-import hashlib
 import io
-import json
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -38,9 +36,10 @@ from typing import Any
 import numpy as np
 
 from ..config.config import Config
-from ..config.toml import config_to_toml
+from ..config.toml import config_sha256
 from ..core.errors import ConfigError
 from ..core.files import write_bytes_atomic
+from ..core.resume import check_same_key, json_array, json_from_array
 from .resumable import SearchState
 
 __all__ = ["KeptSearch", "SearchCheckpoint", "search_key"]
@@ -49,8 +48,7 @@ __all__ = ["KeptSearch", "SearchCheckpoint", "search_key"]
 def search_key(config: Config, settings: dict[str, Any]) -> dict[str, Any]:
     """What makes two searches the same one: the configuration's TOML (by its SHA-256)
     and the search's ``settings`` (JSON values, by name)."""
-    digest = hashlib.sha256(config_to_toml(config).encode("utf-8")).hexdigest()
-    return {"config_sha256": digest, **settings}
+    return {"config_sha256": config_sha256(config), **settings}
 
 
 @dataclass(frozen=True)
@@ -113,7 +111,7 @@ class SearchCheckpoint:
             arrays.update({f"a{i}": kept.state.arrays[n] for i, n in enumerate(names)})
             meta["state"] = {"generation": kept.state.generation, "arrays": names,
                              "rng": kept.state.rng, "nfev": kept.state.nfev}  # fmt: skip
-        arrays["meta"] = np.frombuffer(json.dumps(meta).encode("utf-8"), dtype=np.uint8)
+        arrays["meta"] = json_array(meta)
         buf = io.BytesIO()
         np.savez(buf, allow_pickle=False, **arrays)
         write_bytes_atomic(self.path, buf.getvalue())
@@ -134,7 +132,7 @@ class SearchCheckpoint:
             )
         try:
             with np.load(self.path) as data:
-                meta = json.loads(bytes(data["meta"]).decode("utf-8"))
+                meta = json_from_array(data["meta"])
                 plants = data["plants"]
                 cache: dict[tuple[float, ...], np.ndarray] = {}
                 if "cache_keys" in data.files:
@@ -150,15 +148,7 @@ class SearchCheckpoint:
                 f"--resume: the search state {self.path} cannot be read ({exc}); run the "
                 "search again with --force"
             ) from None
-        for name, value in key.items():
-            old = meta["key"].get(name)
-            if old != value:
-                shown = (lambda v: f"{str(v)[:12]}…") if name == "config_sha256" else repr
-                raise ConfigError(
-                    f"--resume: the interrupted search for {str(self.out)!r} has {name} "
-                    f"{shown(old)}, this one {shown(value)} (allowed: the same {name}, or run "
-                    "it again with --force and without --resume)"
-                )
+        check_same_key(meta["key"], key, f"search for {str(self.out)!r}")
         state = None
         if st is not None:
             state = SearchState(int(st["generation"]), arrays, st["rng"], int(st["nfev"]))
