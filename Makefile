@@ -35,8 +35,11 @@ demo: setup
 	$(BIN)/depth-design report --out $(DEMO_OUT)/report --force
 	@echo $(DEMO_OUT)/report/report.html
 
+# the suite on every core (pytest-xdist); the notebooks and the docs site, which executes
+# them, on one worker, so each notebook runs once
+TEST_WORKERS ?= auto
 test: setup
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadgroup
 
 docs: setup
 	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict -d site

@@ -27,8 +27,10 @@ from depth_design.interactive.notebooks import execute_notebook, notebook_source
 ROOT = Path(__file__).resolve().parents[1]
 
 # the first test to use the site executes the six notebooks (when the notebook tests have not
-# yet) and builds the site: more than the suite's default per-test timeout on a busy machine
-pytestmark = pytest.mark.timeout(1800)
+# yet) and builds the site: more than the suite's default per-test timeout on a busy machine.
+# Under pytest-xdist (``make test``) the site and the notebook tests share one worker, so
+# each notebook is executed once in the whole run.
+pytestmark = [pytest.mark.timeout(1800), pytest.mark.xdist_group("notebooks")]
 
 
 def _hooks() -> ModuleType:

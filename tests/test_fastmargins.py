@@ -5,10 +5,12 @@ python-control (continuous plant from the closed-form ``depth_tf``; discrete
 plant ``ss2tf(c2d(...))``), closed-loop poles from ``control.feedback``,
 ``control.c2d`` / ``control.ss2tf`` for the stacked models. Tolerances:
 1e-8 relative for the continuous loop (python-control solves the crossing
-polynomials exactly; measured agreement ~1e-14); 1e-5 for the discrete loop,
-where python-control falls back to interpolating a frequency response
-(measured ~1e-7), and there the crossing conditions ``|L| = 1`` and
-``Im L = 0`` are checked on python-control's own transfer function to 1e-9.
+polynomials exactly; measured agreement ~1e-14); 1e-3 for the discrete loop,
+where python-control's margins of the sampled loop move with how the BLAS rounds
+its ``c2d`` and ``ss2tf`` (agreement measured at 1e-7 on one machine, 2.2e-5 on
+another's OpenBLAS kernels: PM −6.466734° against −6.466592°). There the exact check is
+the crossing conditions ``|L| = 1`` and ``Im L = 0``, on python-control's own
+``c2d`` state space to 1e-9.
 """
 
 from __future__ import annotations
@@ -89,7 +91,7 @@ def test_discrete_loops_match_stability_margins(loop: str) -> None:
     np.testing.assert_array_equal(fast.stable, ref["stable"])
     np.testing.assert_allclose(fast.pole_max, ref["pole_max"], rtol=1e-9)
     for key in ("gm", "pm_deg", "wpc", "wgc"):
-        np.testing.assert_allclose(getattr(fast, key), ref[key], rtol=1e-5, err_msg=key)
+        np.testing.assert_allclose(getattr(fast, key), ref[key], rtol=1e-3, err_msg=key)
     # the crossings satisfy their conditions on L(z) evaluated in state space
     # (python-control's c2d, a linear solve per frequency) and the PID's own formula
     for i in range(4):

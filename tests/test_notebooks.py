@@ -32,6 +32,8 @@ EXPECTED = (
 )
 
 SOURCES = notebook_sources(ROOT)
+# one worker executes the notebooks for these tests and for the docs site (tests/test_docs.py)
+pytestmark = pytest.mark.xdist_group("notebooks")
 
 
 def test_exactly_the_eight_notebooks_are_executed() -> None:
