@@ -30,6 +30,8 @@ from depth_design.tuning import (
     design_cost,
     pid_from_crossover,
     search_space,
+    tune,
+    tune_cascade,
     tune_lqi,
     tune_pid,
 )
@@ -73,6 +75,21 @@ def test_tuner_is_deterministic_for_a_seed(cfg12: Config, tuned) -> None:  # typ
     assert tuned.settings["best_x"] == again.settings["best_x"]
     other = tune_pid(cfg12, seed=4, maxiter=2, popsize=3, time_domain=NO_TIME_DOMAIN)
     assert other.settings["best_x"] != tuned.settings["best_x"]
+
+
+def test_the_structure_tuners_are_tune_with_the_structure_given(cfg12: Config, tuned) -> None:  # type: ignore[no-untyped-def]
+    for alias, name in ((tune_pid, "pid"), (tune_cascade, "cascade"), (tune_lqi, "lqi")):
+        assert alias.func is tune and alias.keywords == {"structure": name}
+    # the same search, bit for bit (the same seed: the same candidates, design and cost)
+    same = tune(cfg12, structure="pid", seed=3, maxiter=2, popsize=3, time_domain=NO_TIME_DOMAIN)
+    assert same.config == tuned.config and same.cost == tuned.cost
+    assert same.settings == tuned.settings
+    assert (same.n_candidates, same.n_simulated) == (tuned.n_candidates, tuned.n_simulated)
+    # the margins stay positional, the structure a keyword
+    with pytest.raises(ConfigError, match=r"^tune: min_pm_deg must be .*; got 200\.0$"):
+        tune_cascade(cfg12, 6.0, 200.0)
+    with pytest.raises(TypeError, match="positional"):
+        tune(cfg12, 6.0, 45.0, None, None, 0, "pid")  # type: ignore[misc]
 
 
 def test_tuned_design_meets_the_constraints_and_the_fast_cost_is_the_reference_cost(
@@ -127,7 +144,7 @@ def test_peak_sensitivity_of_one_is_infeasible(cfg12: Config) -> None:
 
 
 def test_bad_requests_are_config_errors(cfg12: Config) -> None:
-    with pytest.raises(ConfigError, match=r"tune_pid: min_pm_deg must be .*\[0, 180\)"):
+    with pytest.raises(ConfigError, match=r"tune: min_pm_deg must be .*\[0, 180\)"):
         tune_pid(cfg12, min_pm_deg=200.0)
     with pytest.raises(ConfigError, match=r"max_ms must be"):
         MarginRequirements(max_ms=0.5)

@@ -1,7 +1,8 @@
 """Tuning under margin constraints: the PID, the cascade and the LQI.
 
-:func:`tune_pid`, :func:`tune_cascade` and :func:`tune_lqi` search a design
-with :func:`scipy.optimize.differential_evolution` (seeded, ``workers=1``,
+:func:`tune` (and :func:`tune_pid`, :func:`tune_cascade`, :func:`tune_lqi`, the
+same with the structure given) searches a design with
+:func:`scipy.optimize.differential_evolution` (seeded, ``workers=1``,
 ``polish=False``) over the structure's own search space
 (:meth:`~depth_design.control.base.ControlStructure.search_space`) that
 minimises the cost ``J`` of the **nonlinear** closed loop
@@ -43,11 +44,12 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import fields, replace
+from dataclasses import dataclass, fields, replace
+from functools import partial
 from typing import Any, TypeVar
 
 import numpy as np
-from scipy.optimize import NonlinearConstraint
+from scipy.optimize import NonlinearConstraint, OptimizeResult
 from threadpoolctl import threadpool_limits  # type: ignore[import-untyped]
 
 from ..analysis.stacked_margins import stack_margins, stacked_margins
@@ -123,7 +125,7 @@ class _Problem:
         self.base, self.structure, self.req, self.step_req = base, structure, req, step_req
         #: the box the margins must hold over, and the plants of it (normalised) each
         #: candidate's margins are computed on: the nominal plant and the box's vertices,
-        #: then the worst plants each round's worst-case search found (:func:`_tune`)
+        #: then the worst plants each round's worst-case search found (:func:`_robust_round`)
         self.box = box
         self.plants = (
             np.zeros((0, 0)) if box is None else np.vstack([np.zeros(box.dim), box.vertices()])
@@ -344,156 +346,300 @@ def _at(parameters: dict[str, float]) -> str:
     return ", ".join(f"{k}={v:.4g}" for k, v in parameters.items())
 
 
-def _tune(
-    config: Config, structure: str, req: MarginRequirements, seed: int, maxiter: int,
-    popsize: int, progress: bool | Callable[[str], None] | None, budget_s: float | None,
-    time_domain: StepRequirements | None = None, uncertain: str | None = None,
-    checkpoint: SearchCheckpoint | None = None, resume: bool = False,
-) -> TuningResult:  # fmt: skip
-    t0 = time.perf_counter()
-    # designed on the design model: a nonlinear truth plant ([plant]) is what the design is
-    # checked on afterwards (depth_design.reporting.vehicle_check), not what it is tuned on
-    truth = config.plant
+@dataclass(frozen=True)
+class _Options:
+    """How one search runs, as :func:`tune` takes it: the evolution's seed, generations
+    and population multiplier, what is shown after each generation
+    (:class:`~.progress.SearchProgress`), the wall-time budget [s] (None: no limit), the
+    checkpoint its state is kept in after each generation (None: nowhere) and whether it
+    goes on from it (``resume``)."""
+
+    seed: int
+    maxiter: int
+    popsize: int
+    progress: bool | Callable[[str], None] | None
+    budget_s: float | None
+    checkpoint: SearchCheckpoint | None
+    resume: bool
+
+
+@dataclass(frozen=True)
+class _Searched:
+    """What a search ended with: the last round's result and how it got there.
+
+    ``rounds`` says what each robust round found (empty without a box) and ``worst_case``
+    is the last worst case sought over the box (None when none was).
+    """
+
+    found: OptimizeResult
+    generations: int
+    resumed: int
+    stopped_by_budget: bool
+    rounds: list[dict[str, Any]]
+    worst_case: WorstCaseMargins | None
+
+
+def _problem(
+    config: Config, structure: str, req: MarginRequirements,
+    time_domain: StepRequirements | None, uncertain: str | None,
+) -> tuple[Config, _Problem]:  # fmt: skip
+    """The design configuration a search tunes and its problem (:class:`_Problem`).
+
+    The search runs on the design model: a nonlinear truth plant (``[plant]``) is what the
+    design is checked on afterwards (:mod:`depth_design.reporting.vehicle_check`), not what
+    it is tuned on, so the configuration returned has the default :class:`PlantSettings`.
+    Its models are built without the design's ``[faults]`` (healthy sensors; the tuned
+    design keeps them). The time-domain requirements are ``time_domain``, or the
+    structure's (:func:`~depth_design.tuning.requirements.step_requirements`); the box
+    ``uncertain`` is parsed against the design's models.
+    """
     config = replace(config, plant=PlantSettings())
     base = build_models(replace(config, faults=Faults()))
-    struct = STRUCTURES[structure]
     step_req = step_requirements(structure, config) if time_domain is None else time_domain
     box = None if uncertain is None else UncertainBox.parse(uncertain, base.config)
-    problem = _Problem(base, struct, req, step_req, box)
-    space = problem.space
-    con = NonlinearConstraint(problem.constraint, -np.inf, 0.0)
-    generations = 0
-    stopped_by_budget = False
-    shown = SearchProgress(progress, maxiter, f"tune {structure}")
-    search_id: dict[str, Any] = {}
-    kept: KeptSearch | None = None
-    if checkpoint is not None:
-        if budget_s is not None:
-            raise ConfigError(
-                "a search with a wall-time budget is not kept for --resume: the budget "
-                "stops it at a time a resumed search cannot repeat (drop --budget)"
-            )
-        search_id = search_key(config, {
-            "structure": structure, "requirements": req.describe(),
-            "time_domain": step_req.describe(), "seed": seed, "maxiter": maxiter,
-            "popsize": popsize, "uncertain": None if box is None else box.describe(),
-        })  # fmt: skip
-        if resume:
-            kept = checkpoint.load(search_id)
-            problem.plants, generations = kept.plants, kept.generations
-            problem.n_candidates, problem.n_simulated = kept.n_candidates, kept.n_simulated
-            problem.cache = dict(kept.cache)
-    elif resume:
-        raise ConfigError("resume needs a checkpoint (depth-design tune --write-config OUT)")
-    resumed = generations
-    round_ = 1
+    return config, _Problem(base, STRUCTURES[structure], req, step_req, box)
 
-    def keep(state: SearchState | None) -> None:
+
+def _kept(
+    config: Config, problem: _Problem, options: _Options
+) -> tuple[dict[str, Any], KeptSearch | None]:
+    """The key a search of ``problem`` is kept under in the checkpoint of ``options``
+    (empty without one: :func:`~.checkpoint.search_key` of ``config`` and the search's
+    options), and, when it resumes, the search kept there (checked to be the same
+    search), whose plants, counts and constraint values the problem takes.
+
+    Raises
+    ------
+    ConfigError
+        For a checkpoint with a wall-time budget, or a resume without a checkpoint.
+    """
+    checkpoint = options.checkpoint
+    if checkpoint is None:
+        if options.resume:
+            raise ConfigError("resume needs a checkpoint (depth-design tune --write-config OUT)")
+        return {}, None
+    if options.budget_s is not None:
+        raise ConfigError(
+            "a search with a wall-time budget is not kept for --resume: the budget "
+            "stops it at a time a resumed search cannot repeat (drop --budget)"
+        )
+    box = problem.box
+    key = search_key(config, {
+        "structure": problem.structure.name, "requirements": problem.req.describe(),
+        "time_domain": problem.step_req.describe(), "seed": options.seed,
+        "maxiter": options.maxiter, "popsize": options.popsize,
+        "uncertain": None if box is None else box.describe(),
+    })  # fmt: skip
+    if not options.resume:
+        return key, None
+    kept = checkpoint.load(key)
+    problem.plants = kept.plants
+    problem.n_candidates, problem.n_simulated = kept.n_candidates, kept.n_simulated
+    problem.cache = dict(kept.cache)
+    return key, kept
+
+
+class _Generations:
+    """A search's generations as they end: each is kept in the checkpoint (when there is
+    one) before anything else is done with it, then shown, and the wall-time budget
+    (counted from ``t0``, a :func:`time.perf_counter` reading) checked.
+
+    ``round`` is the robust round running and ``rounds`` what the finished ones found
+    (both kept with the generations); a resumed search starts from ``kept``'s.
+    """
+
+    def __init__(
+        self, problem: _Problem, options: _Options, key: dict[str, Any],
+        kept: KeptSearch | None, t0: float,
+    ) -> None:  # fmt: skip
+        self.problem, self.options, self.key, self.t0 = problem, options, key, t0
+        self.generations = 0 if kept is None else kept.generations
+        self.resumed = self.generations
+        self.rounds: list[dict[str, Any]] = [] if kept is None else kept.rounds
+        self.round = 1
+        self.stopped_by_budget = False
+        self.shown = SearchProgress(
+            options.progress, options.maxiter, f"tune {problem.structure.name}"
+        )
+
+    def keep(self, state: SearchState | None) -> None:
+        """Keep where the search stands (``state``: None when a round begins)."""
+        p, checkpoint = self.problem, self.options.checkpoint
         if checkpoint is not None:
-            checkpoint.save(search_id, KeptSearch(
-                round_, problem.plants, rounds, generations, problem.n_candidates,
-                problem.n_simulated, state, problem.cache,
+            checkpoint.save(self.key, KeptSearch(
+                self.round, p.plants, self.rounds, self.generations, p.n_candidates,
+                p.n_simulated, state, p.cache,
             ))  # fmt: skip
 
-    def on_generation(state: SearchState, intermediate_result: Any) -> bool:
-        nonlocal generations, stopped_by_budget
-        generations += 1
-        keep(state)  # the generation is kept before anything else is done with it
+    def ended(self, state: SearchState, intermediate_result: Any) -> bool:
+        """One generation ended (:func:`~.resumable.evolve`'s ``on_generation``): whether
+        the budget stops the search (it then returns the best so far)."""
+        self.generations += 1
+        self.keep(state)
         fun = float(intermediate_result.fun)  # a feasible candidate's cost, else inf
         feasible = np.isfinite(fun) and float(getattr(intermediate_result, "maxcv", 0.0)) <= 0
-        shown.update(generations, fun if feasible else None, problem.n_candidates)
-        if budget_s is not None and time.perf_counter() - t0 >= budget_s:
-            stopped_by_budget = True
-            return True  # the search stops and returns the best so far
+        self.shown.update(self.generations, fun if feasible else None, self.problem.n_candidates)
+        budget_s = self.options.budget_s
+        if budget_s is not None and time.perf_counter() - self.t0 >= budget_s:
+            self.stopped_by_budget = True
+            return True
         return False
 
+
+def _search(config: Config, problem: _Problem, options: _Options, t0: float) -> _Searched:
+    """Search ``problem``: differential evolution, a generation at a time
+    (:func:`~.resumable.evolve`, so that each generation's state can be kept), in up to
+    :data:`ROBUST_ROUNDS` rounds when the problem has a box (:func:`_robust_round`).
+
+    The search is kept in, or resumed from, the checkpoint of ``options`` under its key
+    (:func:`_kept`); its generations are followed by :class:`_Generations` (``t0`` starts
+    the budget). The BLAS is held to one thread while it runs.
+    """
+    key, kept = _kept(config, problem, options)
+    run = _Generations(problem, options, key, kept, t0)
+    con = NonlinearConstraint(problem.constraint, -np.inf, 0.0)
+    box = problem.box
+    wc: WorstCaseMargins | None = None
+    last = ROBUST_ROUNDS if box is not None else 1
     # one BLAS thread: the search solves many small matrices (Riccati equations, loops of
     # a few states), where more threads only add their start-up (measured: a candidate's
     # margins 24 ms on one thread, 73 ms on two on a busy 2-core machine)
     blas = threadpool_limits(limits=1, user_api="blas")
-    rounds: list[dict[str, Any]] = [] if kept is None else kept.rounds
-    wc: WorstCaseMargins | None = None
-    first = 1 if kept is None else kept.round
     try:
-        for round_ in range(first, (ROBUST_ROUNDS if box is not None else 1) + 1):
-            state = kept.state if kept is not None and round_ == kept.round else None
+        for run.round in range(1 if kept is None else kept.round, last + 1):
+            state = kept.state if kept is not None and run.round == kept.round else None
             if state is None:
-                keep(None)  # the round begins
-            # differential_evolution, a generation at a time (.resumable), so that each
-            # generation's state can be kept
+                run.keep(None)  # the round begins
             res = evolve(
-                problem.objective, space.bounds, rng=seed, maxiter=maxiter, options={
-                    "constraints": con, "popsize": popsize, "tol": 0.01, "updating": "deferred",
-                    "vectorized": True, "workers": 1, "init": "latinhypercube",
-                }, state=state, on_generation=on_generation,
+                problem.objective, problem.space.bounds, rng=options.seed,
+                maxiter=options.maxiter, options={
+                    "constraints": con, "popsize": options.popsize, "tol": 0.01,
+                    "updating": "deferred", "vectorized": True, "workers": 1,
+                    "init": "latinhypercube",
+                }, state=state, on_generation=run.ended,
             )  # fmt: skip
             if box is None or np.any(problem.violations(res.x) > 0):
                 break
-            # the design meets the margins on the plants searched so far: over the whole box?
-            wc = worst_case_margins(problem.models(res.x), box, n_samples=0, scale=False,
-                                    seed=seed)  # fmt: skip
-            missed = robust_shortfalls(wc, req)
-            rounds.append({
-                "round": round_, "plants": int(problem.plants.shape[0]),
-                "worst_case_misses": [text for _, text, _ in missed],
-            })  # fmt: skip
-            if not missed:
+            wc, again = _robust_round(problem, box, res.x, seed=options.seed, round_=run.round,
+                                      rounds=run.rounds)  # fmt: skip
+            if not again:
                 break
-            if round_ == ROBUST_ROUNDS:
-                raise InfeasibleTuningError(
-                    f"no {structure} design found meets {req.describe()} over the box "
-                    f"{box.describe()}: after {ROBUST_ROUNDS} rounds ({problem.n_candidates} "
-                    f"candidates, {problem.plants.shape[0]} plants) the worst case misses by "
-                    f"{missed[0][1]}"
-                )
-            new = np.vstack([u for _, _, u in missed])
-            problem.plants = np.unique(np.vstack([problem.plants, new]), axis=0)
-            problem.cache.clear()  # the constraints now hold over more plants
     finally:
-        shown.close()
+        run.shown.close()
         blas.restore_original_limits()
-    # the search ran without faults; the design keeps them
-    best = struct.apply(config, space.values(res.x))
+    return _Searched(res, run.generations, run.resumed, run.stopped_by_budget, run.rounds, wc)
+
+
+def _robust_round(
+    problem: _Problem, box: UncertainBox, x: np.ndarray, *, seed: int, round_: int,
+    rounds: list[dict[str, Any]],
+) -> tuple[WorstCaseMargins, bool]:  # fmt: skip
+    """End robust round ``round_`` of the search of ``problem`` over ``box`` (the
+    problem's), whose design ``x`` meets
+    the margins on the plants searched so far: its worst case over the whole box
+    (:func:`~depth_design.analysis.worst_case.worst_case_margins`, seeded with ``seed``),
+    and whether another round is needed. What the round found joins ``rounds``; the
+    worst plants of every requirement it misses join the problem's (whose cache is
+    cleared: the constraints now hold over more plants).
+
+    Raises
+    ------
+    InfeasibleTuningError
+        When the worst case still misses after :data:`ROBUST_ROUNDS` rounds.
+    """
+    wc = worst_case_margins(problem.models(x), box, n_samples=0, scale=False, seed=seed)
+    missed = robust_shortfalls(wc, problem.req)
+    rounds.append({
+        "round": round_, "plants": int(problem.plants.shape[0]),
+        "worst_case_misses": [text for _, text, _ in missed],
+    })  # fmt: skip
+    if not missed:
+        return wc, False
+    if round_ == ROBUST_ROUNDS:
+        raise InfeasibleTuningError(
+            f"no {problem.structure.name} design found meets {problem.req.describe()} over "
+            f"the box {box.describe()}: after {ROBUST_ROUNDS} rounds ({problem.n_candidates} "
+            f"candidates, {problem.plants.shape[0]} plants) the worst case misses by "
+            f"{missed[0][1]}"
+        )
+    new = np.vstack([u for _, _, u in missed])
+    problem.plants = np.unique(np.vstack([problem.plants, new]), axis=0)
+    problem.cache.clear()
+    return wc, True
+
+
+def _settings(problem: _Problem, searched: _Searched, options: _Options) -> dict[str, Any]:
+    """The search's settings, as ``tune --json`` prints them (``settings``): the
+    optimiser's, the design found, and over a box its rounds, plants and worst case."""
+    space, res, box, wc = problem.space, searched.found, problem.box, searched.worst_case
     settings = {
         "optimizer": "scipy.optimize.differential_evolution",
-        "maxiter": maxiter, "popsize": popsize, "tol": 0.01, "polish": False,
+        "maxiter": options.maxiter, "popsize": options.popsize, "tol": 0.01, "polish": False,
         "parameters": list(space.names), "lower": list(space.lower), "upper": list(space.upper),
         "best_x": [float(v) for v in res.x], "message": str(res.message),
-        "budget_s": budget_s, "stopped_by_budget": stopped_by_budget,
-        "resumed_generations": resumed,
+        "budget_s": options.budget_s, "stopped_by_budget": searched.stopped_by_budget,
+        "resumed_generations": searched.resumed,
     }  # fmt: skip
     if box is not None and wc is not None:
         settings["uncertain"] = box.describe()
-        settings["robust_rounds"] = rounds
+        settings["robust_rounds"] = searched.rounds
         settings["robust_plants"] = [box.parameters(u) for u in problem.plants]
         settings["worst_case"] = {
             loop: {c: w.value for c, w in crits.items()} for loop, crits in wc.worst.items()
         }
-    violation = problem.violations(res.x)
-    if np.any(violation > 0):
-        margins = design_margins(problem.models(res.x), SEARCH_POINTS_PER_DECADE)
-        worst = req.shortfalls(margins)
-        key = tuple(float(v) for v in res.x)
-        if not worst and key in problem.flown:
-            sweep, hold, _, rmse = problem.flown[key]
-            worst = step_req.shortfalls(sweep, hold, 0, rmse)
-        what = worst[0][1] if worst else "the closed loop could not be analysed"
-        spent = f" (the budget of {budget_s:g} s stopped the search)" if stopped_by_budget else ""
-        wanted = req.describe() + (f"; {step_req.describe()}" if step_req.names() else "")
-        raise InfeasibleTuningError(
-            f"no {structure} design within the search bounds meets {wanted}: "
-            f"after {problem.n_candidates} candidates{spent} the closest misses by {what}"
-        )
-    cost_fast = float(res.fun)
-    out = finish(best, req, "differential_evolution", cost_fast, problem.n_candidates,
-                 problem.n_simulated, generations, seed, t0, settings, step_req)  # fmt: skip
+    return settings
+
+
+def _infeasible(problem: _Problem, searched: _Searched, options: _Options) -> str:
+    """Why the search's best candidate, which misses a constraint, is no design: the
+    requirements and the candidate's worst shortfall (its margins on the search's grid,
+    else its time-domain runs)."""
+    req, step_req, x = problem.req, problem.step_req, searched.found.x
+    worst = req.shortfalls(design_margins(problem.models(x), SEARCH_POINTS_PER_DECADE))
+    key = tuple(float(v) for v in x)
+    if not worst and key in problem.flown:
+        sweep, hold, _, rmse = problem.flown[key]
+        worst = step_req.shortfalls(sweep, hold, 0, rmse)
+    what = worst[0][1] if worst else "the closed loop could not be analysed"
+    spent = (
+        f" (the budget of {options.budget_s:g} s stopped the search)"
+        if searched.stopped_by_budget else ""
+    )  # fmt: skip
+    wanted = req.describe() + (f"; {step_req.describe()}" if step_req.names() else "")
+    return (
+        f"no {problem.structure.name} design within the search bounds meets {wanted}: "
+        f"after {problem.n_candidates} candidates{spent} the closest misses by {what}"
+    )
+
+
+def _result(
+    config: Config, problem: _Problem, searched: _Searched, options: _Options, t0: float
+) -> TuningResult:
+    """The design ``searched`` found in ``config`` (which keeps its faults: the search ran
+    without), measured (:func:`~.result.finish`) with the search's settings
+    (:func:`_settings`).
+
+    Raises
+    ------
+    InfeasibleTuningError
+        When the search's best candidate misses a constraint (:func:`_infeasible`), or
+        when the design found misses the margins on the analysis layer's default grid.
+    """
+    req, res = problem.req, searched.found
+    best = problem.structure.apply(config, problem.space.values(res.x))
+    settings = _settings(problem, searched, options)
+    if np.any(problem.violations(res.x) > 0):
+        raise InfeasibleTuningError(_infeasible(problem, searched, options))
+    out = finish(best, req, "differential_evolution", float(res.fun), problem.n_candidates,
+                 problem.n_simulated, searched.generations, options.seed, t0, settings,
+                 problem.step_req)  # fmt: skip
     shortfalls = req.shortfalls(out.margins)
     if shortfalls:  # the search's grid and the default grid disagree: say so, never hide it
         raise InfeasibleTuningError(
-            f"the {structure} design found misses {req.describe()} on the analysis "
-            f"layer's default grid: {shortfalls[0][1]}"
+            f"the {problem.structure.name} design found misses {req.describe()} on the "
+            f"analysis layer's default grid: {shortfalls[0][1]}"
         )
-    return replace(out, config=replace(out.config, plant=truth), models=None)
+    return out
 
 
 _TUNE_CHECKS = {
@@ -508,137 +654,6 @@ _TUNE_CHECKS = {
     "time_domain": Optional(InstanceOf(StepRequirements, "a StepRequirements")),
     "uncertain": Optional(InstanceOf(str, "a str")),
 }
-_POPSIZE = {"popsize": IntInterval(2, 1000)}
-
-
-@checked(**_TUNE_CHECKS, **_POPSIZE)
-def tune_pid(
-    config: Config,
-    min_gm_db: float = 6.0,
-    min_pm_deg: float = 45.0,
-    max_ms: float | None = None,
-    min_disk_margin: float | None = None,
-    seed: int = 0,
-    *,
-    maxiter: int = 40,
-    popsize: int = 10,
-    progress: bool | Callable[[str], None] | None = None,
-    budget_s: float | None = None,
-    time_domain: StepRequirements | None = None,
-    uncertain: str | None = None,
-) -> TuningResult:
-    """Tune ``kp, ki, kd`` under the margin constraints, minimising the cost ``J``.
-
-    Parameters
-    ----------
-    config : Config
-        The vehicle, filter, sensors and scenario to tune for (its gains are ignored).
-    min_gm_db, min_pm_deg, max_ms, min_disk_margin : float
-        :class:`MarginRequirements` on every loop.
-    seed : int
-        Seed of the evolution (the same seed gives the same design).
-    maxiter, popsize : int
-        Generations and population multiplier of
-        :func:`scipy.optimize.differential_evolution`.
-    progress : bool or callable, optional
-        After each generation, the generation, the best feasible cost so far and the
-        candidates evaluated: on a tqdm bar on stderr (``True``; default ``None``: when
-        stderr is a terminal), or as one line to a callable; ``False``: nothing.
-    budget_s : float, optional
-        Wall time [s] after which the search stops (checked after each generation) and
-        returns the best feasible design found so far; ``settings["stopped_by_budget"]``
-        of the result says whether it did. Default: no limit.
-    time_domain : StepRequirements, optional
-        The time-domain constraints (default the structure's,
-        :func:`~depth_design.tuning.requirements.step_requirements`; ``StepRequirements()``
-        for none).
-    uncertain : str, optional
-        A box of true-plant and filter parameters (``"a2=±20%,b1=±20%"``,
-        :class:`~depth_design.analysis.uncertainty.UncertainBox`): the margin constraints
-        then hold on the nominal plant and on the box's vertices, and after each search
-        the design's worst case over the box is sought
-        (:func:`~depth_design.analysis.worst_case.worst_case_margins`); the worst plants
-        of any requirement it misses join the constraints and the search runs again, up
-        to :data:`ROBUST_ROUNDS` rounds (``settings["robust_rounds"]`` says what each
-        found). The time-domain requirements stay on the nominal plant.
-
-    Returns
-    -------
-    TuningResult
-
-    Raises
-    ------
-    InfeasibleTuningError
-        When no candidate meets the constraints (within the budget, when there is one).
-
-    Examples
-    --------
-    >>> from dataclasses import replace
-    >>> from depth_design.config import Config
-    >>> cfg = Config()
-    >>> sc = replace(cfg.scenario, duration=10.0, steps=((2.0, 10.0),), disturbance=())
-    >>> short = replace(cfg, scenario=sc)
-    >>> from depth_design.tuning.requirements import StepRequirements
-    >>> res = tune_pid(short, maxiter=1, popsize=3, time_domain=StepRequirements())  # coarse
-    >>> res.structure, res.method, all(m.stable for m in res.margins.values())
-    ('pid', 'differential_evolution', True)
-    """
-    req = MarginRequirements(min_gm_db, min_pm_deg, max_ms, min_disk_margin)
-    return _tune(
-        config, "pid", req, seed, maxiter, popsize, progress, budget_s, time_domain, uncertain
-    )
-
-
-@checked(**_TUNE_CHECKS, **_POPSIZE)
-def tune_cascade(
-    config: Config,
-    min_gm_db: float = 6.0,
-    min_pm_deg: float = 45.0,
-    max_ms: float | None = None,
-    min_disk_margin: float | None = None,
-    seed: int = 0,
-    *,
-    maxiter: int = 40,
-    popsize: int = 8,
-    progress: bool | Callable[[str], None] | None = None,
-    budget_s: float | None = None,
-    time_domain: StepRequirements | None = None,
-    uncertain: str | None = None,
-) -> TuningResult:
-    """Tune the cascade: ``[cascade]``, ``[reference]``, ``kalman.q_diag[3]``.
-
-    See :func:`tune_pid` for the parameters, the result and the errors.
-    """
-    req = MarginRequirements(min_gm_db, min_pm_deg, max_ms, min_disk_margin)
-    return _tune(
-        config, "cascade", req, seed, maxiter, popsize, progress, budget_s, time_domain, uncertain
-    )
-
-
-@checked(**_TUNE_CHECKS, **_POPSIZE)
-def tune_lqi(
-    config: Config,
-    min_gm_db: float = 6.0,
-    min_pm_deg: float = 45.0,
-    max_ms: float | None = None,
-    min_disk_margin: float | None = None,
-    seed: int = 0,
-    *,
-    maxiter: int = 40,
-    popsize: int = 8,
-    progress: bool | Callable[[str], None] | None = None,
-    budget_s: float | None = None,
-    time_domain: StepRequirements | None = None,
-    uncertain: str | None = None,
-) -> TuningResult:
-    """Tune the LQI: the ``[lqi]`` weights, ``[reference]``, ``kalman.q_diag[3]``.
-
-    See :func:`tune_pid` for the parameters, the result and the errors.
-    """
-    req = MarginRequirements(min_gm_db, min_pm_deg, max_ms, min_disk_margin)
-    return _tune(
-        config, "lqi", req, seed, maxiter, popsize, progress, budget_s, time_domain, uncertain
-    )
 
 
 @checked(
@@ -662,34 +677,110 @@ def tune(
     checkpoint: SearchCheckpoint | None = None,
     resume: bool = False,
 ) -> TuningResult:
-    """Tune the design's structure ``structure`` (any structure of the registry).
+    """Tune the design's structure ``structure`` under the margin constraints, minimising
+    the cost ``J``.
 
-    ``popsize`` defaults to the structure's own (:attr:`SearchSpace.popsize
-    <depth_design.control.base.SearchSpace.popsize>`: 10 for the PID, 8 for the
-    others, as :func:`tune_pid`, :func:`tune_cascade` and :func:`tune_lqi` take).
-    See :func:`tune_pid` for the parameters, the result and the errors.
+    The problem is built (:func:`_problem`), searched (:func:`_search`, in robust rounds
+    over a box: :func:`_robust_round`) and its design measured (:func:`_result`).
 
-    With ``checkpoint``, the search's state is kept there after each generation
-    (:mod:`.checkpoint`; not with ``budget_s``, which a resumed search cannot
-    repeat), and removed by the caller once the design is written; ``resume`` goes
-    on from it, after checking it is the same search, and gives the design the
-    uninterrupted search gives, bit for bit (``settings["resumed_generations"]``
-    says how many generations were taken from it).
+    Parameters
+    ----------
+    config : Config
+        The vehicle, filter, sensors and scenario to tune for (its gains are ignored).
+    min_gm_db, min_pm_deg, max_ms, min_disk_margin : float
+        :class:`MarginRequirements` on every loop.
+    seed : int
+        Seed of the evolution (the same seed gives the same design).
+    structure : str
+        The structure to tune, any of the registry (``"pid"``: ``kp, ki, kd``;
+        ``"cascade"``: ``[cascade]``, ``[reference]``, ``kalman.q_diag[3]``; ``"lqi"``:
+        the ``[lqi]`` weights, ``[reference]``, ``kalman.q_diag[3]``).
+    maxiter, popsize : int
+        Generations and population multiplier of
+        :func:`scipy.optimize.differential_evolution`; ``popsize`` defaults to the
+        structure's own (:attr:`SearchSpace.popsize
+        <depth_design.control.base.SearchSpace.popsize>`: 10 for the PID, 8 for the
+        others).
+    progress : bool or callable, optional
+        After each generation, the generation, the best feasible cost so far and the
+        candidates evaluated: on a tqdm bar on stderr (``True``; default ``None``: when
+        stderr is a terminal), or as one line to a callable; ``False``: nothing.
+    budget_s : float, optional
+        Wall time [s] after which the search stops (checked after each generation) and
+        returns the best feasible design found so far; ``settings["stopped_by_budget"]``
+        of the result says whether it did. Default: no limit.
+    time_domain : StepRequirements, optional
+        The time-domain constraints (default the structure's,
+        :func:`~depth_design.tuning.requirements.step_requirements`; ``StepRequirements()``
+        for none).
+    uncertain : str, optional
+        A box of true-plant and filter parameters (``"a2=±20%,b1=±20%"``,
+        :class:`~depth_design.analysis.uncertainty.UncertainBox`): the margin constraints
+        then hold on the nominal plant and on the box's vertices, and after each search
+        the design's worst case over the box is sought
+        (:func:`~depth_design.analysis.worst_case.worst_case_margins`); the worst plants
+        of any requirement it misses join the constraints and the search runs again, up
+        to :data:`ROBUST_ROUNDS` rounds (``settings["robust_rounds"]`` says what each
+        found). The time-domain requirements stay on the nominal plant.
+    checkpoint : SearchCheckpoint, optional
+        Where the search's state is kept after each generation (:mod:`.checkpoint`; not
+        with ``budget_s``, which a resumed search cannot repeat); the caller removes it
+        once the design is written.
+    resume : bool
+        Go on from ``checkpoint``, after checking it is the same search: the design is
+        the uninterrupted search's, bit for bit (``settings["resumed_generations"]``
+        says how many generations were taken from it).
+
+    Returns
+    -------
+    TuningResult
+
+    Raises
+    ------
+    InfeasibleTuningError
+        When no candidate meets the constraints (within the budget, when there is one).
+
+    See Also
+    --------
+    tune_pid, tune_cascade, tune_lqi : this function with the structure given.
+
+    Examples
+    --------
+    >>> from dataclasses import replace
+    >>> from depth_design.config.config import Config
+    >>> cfg = Config()
+    >>> sc = replace(cfg.scenario, duration=10.0, steps=((2.0, 10.0),), disturbance=())
+    >>> short = replace(cfg, scenario=sc)
+    >>> from depth_design.tuning.requirements import StepRequirements
+    >>> res = tune(short, structure="pid", maxiter=1, popsize=3,
+    ...            time_domain=StepRequirements())  # coarse
+    >>> res.structure, res.method, all(m.stable for m in res.margins.values())
+    ('pid', 'differential_evolution', True)
     """
+    t0 = time.perf_counter()
     space = search_space(structure)  # a one-line error for a name the registry does not list
-    pop = space.popsize if popsize is None else popsize
     req = MarginRequirements(min_gm_db, min_pm_deg, max_ms, min_disk_margin)
-    return _tune(
-        config,
-        structure,
-        req,
-        seed,
-        maxiter,
-        pop,
-        progress,
-        budget_s,
-        time_domain,
-        uncertain,
-        checkpoint,
-        resume,
+    pop = space.popsize if popsize is None else popsize
+    options = _Options(seed, maxiter, pop, progress, budget_s, checkpoint, resume)
+    design, problem = _problem(config, structure, req, time_domain, uncertain)
+    searched = _search(design, problem, options, t0)
+    out = _result(design, problem, searched, options, t0)
+    # the design keeps the truth plant it was asked for (the search ran on the design model)
+    return replace(out, config=replace(out.config, plant=config.plant), models=None)
+
+
+def _alias(structure: str, what: str) -> partial[TuningResult]:
+    """:func:`tune` with the structure ``structure`` given (its signature otherwise)."""
+    alias = partial(tune, structure=structure)
+    alias.__doc__ = (
+        f"Tune {what}: :func:`tune` with ``structure={structure!r}`` (the same arguments "
+        f"otherwise, the same result)."
     )
+    return alias
+
+
+tune_pid = _alias("pid", "the PID, ``kp, ki, kd``")
+tune_cascade = _alias(
+    "cascade", "the cascade, ``[cascade]``, ``[reference]``, ``kalman.q_diag[3]``"
+)
+tune_lqi = _alias("lqi", "the LQI, the ``[lqi]`` weights, ``[reference]``, ``kalman.q_diag[3]``")
