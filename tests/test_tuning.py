@@ -89,7 +89,7 @@ def test_the_structure_tuners_are_tune_with_the_structure_given(cfg12: Config, t
     with pytest.raises(ConfigError, match=r"^tune: min_pm_deg must be .*; got 200\.0$"):
         tune_cascade(cfg12, 6.0, 200.0)
     with pytest.raises(TypeError, match="positional"):
-        tune(cfg12, 6.0, 45.0, None, None, 0, "pid")  # type: ignore[misc]
+        tune(cfg12, 6.0, 45.0, None, None, 0, "pid")  # type: ignore[call-arg]
 
 
 def test_tuned_design_meets_the_constraints_and_the_fast_cost_is_the_reference_cost(

@@ -769,18 +769,21 @@ def tune(
     return replace(out, config=replace(out.config, plant=config.plant), models=None)
 
 
-def _alias(structure: str, what: str) -> partial[TuningResult]:
+def _alias(structure: str) -> partial[TuningResult]:
     """:func:`tune` with the structure ``structure`` given (its signature otherwise)."""
     alias = partial(tune, structure=structure)
     alias.__doc__ = (
-        f"Tune {what}: :func:`tune` with ``structure={structure!r}`` (the same arguments "
-        f"otherwise, the same result)."
+        f":func:`tune` with ``structure={structure!r}``: the same arguments otherwise, the "
+        f"same result."
     )
     return alias
 
 
-tune_pid = _alias("pid", "the PID, ``kp, ki, kd``")
-tune_cascade = _alias(
-    "cascade", "the cascade, ``[cascade]``, ``[reference]``, ``kalman.q_diag[3]``"
-)
-tune_lqi = _alias("lqi", "the LQI, the ``[lqi]`` weights, ``[reference]``, ``kalman.q_diag[3]``")
+tune_pid = _alias("pid")
+"""Tune the PID, ``kp, ki, kd``: :func:`tune` with ``structure="pid"``."""
+tune_cascade = _alias("cascade")
+"""Tune the cascade, ``[cascade]``, ``[reference]`` and ``kalman.q_diag[3]``: :func:`tune`
+with ``structure="cascade"``."""
+tune_lqi = _alias("lqi")
+"""Tune the LQI, the ``[lqi]`` weights, ``[reference]`` and ``kalman.q_diag[3]``:
+:func:`tune` with ``structure="lqi"``."""
