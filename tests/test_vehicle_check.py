@@ -8,6 +8,7 @@ recomputed here from the engines themselves (``simulate``, ``sweep_batch``,
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import warnings
@@ -191,6 +192,23 @@ def test_montecarlo_counts_agree_with_its_runs(check: VehicleCheck, remus_cfg: C
 
 
 # ------------------------------------------------------------------ errors and output
+
+
+def test_the_check_is_a_verdict_and_prints_its_tables(check: VehicleCheck) -> None:
+    """``bool`` is :attr:`passed`, also when it fails (the same check with one loop
+    unstable); ``str`` is the verdict and every table of :meth:`tables`."""
+    assert bool(check) is check.passed
+    unstable = {**check.margins}
+    key = next(iter(unstable))
+    unstable[key] = dataclasses.replace(unstable[key], stable=False)
+    failed = dataclasses.replace(check, margins=unstable)
+    assert not failed and not failed.passed
+    text = str(check)
+    assert text.splitlines()[0] == f"vehicle check: {'PASSED' if check.passed else 'FAILED'}"
+    assert str(failed).splitlines()[0] == "vehicle check: FAILED"
+    for header, rows, caption in check.tables():
+        assert caption in text and all(h in text for h in header)
+        assert len(rows) > 0
 
 
 def test_a_linear_truth_is_refused_in_one_line() -> None:

@@ -1,6 +1,8 @@
-"""The CI gate: every loop stable and inside its margin thresholds, with a JUnit XML report.
+"""The CI gate: every loop stable and inside its margin requirements, with a JUnit XML report.
 
-Criteria, for each loop (``continuous``, ``discrete``, ``estimator_loop``):
+Criteria, for each loop (``continuous``, ``discrete``, ``estimator_loop``), against
+:class:`~.requirements.MarginRequirements` and judged by its evaluator
+(:func:`~.requirements.margin_shortfalls`):
 
 ``stable``
     the closed loop is stable (checked first; the margins of an unstable loop
@@ -11,15 +13,20 @@ Criteria, for each loop (``continuous``, ``discrete``, ``estimator_loop``):
     margin, fall by as much;
 ``phase_margin``
     ``|PM| ≥ min_pm_deg`` at the critical gain crossover (the smallest ``|PM|``);
+``peak_sensitivity``
+    ``Ms ≤ max_ms``, when a bound is given;
 ``disk_margin``
     ``α ≥ min_disk_margin``, when a threshold is given.
+
+A :class:`GateResult` is a verdict: true when every criterion passed, and its
+``str`` is what ``depth-design margins --check`` prints.
 
 Examples
 --------
 >>> from depth_design.config import Config
 >>> from depth_design.analysis import continuous_loop, loop_margins
 >>> result = check_margins({"continuous": loop_margins(continuous_loop(Config()))})
->>> result.passed
+>>> bool(result)
 False
 >>> print(result.failures[0].message)
 continuous: stable FAILED: closed loop unstable (largest Re(p) = 1.273, needs Re(p) < 0)
@@ -36,8 +43,7 @@ from typing import TYPE_CHECKING, Any
 
 from ..core.files import write_text_atomic
 from ..core.html import Mark, fmt_number, html_table
-from ..core.params import param
-from ..core.validation import Interval, OptionalInterval, validate_dataclass
+from .requirements import MarginRequirements, margin_shortfalls
 
 if TYPE_CHECKING:
     from .margins import LoopMargins
@@ -45,29 +51,19 @@ if TYPE_CHECKING:
 __all__ = ["CriterionResult", "GateResult", "GateThresholds", "check_margins", "junit_error_xml"]
 
 
-@dataclass(frozen=True)
-class GateThresholds:
-    """Thresholds of the gate.
+class GateThresholds(MarginRequirements):
+    """The margin requirements under the gate's name: the same fields, defaults, ranges
+    and evaluator; a bad value's error names the field ``gate.<field>``.
 
-    Attributes
-    ----------
-    min_gm_db : float
-        Smallest allowed gain margin [dB], ≥ 0 (default 6).
-    min_pm_deg : float
-        Smallest allowed phase margin [deg], in [0, 180) (default 45).
-    min_disk_margin : float or None
-        Smallest allowed balanced disk margin ``α``, in [0, 2); ``None`` (default)
-        does not check it.
+    Examples
+    --------
+    >>> GateThresholds(min_gm_db=-3.0)
+    Traceback (most recent call last):
+    ...
+    depth_design.core.errors.ConfigError: gate.min_gm_db must be a float in the range [0, inf)...
     """
 
-    min_gm_db: float = param(6.0, Interval(0.0, None, "left"), "smallest gain margin", "dB")
-    min_pm_deg: float = param(45.0, Interval(0.0, 180.0, "left"), "smallest phase margin", "deg")
-    min_disk_margin: float | None = param(
-        None, OptionalInterval(0.0, 2.0, "left"), "smallest disk margin α"
-    )
-
-    def __post_init__(self) -> None:
-        validate_dataclass(self, "gate")
+    section = "gate"
 
 
 @dataclass(frozen=True)
@@ -79,7 +75,8 @@ class CriterionResult:
     loop : str
         The loop's key (``continuous``, ``discrete``, ``estimator_loop``).
     criterion : str
-        ``stable``, ``gain_margin``, ``phase_margin`` or ``disk_margin``.
+        ``stable``, ``gain_margin``, ``phase_margin``, ``peak_sensitivity`` or
+        ``disk_margin``.
     passed : bool
         Whether it is met.
     value : float or None
@@ -112,6 +109,12 @@ class CriterionResult:
         """:attr:`signed` when set, else :attr:`value`."""
         return self.value if self.signed is None else self.signed
 
+    def __bool__(self) -> bool:
+        return self.passed
+
+    def __str__(self) -> str:
+        return self.message
+
     def to_dict(self) -> dict[str, Any]:
         return {
             "loop": self.loop,
@@ -131,17 +134,41 @@ class GateResult:
     Attributes
     ----------
     checks : tuple of CriterionResult
-        In loop order, each loop's criteria in the order stable, gain, phase, disk.
-    thresholds : GateThresholds
+        In loop order, each loop's criteria in the order stable, gain, phase, peak
+        sensitivity, disk.
+    thresholds : MarginRequirements
         What was checked against.
+
+    A result is true when every criterion passed (``assert design.check()`` fails for a
+    design that does not), and its ``str`` is :meth:`summary`, what
+    ``depth-design margins --check`` prints.
+
+    Examples
+    --------
+    >>> from depth_design.config import Config
+    >>> from depth_design.analysis import continuous_loop, loop_margins
+    >>> result = check_margins({"continuous": loop_margins(continuous_loop(Config()))})
+    >>> bool(result), result.passed
+    (False, False)
+    >>> print(result)  # doctest: +ELLIPSIS
+    gate: FAILED (3 checks, 3 failed)
+      continuous: stable FAILED: closed loop unstable (largest Re(p) = 1.273, needs Re(p) < 0)
+      continuous: gain_margin FAILED: ...
     """
 
     checks: tuple[CriterionResult, ...]
-    thresholds: GateThresholds = field(default_factory=GateThresholds)
+    thresholds: MarginRequirements = field(default_factory=GateThresholds)
 
     @property
     def passed(self) -> bool:
+        """Every criterion passed."""
         return all(c.passed for c in self.checks)
+
+    def __bool__(self) -> bool:
+        return self.passed
+
+    def __str__(self) -> str:
+        return self.summary()
 
     @property
     def failures(self) -> tuple[CriterionResult, ...]:
@@ -167,14 +194,16 @@ class GateResult:
         return "\n".join([head, *(f"  {c.message}" for c in self.failures)])
 
     def to_dict(self) -> dict[str, Any]:
+        """``passed``, the thresholds (``max_ms`` only when it is bounded), every check
+        and the failures' messages."""
         t = self.thresholds
+        thresholds: dict[str, Any] = {"min_gm_db": t.min_gm_db, "min_pm_deg": t.min_pm_deg}
+        if t.max_ms is not None:
+            thresholds["max_ms"] = t.max_ms
+        thresholds["min_disk_margin"] = t.min_disk_margin
         return {
             "passed": self.passed,
-            "thresholds": {
-                "min_gm_db": t.min_gm_db,
-                "min_pm_deg": t.min_pm_deg,
-                "min_disk_margin": t.min_disk_margin,
-            },
+            "thresholds": thresholds,
             "checks": [c.to_dict() for c in self.checks],
             "failures": [c.message for c in self.failures],
         }
@@ -255,20 +284,20 @@ def _threshold_check(
     key: str,
     criterion: str,
     stable: bool,
-    value: float,
+    shortfall: float,
     recorded: float,
     threshold: float,
     unit: str,
     measured: str,
     needs: str,
 ) -> CriterionResult:
-    """One margin criterion: passes when the loop is stable and ``value ≥ threshold``.
+    """One margin criterion: passes when the loop is stable and ``shortfall ≤ 0``.
 
-    The shortfall is ``threshold − value``, infinite for an unstable loop (whose
-    margins are meaningless).
+    The shortfall reported is the evaluator's, 0 when met and infinite for an
+    unstable loop (whose margins are meaningless).
     """
-    ok = stable and value >= threshold
-    short = 0.0 if ok else (math.inf if not stable else threshold - value)
+    ok = stable and shortfall <= 0
+    short = 0.0 if ok else (math.inf if not stable else shortfall)
     msg = (
         f"{key}: {criterion} {'ok' if ok else 'FAILED'}: {measured}, needs {needs}"
         + ("" if ok or not stable else f", short by {short:.3g}{unit}")
@@ -277,12 +306,16 @@ def _threshold_check(
     return CriterionResult(key, criterion, ok, recorded, threshold, short, msg)
 
 
-def _loop_checks(key: str, m: LoopMargins, t: GateThresholds) -> list[CriterionResult]:
+def _loop_checks(key: str, m: LoopMargins, t: MarginRequirements) -> list[CriterionResult]:
     out = []
     index = m.stability_index
     what = "|p|" if m.dt is not None else "Re(p)"
     bound = 1.0 if m.dt is not None else 0.0
     need = f"needs {what} < {bound:g}"
+    s = margin_shortfalls(
+        t, stability_excess=index - bound, gm_upper_db=m.gm_upper_db,
+        gm_lower_db=m.gm_lower_db, pm_deg=abs(m.pm_deg), ms=m.ms, disk_margin=m.disk_margin,
+    )  # fmt: skip
     if m.stable:
         out.append(
             CriterionResult(
@@ -303,30 +336,37 @@ def _loop_checks(key: str, m: LoopMargins, t: GateThresholds) -> list[CriterionR
                 False,
                 index,
                 bound,
-                index - bound,
+                s.stable,
                 f"{key}: stable FAILED: closed loop unstable (largest {what} "
                 f"= {index:.4g}, {need})",
             )
         )
     gm = m.gm_min_abs_db
     gain = _threshold_check(
-        key, "gain_margin", m.stable, gm, gm, t.min_gm_db, " dB",
+        key, "gain_margin", m.stable, float(s.gain), gm, t.min_gm_db, " dB",
         f"min |GM| = {_fmt(gm, ' dB')} (GM {_fmt(m.gm_db, ' dB')} at {m.wpc_rad_s:.4g} rad/s)",
         f"≥ {t.min_gm_db:g} dB",
     )  # fmt: skip
     out.append(replace(gain, signed=m.gm_db))
     out.append(
         _threshold_check(
-            key, "phase_margin", m.stable, abs(m.pm_deg), m.pm_deg, t.min_pm_deg, "°",
+            key, "phase_margin", m.stable, s.pm, m.pm_deg, t.min_pm_deg, "°",
             f"PM = {_fmt(m.pm_deg, '°')} at {m.wgc_rad_s:.4g} rad/s",
             f"|PM| ≥ {t.min_pm_deg:g}°",
         )
     )  # fmt: skip
+    if t.max_ms is not None:
+        out.append(
+            _threshold_check(
+                key, "peak_sensitivity", m.stable, s.ms, m.ms, t.max_ms, "",
+                f"Ms = {m.ms:.4g}", f"≤ {t.max_ms:g}",
+            )
+        )  # fmt: skip
     if t.min_disk_margin is not None:
         dm = m.disk_margin
         out.append(
             _threshold_check(
-                key, "disk_margin", m.stable, dm, dm, t.min_disk_margin, "",
+                key, "disk_margin", m.stable, s.disk, dm, t.min_disk_margin, "",
                 f"α = {dm:.4g}", f"≥ {t.min_disk_margin:g}",
             )
         )  # fmt: skip
@@ -338,20 +378,30 @@ def _fmt(x: float, unit: str) -> str:
 
 
 def check_margins(
-    margins: Mapping[str, LoopMargins], thresholds: GateThresholds | None = None
+    margins: Mapping[str, LoopMargins], thresholds: MarginRequirements | None = None
 ) -> GateResult:
-    """Check every loop against the thresholds.
+    """Check every loop against the requirements.
 
     Parameters
     ----------
     margins : mapping of str to LoopMargins
         The loops to check, by key (their order is kept).
-    thresholds : GateThresholds, optional
-        Default GM ≥ 6 dB, PM ≥ 45°, no disk-margin check.
+    thresholds : MarginRequirements, optional
+        Default ``GateThresholds()``: GM ≥ 6 dB, PM ≥ 45°, Ms and the disk margin not
+        bounded.
 
     Returns
     -------
     GateResult
+        True when every loop passed.
+
+    Examples
+    --------
+    >>> from depth_design.config import load_config
+    >>> from depth_design.analysis.summary import design_margins
+    >>> passing = check_margins(design_margins(load_config("examples/passing_pid.toml")))
+    >>> bool(passing), len(passing.checks)
+    (True, 9)
     """
     t = thresholds or GateThresholds()
     checks: list[CriterionResult] = []

@@ -70,7 +70,16 @@ from ..system.models import LoopModels
 from .batch_margins import _critical, _refine
 from .frequency import POINTS_PER_DECADE, frequency_grids
 
-__all__ = ["StackedMargins", "stacked_design_margins", "stacked_margins"]
+__all__ = [
+    "SEARCH_POINTS_PER_DECADE",
+    "StackedMargins",
+    "stacked_design_margins",
+    "stacked_margins",
+]
+
+#: Grid density of the margins inside a search [points per decade]: the tuner's and the
+#: worst case's (crossings are refined between grid points either way).
+SEARCH_POINTS_PER_DECADE = 40
 
 #: Loops evaluated together in one back substitution (bounded memory).
 _CHUNK = 128

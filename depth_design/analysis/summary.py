@@ -31,9 +31,10 @@ from ..system.models import LoopModels, as_models
 from . import plots
 from .discretization_study import DiscretizationStudy, discretization_study
 from .frequency import frequency_grid
-from .gate import GateResult, GateThresholds, check_margins
+from .gate import GateResult, check_margins
 from .limitcycle import LimitCycle, limit_cycle
 from .margins import LoopMargins, loop_margins
+from .requirements import MarginRequirements
 
 __all__ = ["LOOP_KEYS", "DesignAnalysis", "analyse_design", "design_margins"]
 
@@ -60,7 +61,7 @@ class DesignAnalysis:
     discretization: DiscretizationStudy | None = None
     models: LoopModels | None = field(default=None, compare=False, repr=False)
 
-    def gate(self, thresholds: GateThresholds | None = None) -> GateResult:
+    def gate(self, thresholds: MarginRequirements | None = None) -> GateResult:
         """:func:`~.gate.check_margins` on every loop."""
         return check_margins(self.loops, thresholds)
 

@@ -69,7 +69,8 @@ from ..core.html import Mark, html_table
 from ..system.loops import LOOP_KEYS
 from ..system.models import LoopModels, as_models
 from .gate import CriterionResult, GateResult, GateThresholds
-from .stacked_margins import StackedMargins
+from .requirements import MarginRequirements, worst_shortfalls
+from .stacked_margins import SEARCH_POINTS_PER_DECADE, StackedMargins
 from .uncertainty import UncertainBox, box_loops
 
 __all__ = [
@@ -85,8 +86,6 @@ __all__ = [
 CRITERIA = ("gm_db", "gm_lower_db", "pm_deg", "disk_margin")
 #: Every criterion of a loop: the margins and the closed-loop pole index.
 _ALL = (*CRITERIA, "stability_index")
-#: The search's frequency grid (the tuner's): crossings are refined between points anyway.
-SEARCH_POINTS_PER_DECADE = 40
 _STEP0 = 0.5
 _STEP_MIN = 1e-3
 _POLLS = 60
@@ -357,9 +356,10 @@ class WorstCaseMargins:
             return float(a.value - b.value)
         return float(_magnitude(criterion, b.value) - _magnitude(criterion, a.value))
 
-    def gate(self, thresholds: GateThresholds | None = None) -> GateResult:
-        """The thresholds applied to the worst case, loop by loop (``worst_case.<loop>``):
-        stable over the box, gain margin both ways, phase margin, disk margin."""
+    def gate(self, thresholds: MarginRequirements | None = None) -> GateResult:
+        """The requirements applied to the worst case, loop by loop (``worst_case.<loop>``):
+        stable over the box, gain margin both ways, phase margin, disk margin (``Ms`` is
+        not sought over the box: a bound on it is checked on the nominal loops only)."""
         t = thresholds or GateThresholds()
         checks: list[CriterionResult] = []
         for loop, crits in self.worst.items():
@@ -531,7 +531,7 @@ def _cell(x: float | None) -> str:
 
 
 def _worst_checks(
-    key: str, crits: Mapping[str, WorstCase], t: GateThresholds, discrete: bool
+    key: str, crits: Mapping[str, WorstCase], t: MarginRequirements, discrete: bool
 ) -> list[CriterionResult]:
     out = []
     s = crits["stability_index"]
@@ -542,6 +542,7 @@ def _worst_checks(
         f"{key}: stable {'ok' if ok else 'FAILED'}: largest {what} over the box "
         f"{s.stability_index:.4g} at {_where(s)}, needs {what} < {bound:g}",
     ))  # fmt: skip
+    short = worst_shortfalls(crits, t, discrete)
     up, down = crits["gm_db"], crits["gm_lower_db"]
     gm = [(w, abs(w.value)) for w in (up, down) if w.stable and w.value is not None]
     unstable = next((w for w in (up, down) if not w.stable), None)
@@ -549,14 +550,14 @@ def _worst_checks(
         out.append(_unstable(key, "gain_margin", unstable, t.min_gm_db))
     else:
         w, v = min(gm, key=lambda p: p[1]) if gm else (up, math.inf)
-        out.append(_margin(key, "gain_margin", w, v, t.min_gm_db, " dB",
+        out.append(_margin(key, "gain_margin", w, v, float(short.gain), t.min_gm_db, " dB",
                            f"worst |GM| {_fmtv(v, ' dB')}", f"≥ {t.min_gm_db:g} dB"))  # fmt: skip
     pm = crits["pm_deg"]
     if not pm.stable:
         out.append(_unstable(key, "phase_margin", pm, t.min_pm_deg))
     else:
         v = math.inf if pm.value is None else abs(pm.value)
-        out.append(_margin(key, "phase_margin", pm, v, t.min_pm_deg, "°",
+        out.append(_margin(key, "phase_margin", pm, v, short.pm, t.min_pm_deg, "°",
                            f"worst |PM| {_fmtv(v, '°')}", f"≥ {t.min_pm_deg:g}°"))  # fmt: skip
     if t.min_disk_margin is not None:
         dm = crits["disk_margin"]
@@ -564,7 +565,7 @@ def _worst_checks(
             out.append(_unstable(key, "disk_margin", dm, t.min_disk_margin))
         else:
             v = math.inf if dm.value is None else dm.value
-            out.append(_margin(key, "disk_margin", dm, v, t.min_disk_margin, "",
+            out.append(_margin(key, "disk_margin", dm, v, short.disk, t.min_disk_margin, "",
                                f"worst α {_fmtv(v, '')}", f"≥ {t.min_disk_margin:g}"))  # fmt: skip
     return out
 
@@ -578,11 +579,11 @@ def _fmtv(v: float, unit: str) -> str:
 
 
 def _margin(
-    key: str, criterion: str, w: WorstCase, value: float, threshold: float, unit: str,
-    measured: str, needs: str,
+    key: str, criterion: str, w: WorstCase, value: float, shortfall: float, threshold: float,
+    unit: str, measured: str, needs: str,
 ) -> CriterionResult:  # fmt: skip
-    ok = value >= threshold
-    short = 0.0 if ok else threshold - value
+    ok = shortfall <= 0
+    short = 0.0 if ok else shortfall
     msg = (
         f"{key}: {criterion} {'ok' if ok else 'FAILED'}: {measured} at {_where(w)}, needs "
         f"{needs}" + ("" if ok else f", short by {short:.3g}{unit}")

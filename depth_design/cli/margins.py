@@ -163,7 +163,7 @@ def run(args: argparse.Namespace) -> int:
             print(worst.table())
         if args.check or args.junit is not None:
             print()
-            print(gate.summary())
+            print(gate)
     if args.junit is not None:
         args.junit.parent.mkdir(parents=True, exist_ok=True)
         gate.write_junit(args.junit)
@@ -183,9 +183,9 @@ def run(args: argparse.Namespace) -> int:
             write_text_atomic(stage / "config.toml", config_to_toml(models.config))
         if not args.json:
             print(f"wrote {args.plots}")
-    if args.check and not gate.passed:
+    if args.check and not gate:
         if args.json:  # stdout holds the JSON only: say what failed on stderr
-            sys.stderr.write(gate.summary() + "\n")
+            sys.stderr.write(f"{gate}\n")
         return 1
     return 0
 

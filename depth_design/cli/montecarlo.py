@@ -150,11 +150,7 @@ def summary(result: MonteCarloResult) -> str:
             f"p50 {pm['percentiles']['p50']:.2f}, p95 {pm['percentiles']['p95']:.2f}"
         )
     for name, t in result.consistency.items():
-        lines.append(
-            f"{name.upper():4s} mean {t.mean:.3f}, {100 * t.confidence:g} % interval "
-            f"[{t.lower:.3f}, {t.upper:.3f}] for {t.runs} runs; {100 * t.inside_fraction:.1f} % "
-            f"of steps inside → {'passed' if t.passed else 'failed'} ({t.verdict})"
-        )
+        lines.append(f"{name.upper():4s} {t}")
     runs = result.per_run
     if "filter.diverging" in runs:
         diverging = 100 * np.mean(runs["filter.diverging"])

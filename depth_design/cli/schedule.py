@@ -19,6 +19,7 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from ..analysis.requirements import DEFAULT_MIN_GM_DB, DEFAULT_MIN_PM_DEG
 from ._common import add_config_argument, config_from_args
 
 if TYPE_CHECKING:
@@ -80,16 +81,18 @@ def add_parser(sub: Any) -> None:
     p.add_argument(
         "--min-gm-db",
         type=float,
-        default=6.0,
+        default=DEFAULT_MIN_GM_DB,
         metavar="X",
-        help="the tuner's gain-margin requirement at each speed [dB] (default 6)",
+        help=f"the tuner's gain-margin requirement at each speed [dB] (default "
+        f"{DEFAULT_MIN_GM_DB:g})",
     )
     p.add_argument(
         "--min-pm-deg",
         type=float,
-        default=45.0,
+        default=DEFAULT_MIN_PM_DEG,
         metavar="Y",
-        help="the tuner's phase-margin requirement at each speed [deg] (default 45)",
+        help=f"the tuner's phase-margin requirement at each speed [deg] (default "
+        f"{DEFAULT_MIN_PM_DEG:g})",
     )
     p.add_argument("--seed", type=int, default=0, help="the tuner's seed (default 0)")
     p.add_argument(

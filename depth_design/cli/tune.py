@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from ..analysis.requirements import DEFAULT_MIN_GM_DB, DEFAULT_MIN_PM_DEG
 from ..config.toml import config_to_toml
 from ..control.registry import STRUCTURES
 from ..core.errors import ConfigError, OutputExistsError
@@ -46,10 +47,12 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--write-config", type=Path, metavar="OUT.toml",
                    help="write the complete tuned configuration")  # fmt: skip
     p.add_argument("--force", action="store_true", help="replace an existing --write-config file")
-    p.add_argument("--min-gm-db", type=float, default=6.0, metavar="X",
-                   help="smallest gain margin both ways [dB] (default 6)")  # fmt: skip
-    p.add_argument("--min-pm-deg", type=float, default=45.0, metavar="Y",
-                   help="smallest phase margin [deg] (default 45)")  # fmt: skip
+    p.add_argument("--min-gm-db", type=float, default=DEFAULT_MIN_GM_DB, metavar="X",
+                   help=f"smallest gain margin both ways [dB] (default "
+                        f"{DEFAULT_MIN_GM_DB:g})")  # fmt: skip
+    p.add_argument("--min-pm-deg", type=float, default=DEFAULT_MIN_PM_DEG, metavar="Y",
+                   help=f"smallest phase margin [deg] (default "
+                        f"{DEFAULT_MIN_PM_DEG:g})")  # fmt: skip
     p.add_argument("--max-ms", type=float, default=None, metavar="M",
                    help="largest peak sensitivity Ms (default: not constrained)")  # fmt: skip
     p.add_argument("--min-disk-margin", type=float, default=None, metavar="D",

@@ -122,6 +122,18 @@ class ConsistencyTest:
     verdict: str
     ensemble_mean: np.ndarray
 
+    def __bool__(self) -> bool:
+        return self.passed
+
+    def __str__(self) -> str:
+        """One line: the mean, the interval, the fraction inside and the verdict."""
+        return (
+            f"mean {self.mean:.3f}, {100 * self.confidence:g} % interval "
+            f"[{self.lower:.3f}, {self.upper:.3f}] for {self.runs} runs; "
+            f"{100 * self.inside_fraction:.1f} % of steps inside → "
+            f"{'passed' if self.passed else 'failed'} ({self.verdict})"
+        )
+
     def to_dict(self) -> dict[str, Any]:
         """Everything but the per-step curve, JSON-ready."""
         return {

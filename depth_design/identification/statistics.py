@@ -113,6 +113,18 @@ class WhitenessTest:
     alpha: float
     passed: bool
 
+    def __bool__(self) -> bool:
+        return self.passed
+
+    def __str__(self) -> str:
+        """One line: the Ljung–Box statistic, its p-value against the level, the verdict."""
+        return (
+            f"Ljung–Box Q = {self.q_statistic:.4g} over {self.lags} lags, p = "
+            f"{self.p_value:.3g} ({'≥' if self.passed else '<'} {self.alpha:g}): "
+            f"{'white' if self.passed else 'NOT white'} ({self.outside} of {self.lags} lags "
+            f"outside ±{self.band:.3g})"
+        )
+
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON values."""
         return {

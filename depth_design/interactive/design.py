@@ -34,6 +34,7 @@ from matplotlib.figure import Figure
 
 from ..analysis.gate import GateResult, GateThresholds, check_margins
 from ..analysis.plots import bode_figure, nyquist_figure, root_locus_figure
+from ..analysis.requirements import DEFAULT_MIN_GM_DB, DEFAULT_MIN_PM_DEG, MarginRequirements
 from ..analysis.summary import DesignAnalysis, analyse_design
 from ..analysis.worst_case import WorstCaseMargins, worst_case_margins
 from ..campaigns.montecarlo import run_montecarlo
@@ -192,14 +193,36 @@ class Design:
 
     def check(
         self,
-        min_gm_db: float = 6.0,
-        min_pm_deg: float = 45.0,
+        min_gm_db: float = DEFAULT_MIN_GM_DB,
+        min_pm_deg: float = DEFAULT_MIN_PM_DEG,
         min_disk_margin: float | None = None,
+        max_ms: float | None = None,
     ) -> GateResult:
-        """The CI gate on every loop (``depth-design margins --check``)."""
+        """The CI gate on every loop (``depth-design margins --check``).
+
+        Parameters
+        ----------
+        min_gm_db, min_pm_deg, min_disk_margin, max_ms : float
+            The :class:`~depth_design.analysis.requirements.MarginRequirements`.
+
+        Returns
+        -------
+        GateResult
+            True when every loop passes (``assert design.check()`` in a test suite fails
+            for a design that does not); ``print`` shows the verdict and each failure.
+
+        Examples
+        --------
+        >>> d = Design.paper()
+        >>> bool(d.check())  # the paper's gains destabilise the loop
+        False
+        >>> str(d.check()).splitlines()[0]
+        'gate: FAILED (9 checks, 9 failed)'
+        """
         thresholds = GateThresholds(
-            min_gm_db=min_gm_db, min_pm_deg=min_pm_deg, min_disk_margin=min_disk_margin
-        )
+            min_gm_db=min_gm_db, min_pm_deg=min_pm_deg, max_ms=max_ms,
+            min_disk_margin=min_disk_margin,
+        )  # fmt: skip
         return check_margins(self.margins().loops, thresholds)
 
     def warnings(self) -> list[DesignWarning]:
@@ -279,7 +302,7 @@ class Design:
         self,
         path: str | Path | None = None,
         *,
-        thresholds: GateThresholds | None = None,
+        thresholds: MarginRequirements | None = None,
         force: bool = False,
     ) -> Report:
         """The loop-shaping report; with ``path``, written there as ``report.html`` beside the

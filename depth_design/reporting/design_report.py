@@ -30,6 +30,7 @@ from ..analysis.plots import (
     nyquist_figure,
     root_locus_figure,
 )
+from ..analysis.requirements import MarginRequirements
 from ..campaigns.montecarlo import run_montecarlo
 from ..config.config import Config
 from ..config.toml import config_to_toml
@@ -153,7 +154,7 @@ def _pole_list(m: LoopMargins) -> str:
 def design_report(
     design: Config | LoopModels,
     *,
-    thresholds: GateThresholds | None = None,
+    thresholds: MarginRequirements | None = None,
     title: str | None = None,
     consistency_runs: int = CONSISTENCY_RUNS,
     vehicle_runs: int = VEHICLE_RUNS,
@@ -179,7 +180,7 @@ def design_report(
     ----------
     design : Config or LoopModels
         The design and the scenario it is simulated over.
-    thresholds : GateThresholds, optional
+    thresholds : MarginRequirements, optional
         Margin thresholds of the summary (default GM ≥ 6 dB, PM ≥ 45°).
     title : str, optional
         The report's title.
@@ -252,7 +253,7 @@ def design_report(
 
 
 def _box_section(
-    report: Report, models: LoopModels, spec: str, samples: int, thresholds: GateThresholds
+    report: Report, models: LoopModels, spec: str, samples: int, thresholds: MarginRequirements
 ) -> None:
     from ..analysis.worst_case import worst_case_margins
 
@@ -309,7 +310,7 @@ def _gate_table(s: Any, gate: GateResult) -> None:
     )  # fmt: skip
 
 
-def _schedule_section(report: Report, config: Config, thresholds: GateThresholds) -> None:
+def _schedule_section(report: Report, config: Config, thresholds: MarginRequirements) -> None:
     from ..scheduling.check import best_fixed_speed, check_schedule
 
     check = check_schedule(config, fixed_speed=best_fixed_speed(config))

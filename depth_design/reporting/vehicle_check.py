@@ -54,7 +54,7 @@ from ..campaigns.results import MonteCarloResult
 from ..campaigns.sampling import VaryItem, parse_vary
 from ..config.config import Config
 from ..core.errors import ConfigError, SimulationDivergedError
-from ..core.html import Mark, html_table
+from ..core.html import Mark, fmt_number, html_table
 from ..core.validation import InstanceOf, Interval, IntInterval, checked
 from ..simulation.loop import simulate
 from ..simulation.result import SimulationResult
@@ -256,6 +256,20 @@ class VehicleCheck:
         """Every loop stable on the design model, and every Monte Carlo run on the vehicle
         bounded at its end."""
         return self.stable and self.bounded_fraction == 1.0
+
+    def __bool__(self) -> bool:
+        return self.passed
+
+    def __str__(self) -> str:
+        """The verdict and :meth:`tables` as text."""
+        out = [f"vehicle check: {'PASSED' if self.passed else 'FAILED'}"]
+        for header, rows, caption in self.tables():
+            cells = [header] + [[_text_cell(v) for v in row] for row in rows]
+            widths = [max(len(r[j]) for r in cells) for j in range(len(header))]
+            out += ["", caption]
+            out += ["  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)).rstrip()
+                    for r in cells]  # fmt: skip
+        return "\n".join(out)
 
     def _sweep_dict(self, s: SweepBatch) -> dict[str, Any]:
         return {
@@ -504,6 +518,12 @@ class VehicleCheck:
             "the vehicle stayed bounded."
         )
         s.add_text(verdict)
+
+
+def _text_cell(value: Any) -> str:
+    if isinstance(value, Mark):
+        return value.text
+    return value if isinstance(value, str) else fmt_number(value)
 
 
 def _report_cell(value: Any) -> Any:

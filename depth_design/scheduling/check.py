@@ -32,6 +32,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..analysis.gate import CriterionResult, GateResult, GateThresholds
+from ..analysis.requirements import MarginRequirements, margin_shortfalls
 from ..analysis.stacked_margins import StackedMargins, stacked_design_margins
 from ..config.config import Config
 from ..config.schedule import Schedule
@@ -119,10 +120,11 @@ class ScheduleCheck:
                 out[design][key] = row
         return out
 
-    def gate(self, thresholds: GateThresholds | None = None) -> GateResult:
-        """The thresholds applied to the scheduled design over the whole fine grid, loop by
-        loop (``schedule.<loop>``): stable at every speed, the lowest upper and the
-        nearest lower gain margin, the lowest phase margin, each with its speed."""
+    def gate(self, thresholds: MarginRequirements | None = None) -> GateResult:
+        """The requirements applied to the scheduled design over the whole fine grid, loop
+        by loop (``schedule.<loop>``): stable at every speed, the lowest upper and the
+        nearest lower gain margin, the lowest phase margin, each with its speed (judged by
+        :func:`~depth_design.analysis.requirements.margin_shortfalls`)."""
         t = thresholds or GateThresholds()
         checks: list[CriterionResult] = []
         for key, row in self.worst()["scheduled"].items():
@@ -136,17 +138,24 @@ class ScheduleCheck:
             ))  # fmt: skip
             gms = [(abs(row[k]["value"]), row[k]["speed_m_s"]) for k in ("gm_upper_db",
                    "gm_lower_db") if row[k]["value"] is not None]  # fmt: skip
-            for criterion, (value, speed), threshold, unit in (
-                ("gain_margin", min(gms) if gms else (math.inf, None), t.min_gm_db, " dB"),
+            size = {k: math.inf if row[k]["value"] is None else abs(row[k]["value"])
+                    for k in ("gm_upper_db", "gm_lower_db", "pm_deg")}  # fmt: skip
+            short = margin_shortfalls(  # stability: whether every speed is stable, not by how much
+                t, stability_excess=-math.inf if ok else math.inf, gm_upper_db=size["gm_upper_db"],
+                gm_lower_db=-size["gm_lower_db"], pm_deg=size["pm_deg"],
+            )  # fmt: skip
+            for criterion, (value, speed), shortfall, threshold, unit in (
+                ("gain_margin", min(gms) if gms else (math.inf, None), float(short.gain),
+                 t.min_gm_db, " dB"),
                 ("phase_margin", (abs(row["pm_deg"]["value"]), row["pm_deg"]["speed_m_s"])
-                 if row["pm_deg"]["value"] is not None else (math.inf, None), t.min_pm_deg,
-                 "°"),
+                 if row["pm_deg"]["value"] is not None else (math.inf, None), short.pm,
+                 t.min_pm_deg, "°"),
             ):  # fmt: skip
-                passed = ok and value >= threshold
+                passed = ok and shortfall <= 0
                 at = "" if speed is None else f" at {speed:g} m/s"
                 checks.append(CriterionResult(
                     name, criterion, passed, value, threshold,
-                    0.0 if passed else (math.inf if not ok else threshold - value),
+                    0.0 if passed else (math.inf if not ok else shortfall),
                     f"{name}: {criterion} {'ok' if passed else 'FAILED'}: worst "
                     f"{value:.4g}{unit}{at} over the grid, needs ≥ {threshold:g}{unit}",
                 ))  # fmt: skip

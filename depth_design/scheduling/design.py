@@ -36,6 +36,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ..analysis.requirements import DEFAULT_MIN_GM_DB, DEFAULT_MIN_PM_DEG
 from ..analysis.summary import design_margins
 from ..config.config import Config
 from ..config.schedule import INTERPOLATIONS, SCHEDULE_DESIGNS, Schedule, schedule_columns
@@ -221,8 +222,8 @@ def design_schedule(
     structure: str | None = None,
     design: str = "tune",
     interpolation: str = "linear",
-    min_gm_db: float = 6.0,
-    min_pm_deg: float = 45.0,
+    min_gm_db: float = DEFAULT_MIN_GM_DB,
+    min_pm_deg: float = DEFAULT_MIN_PM_DEG,
     seed: int = 0,
     maxiter: int = 40,
     popsize: int | None = None,

@@ -448,8 +448,8 @@ class StepSweep:
     --------
     >>> sweep = StepSweep((1.0, 20.0, 30.0), (2.0, None, 8.0), (0.5, 7.0, 0.1),
     ...                   max_settling_s=6.0, max_overshoot_pct=5.0, checked_sizes=(1.0, 20.0))
-    >>> sweep.settles, sweep.overshoot_within, sweep.meets
-    ((True, False, None), (True, False, None), False)
+    >>> sweep.settles, sweep.overshoot_within, sweep.meets, bool(sweep)
+    ((True, False, None), (True, False, None), False, False)
     >>> print(sweep)
     | step m | settling s (±2 %) | overshoot % |
     |---|---|---|
@@ -510,6 +510,10 @@ class StepSweep:
     def meets(self) -> bool:
         """Every size within every limit that is set."""
         return all(ok is not False for ok in (*self.settles, *self.overshoot_within))
+
+    def __bool__(self) -> bool:
+        """:attr:`meets`: a sweep is true when every size is within every limit set."""
+        return self.meets
 
     def to_dict(self) -> dict[str, Any]:
         return {

@@ -50,7 +50,8 @@ import numpy as np
 from scipy.optimize import NonlinearConstraint
 from threadpoolctl import threadpool_limits  # type: ignore[import-untyped]
 
-from ..analysis.stacked_margins import stack_margins, stacked_margins
+from ..analysis.requirements import DEFAULT_MIN_GM_DB, DEFAULT_MIN_PM_DEG, worst_shortfalls
+from ..analysis.stacked_margins import SEARCH_POINTS_PER_DECADE, stack_margins, stacked_margins
 from ..analysis.summary import design_margins
 from ..analysis.uncertainty import UncertainBox, box_loops
 from ..analysis.worst_case import WorstCaseMargins, worst_case_margins
@@ -60,7 +61,6 @@ from ..control.registry import STRUCTURES, structure
 from ..core.errors import ConfigError
 from ..core.validation import (
     InstanceOf,
-    Interval,
     IntInterval,
     Optional,
     OptionalInterval,
@@ -95,9 +95,6 @@ __all__ = [
     "tune_lqi",
     "tune_pid",
 ]
-
-#: Grid density of the margins inside the search [points per decade].
-SEARCH_POINTS_PER_DECADE = 40
 
 _CONFIG = InstanceOf(Config, "a Config")
 
@@ -313,30 +310,36 @@ def robust_shortfalls(
     wc: WorstCaseMargins, req: MarginRequirements
 ) -> list[tuple[float, str, np.ndarray]]:
     """``(amount, text, point)`` for every requirement the worst case misses, worst first
-    (``point``: the plant's normalised coordinates in the box)."""
+    (``point``: the plant's normalised coordinates in the box).
+
+    The amounts are :func:`~depth_design.analysis.requirements.worst_shortfalls`' (each
+    worst margin by its size); a plant whose closed loop is unstable counts 1e3 (plus
+    its pole index past the bound, for the stability itself).
+    """
     out: list[tuple[float, str, np.ndarray]] = []
     for loop, crits in wc.worst.items():
         bound = 0.0 if loop == "continuous" else 1.0
+        short = worst_shortfalls(crits, req, discrete=loop != "continuous")
         s = crits["stability_index"]
         if not s.stable:
             out.append((1e3 + s.stability_index - bound,
                         f"{loop}: unstable at {_at(s.parameters)}", s.u))  # fmt: skip
         checks = [
-            ("gm_db", req.min_gm_db, "upper GM", " dB"),
-            ("gm_lower_db", req.min_gm_db, "lower GM", " dB"),
-            ("pm_deg", req.min_pm_deg, "PM", "°"),
+            ("gm_db", short.gm_upper, req.min_gm_db, "upper GM", " dB"),
+            ("gm_lower_db", short.gm_lower, req.min_gm_db, "lower GM", " dB"),
+            ("pm_deg", short.pm, req.min_pm_deg, "PM", "°"),
         ]
         if req.min_disk_margin is not None:
-            checks.append(("disk_margin", req.min_disk_margin, "disk margin", ""))
-        for c, threshold, name, unit in checks:
+            checks.append(("disk_margin", short.disk, req.min_disk_margin, "disk margin", ""))
+        for c, amount, threshold, name, unit in checks:
             w = crits[c]
             if not w.stable:
                 out.append((1e3, f"{loop}: {name} of an unstable loop at {_at(w.parameters)}",
                             w.u))  # fmt: skip
-            elif w.value is not None and abs(w.value) < threshold:
+            elif w.value is not None and amount > 0:
                 text = (f"{loop}: worst {name} {w.value:.2f}{unit} at {_at(w.parameters)} "
                         f"(needs {threshold:g}{unit})")  # fmt: skip
-                out.append((threshold - abs(w.value), text, w.u))
+                out.append((float(amount), text, w.u))
     return sorted(out, key=lambda a: -a[0])
 
 
@@ -498,10 +501,8 @@ def _tune(
 
 _TUNE_CHECKS = {
     "config": _CONFIG,
-    "min_gm_db": Interval(0.0, None, "left"),
-    "min_pm_deg": Interval(0.0, 180.0, "left"),
-    "max_ms": OptionalInterval(1.0, None, "left"),
-    "min_disk_margin": OptionalInterval(0.0, 2.0, "right"),
+    # the requirements' own ranges (MarginRequirements validates the same)
+    **{f.name: f.metadata["constraint"] for f in fields(MarginRequirements)},
     "seed": IntInterval(0, 2**32 - 1),
     "maxiter": IntInterval(1, 10_000),
     "budget_s": OptionalInterval(0.0, None, "neither"),
@@ -514,8 +515,8 @@ _POPSIZE = {"popsize": IntInterval(2, 1000)}
 @checked(**_TUNE_CHECKS, **_POPSIZE)
 def tune_pid(
     config: Config,
-    min_gm_db: float = 6.0,
-    min_pm_deg: float = 45.0,
+    min_gm_db: float = DEFAULT_MIN_GM_DB,
+    min_pm_deg: float = DEFAULT_MIN_PM_DEG,
     max_ms: float | None = None,
     min_disk_margin: float | None = None,
     seed: int = 0,
@@ -592,8 +593,8 @@ def tune_pid(
 @checked(**_TUNE_CHECKS, **_POPSIZE)
 def tune_cascade(
     config: Config,
-    min_gm_db: float = 6.0,
-    min_pm_deg: float = 45.0,
+    min_gm_db: float = DEFAULT_MIN_GM_DB,
+    min_pm_deg: float = DEFAULT_MIN_PM_DEG,
     max_ms: float | None = None,
     min_disk_margin: float | None = None,
     seed: int = 0,
@@ -618,8 +619,8 @@ def tune_cascade(
 @checked(**_TUNE_CHECKS, **_POPSIZE)
 def tune_lqi(
     config: Config,
-    min_gm_db: float = 6.0,
-    min_pm_deg: float = 45.0,
+    min_gm_db: float = DEFAULT_MIN_GM_DB,
+    min_pm_deg: float = DEFAULT_MIN_PM_DEG,
     max_ms: float | None = None,
     min_disk_margin: float | None = None,
     seed: int = 0,
@@ -646,8 +647,8 @@ def tune_lqi(
 )
 def tune(
     config: Config,
-    min_gm_db: float = 6.0,
-    min_pm_deg: float = 45.0,
+    min_gm_db: float = DEFAULT_MIN_GM_DB,
+    min_pm_deg: float = DEFAULT_MIN_PM_DEG,
     max_ms: float | None = None,
     min_disk_margin: float | None = None,
     seed: int = 0,
