@@ -52,15 +52,15 @@ import math
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import control as ct
 import numpy as np
-from matplotlib.figure import Figure
 
 from ..config.config import Config
 from ..control.pid import pid_law_ss
 from ..control.settings import Controller
+from ..core.drawable import drawable, off_scale_note, off_scale_reason, with_note
 from ..core.errors import ConfigError
 from ..model.stacked import (
     VEHICLE_FIELDS,
@@ -74,6 +74,9 @@ from ..model.stacked import (
     vehicle_params,
 )
 from ..model.vehicle import Vehicle, depth_tf, vehicle_ss
+
+if TYPE_CHECKING:  # pragma: no cover
+    from matplotlib.figure import Figure
 
 __all__ = [
     "LOOPS",
@@ -161,22 +164,31 @@ def gain_margin_db(gm: np.ndarray) -> np.ndarray:
 def margins_figure(loop: str, gm_db: np.ndarray, pm_deg: np.ndarray, stable: np.ndarray) -> Figure:
     """Histograms of the gain margin [dB] and phase margin [deg] of N loops
     (:meth:`MarginsBatch.plot`; from the three columns it draws, for a campaign that reads
-    them one at a time)."""
+    them one at a time). Each axis counts the loops it does not draw (an infinite
+    margin: no crossover; or a margin not finite or beyond
+    :data:`~depth_design.core.drawable.DRAW_LIMIT`)."""
+    from matplotlib.figure import Figure
+
     fig = Figure(figsize=(9, 3.6), layout="constrained")
     ax_gm, ax_pm = fig.subplots(1, 2)
+    dropped = False
     for ax, values, label in (
         (ax_gm, gm_db, "gain margin [dB]"),
         (ax_pm, pm_deg, "phase margin [deg]"),
     ):
-        finite = values[np.isfinite(values)]
+        shown, off = drawable(values)
+        finite = shown[~off]
         if finite.size:
             ax.hist(finite, bins=min(50, max(5, finite.size // 20)), color="C0")
         ax.axvline(0.0, color="k", lw=0.8)
-        ax.set(xlabel=label, ylabel="loops")
+        note = off_scale_note(off, "loops", reason=False)
+        dropped |= bool(note)
+        ax.set(xlabel=with_note(label, note), ylabel="loops")
         ax.grid(True, alpha=0.3)
     n = int(gm_db.size)
     fraction = float(np.mean(stable)) if n else math.nan
-    fig.suptitle(f"Margins of {n} {loop} loops (stable fraction {fraction:.3f})")
+    why = f"not drawn: {off_scale_reason()} (an infinite margin: no crossover)" if dropped else ""
+    fig.suptitle(with_note(f"Margins of {n} {loop} loops (stable fraction {fraction:.3f})", why))
     return fig
 
 

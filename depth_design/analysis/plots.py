@@ -36,14 +36,16 @@ from typing import TYPE_CHECKING, Any
 
 import control as ct
 import numpy as np
-from matplotlib.figure import Figure
 
 from ..config.config import Config
+from ..core.drawable import drawable, off_scale_note, with_note
 from ..core.errors import ConfigError
 from ..system.models import LoopModels, as_models
 from .frequency import frequency_grid, frequency_response
 
 if TYPE_CHECKING:  # pragma: no cover
+    from matplotlib.figure import Figure
+
     from .margins import LoopMargins
 
 __all__ = [
@@ -72,6 +74,10 @@ def bode_figure(
 ) -> Figure:
     """Bode magnitude and phase of each loop, margins marked.
 
+    An infinite margin (no crossover) is written ``∞`` in the legend; the points of the
+    response no axis can draw (a pole on the frequency axis) are left out and counted in
+    the title.
+
     Parameters
     ----------
     margins : sequence of LoopMargins
@@ -85,8 +91,12 @@ def bode_figure(
     -------
     matplotlib.figure.Figure
     """
+
+    from matplotlib.figure import Figure
+
     fig = Figure(figsize=(8.0, 6.5), layout="constrained")
     ax_mag, ax_ph = fig.subplots(2, 1, sharex=True)
+    off: list[np.ndarray] = []
     for m, color in zip(margins, _COLORS, strict=False):
         w = _omega(m, omega)
         Lw = frequency_response(m.system, w)
@@ -100,6 +110,9 @@ def bode_figure(
         label = f"{m.name}: GM {_fmt(m.gm_db, ' dB')}, PM {_fmt(m.pm_deg, '°')}" + (
             "" if m.stable else " (UNSTABLE)"
         )
+        mag_db, off_mag = drawable(mag_db)
+        phase, off_ph = drawable(phase)
+        off += [off_mag, off_ph]
         ax_mag.semilogx(w, mag_db, color=color, label=label)
         ax_ph.semilogx(w, phase, color=color)
         if not math.isnan(m.wpc_rad_s):
@@ -118,7 +131,8 @@ def bode_figure(
     ax_mag.legend(fontsize=8, loc="lower left")
     ax_mag.grid(True, which="major", alpha=0.3)
     ax_ph.grid(True, which="major", alpha=0.3)
-    fig.suptitle(title or "Bode plot of the loop, margins marked")
+    note = off_scale_note(np.concatenate(off), "points") if off else ""
+    fig.suptitle(with_note(title or "Bode plot of the loop, margins marked", note))
     return fig
 
 
@@ -153,6 +167,9 @@ def nyquist_figure(
     -------
     matplotlib.figure.Figure
     """
+
+    from matplotlib.figure import Figure
+
     fig = Figure(figsize=(7.0, 7.0), layout="constrained")
     ax = fig.subplots()
     t = np.linspace(0, 2 * np.pi, 400)
@@ -203,6 +220,9 @@ def root_locus_figure(
     -------
     matplotlib.figure.Figure
     """
+
+    from matplotlib.figure import Figure
+
     if gains is None:
         gains = np.unique(np.concatenate([np.logspace(-3, 1.5, 400), [1.0]]))
     data = ct.root_locus_map(L, np.asarray(gains, dtype=float))
@@ -257,6 +277,9 @@ def gang_of_four_figure(design: Config | LoopModels, omega: np.ndarray | None = 
         For a structure whose law does not act on the depth error alone (the gang of
         four of a one-degree-of-freedom loop does not describe it).
     """
+
+    from matplotlib.figure import Figure
+
     m = as_models(design)
     error_law = m.law.error_law()
     if error_law is None:
@@ -301,6 +324,9 @@ def input_sensitivity_figure(
     ``frequency_response``). ``omega`` defaults to 10⁻² rad/s up to just below the
     Nyquist frequency of the discrete loops.
     """
+
+    from matplotlib.figure import Figure
+
     if omega is None:
         dts = [float(m.system.dt) for m in margins if m.system.isdtime(strict=True)]
         top = 0.999 * math.pi / min(dts) if dts else 1e3
@@ -334,6 +360,9 @@ def describing_function_figure(prediction: Any, *, title: str | None = None) -> 
     -------
     matplotlib.figure.Figure
     """
+
+    from matplotlib.figure import Figure
+
     H = prediction.linear_part
     fig = Figure(figsize=(7.0, 6.0), layout="constrained")
     ax = fig.subplots()
@@ -376,6 +405,9 @@ def _saturation_df(d: float, a: float) -> float:
 
 def discretization_figure(study: Any) -> Figure:
     """Discrete plant poles of each method against ``exp(s·ts)``, near ``z = 1``."""
+
+    from matplotlib.figure import Figure
+
     fig = Figure(figsize=(7.0, 6.0), layout="constrained")
     ax = fig.subplots()
     markers = {"euler": "x", "zoh": "+", "tustin": "1"}

@@ -20,9 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
-
-from matplotlib.figure import Figure
+from typing import TYPE_CHECKING, Any
 
 from ..config.config import Config
 from ..core.html import Mark, fmt_number, html_table
@@ -34,6 +32,9 @@ from .frequency import frequency_grid
 from .gate import GateResult, GateThresholds, check_margins
 from .limitcycle import LimitCycle, limit_cycle
 from .margins import LoopMargins, loop_margins
+
+if TYPE_CHECKING:  # pragma: no cover
+    from matplotlib.figure import Figure
 
 __all__ = ["LOOP_KEYS", "DesignAnalysis", "analyse_design", "design_margins"]
 

@@ -57,13 +57,13 @@ import math
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from matplotlib.figure import Figure
 from scipy.stats import qmc
 
 from ..config.config import Config
+from ..core.drawable import drawable, off_scale_note, with_note
 from ..core.errors import ConfigError
 from ..core.html import Mark, html_table
 from ..system.loops import LOOP_KEYS
@@ -71,6 +71,9 @@ from ..system.models import LoopModels, as_models
 from .gate import CriterionResult, GateResult, GateThresholds
 from .stacked_margins import StackedMargins
 from .uncertainty import UncertainBox, box_loops
+
+if TYPE_CHECKING:  # pragma: no cover
+    from matplotlib.figure import Figure
 
 __all__ = [
     "CRITERIA",
@@ -470,7 +473,11 @@ class WorstCaseMargins:
 
     def plot(self, points: int = 41) -> Figure:
         """Each margin against each parameter, the others at that margin's worst plant (one
-        line per loop; the search's worst point marked)."""
+        line per loop; the search's worst point marked; the title counts the margins of
+        stable plants not drawn: infinite, no crossover)."""
+
+        from matplotlib.figure import Figure
+
         m = self.models if self.models is not None else None
         if m is None:
             raise ConfigError("the worst case was computed without its models: nothing to plot")
@@ -484,6 +491,7 @@ class WorstCaseMargins:
         fig = Figure(figsize=(3.2 * d + 1, 2.4 * len(shown) + 0.6), layout="constrained")
         axes = fig.subplots(len(shown), d, squeeze=False)
         grid = np.linspace(-1.0, 1.0, points)
+        off: list[np.ndarray] = []  # the stable plants' margins not drawn (infinite)
         labels = {"gm_db": "GM up [dB]", "gm_lower_db": "GM down [dB]", "pm_deg": "|PM| [°]",
                   "disk_margin": "disk α"}  # fmt: skip
         for r, c in enumerate(shown):
@@ -498,8 +506,9 @@ class WorstCaseMargins:
                     sm = box_loops(m, box, U, 1.0, [loop])[loop].margins(
                         points_per_decade=SEARCH_POINTS_PER_DECADE
                     )
-                    y = _signed_rows(sm)[CRITERIA.index(c)]
-                    y = np.where(sm.stable & np.isfinite(y), y, np.nan)
+                    y, off_y = drawable(_signed_rows(sm)[CRITERIA.index(c)])
+                    off.append(off_y & sm.stable)
+                    y = np.where(sm.stable, y, np.nan)
                     x = box.absolute(U)[:, j]
                     ax.plot(x, y, color=f"C{i}", lw=1.2, label=loop)
                     if w.stable and w.value is not None:
@@ -510,8 +519,10 @@ class WorstCaseMargins:
                 if j == 0:
                     ax.set_ylabel(labels[c])
         axes[0, 0].legend(fontsize=7)
-        fig.suptitle(f"Margins over {box.describe()}: each parameter swept, the others at "
-                     "the margin's worst plant (gaps: unstable)", fontsize=9)  # fmt: skip
+        title = (f"Margins over {box.describe()}: each parameter swept, the others at "
+                 "the margin's worst plant (gaps: unstable)")  # fmt: skip
+        note = off_scale_note(np.concatenate(off), "stable plants' margins") if off else ""
+        fig.suptitle(with_note(title, note), fontsize=9)
         return fig
 
 

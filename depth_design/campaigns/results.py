@@ -3,23 +3,27 @@
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from matplotlib.figure import Figure
 from scipy import stats
 
 from ..analysis.batch_margins import MarginsBatch, gain_margin_db, margins_figure
 from ..config.config import Config
+from ..core.drawable import drawable, off_scale_note, off_scale_reason, with_note
 from ..core.html import Mark, html_table
 from ..estimation.consistency import ConsistencyTest
 from ..model.scenario import ScenarioSignals
 from .chunks import MARGIN_FIELDS
 from .runs import Columns, RunTable
 from .sampling import VaryItem
+
+if TYPE_CHECKING:  # pragma: no cover
+    from matplotlib.figure import Figure
 
 __all__ = ["CI_LEVEL", "MetricSummary", "MonteCarloResult"]
 
@@ -63,8 +67,9 @@ class MetricSummary:
         if c == 0:
             nan = math.nan
             return cls(0, int(v.size), nan, nan, nan, nan, nan, nan, nan)
-        mean = float(np.mean(finite))
-        std = float(np.std(finite, ddof=1)) if c > 1 else 0.0
+        with np.errstate(over="ignore", invalid="ignore"):  # a diverged run's: inf, as such
+            mean = float(np.mean(finite))
+            std = float(np.std(finite, ddof=1)) if c > 1 else 0.0
         p5, p50, p95 = (float(x) for x in np.percentile(finite, [5, 50, 95]))
         if c > 1:
             half = float(stats.t.ppf(0.5 + CI_LEVEL / 2, c - 1)) * std / math.sqrt(c)
@@ -343,36 +348,53 @@ class MonteCarloResult:
         )  # fmt: skip
 
     def _histograms(self) -> Figure:
+        """A histogram of six metrics over the runs; each counts in its label the runs
+        it does not draw (a metric not finite or beyond
+        :data:`~depth_design.core.drawable.DRAW_LIMIT`: a diverged run)."""
+        from matplotlib.figure import Figure
+
         names = [
             "tracking.z.rmse", "tracking.z.max_abs", "estimation.z.rmse",
             "estimation.theta.rmse", "control.saturated_fraction", "filter.mean_nis",
         ]  # fmt: skip
         fig = Figure(figsize=(10, 6), layout="constrained")
         axes = fig.subplots(2, 3).ravel()
+        dropped = False
         for ax, name in zip(axes, names, strict=True):
-            v = self.per_run.get(name, np.zeros(0))
-            v = v[np.isfinite(v)]
+            shown, off = drawable(self.per_run.get(name, np.zeros(0)))
+            v = shown[~off]
             if v.size:
                 ax.hist(v, bins=min(50, max(5, v.size // 10)), color="C0")
                 ax.axvline(float(np.mean(v)), color="C3", lw=1.0)
-            ax.set(xlabel=name, ylabel="runs")
+            note = off_scale_note(off, "runs", reason=False)
+            dropped |= bool(note)
+            ax.set(xlabel=with_note(name, note), ylabel="runs")
             ax.grid(True, alpha=0.3)
         vary = ", ".join(i.describe() for i in self.vary) or "noise seeds only"
-        fig.suptitle(f"{self.n} runs ({vary})")
+        why = f"not drawn: {off_scale_reason()}" if dropped else ""
+        fig.suptitle(with_note(f"{self.n} runs ({vary})", why))
         return fig
 
     def _fan(self) -> Figure:
+        """Percentiles of the sampled runs' depth; the steps at which a run's depth is not
+        drawable (a diverged run) leave it out of the percentiles, counted in the title."""
+        from matplotlib.figure import Figure
+
         fig = Figure(figsize=(9, 4), layout="constrained")
         ax = fig.subplots()
         t = self.signals.t[self.sample_index]
-        z = self.depth_samples
-        q = np.nanpercentile(z, [5, 25, 50, 75, 95], axis=0)
+        z, off = drawable(self.depth_samples)
+        with warnings.catch_warnings():  # a step at which no run is drawable: a gap
+            warnings.simplefilter("ignore", RuntimeWarning)
+            q = np.nanpercentile(z, [5, 25, 50, 75, 95], axis=0)
         ax.fill_between(t, q[0], q[4], color="C0", alpha=0.2, label="5–95 %")
         ax.fill_between(t, q[1], q[3], color="C0", alpha=0.4, label="25–75 %")
         ax.plot(t, q[2], color="C0", lw=1.0, label="median")
         ax.plot(self.signals.t, self.signals.z_ref, "k--", lw=1.0, label="z reference")
         shown = "" if len(z) == self.n else f" (the first {len(z)})"
-        ax.set(xlabel="time [s]", ylabel="z [m]", title=f"Depth of {self.n} runs{shown}")
+        note = off_scale_note(off, "samples of the runs' depth")
+        title = with_note(f"Depth of {self.n} runs{shown}", note)
+        ax.set(xlabel="time [s]", ylabel="z [m]", title=title)
         ax.invert_yaxis()
         ax.legend(loc="best", fontsize="small")
         ax.grid(True, alpha=0.3)

@@ -112,6 +112,12 @@ def add_parser(sub: Any) -> None:
     p.set_defaults(run=run)
 
 
+def _fixed(x: float) -> str:
+    """``x`` with three decimals, or in exponent form past 1e6 (a diverged filter's mean
+    NEES of 1e299 is not three hundred digits)."""
+    return f"{x:.3f}" if abs(x) < 1e6 else f"{x:.4g}"
+
+
 def summary(result: MonteCarloResult) -> str:
     """A few lines a person reads after a campaign."""
     d = result.to_dict()
@@ -151,7 +157,7 @@ def summary(result: MonteCarloResult) -> str:
         )
     for name, t in result.consistency.items():
         lines.append(
-            f"{name.upper():4s} mean {t.mean:.3f}, {100 * t.confidence:g} % interval "
+            f"{name.upper():4s} mean {_fixed(t.mean)}, {100 * t.confidence:g} % interval "
             f"[{t.lower:.3f}, {t.upper:.3f}] for {t.runs} runs; {100 * t.inside_fraction:.1f} % "
             f"of steps inside → {'passed' if t.passed else 'failed'} ({t.verdict})"
         )

@@ -36,13 +36,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from matplotlib.figure import Figure
 from scipy.stats import chi2
 
+from ..core.drawable import drawable, mark_off_scale, off_scale_note, with_note
 from ..core.errors import ConfigError
+
+if TYPE_CHECKING:  # pragma: no cover
+    from matplotlib.figure import Figure
 
 __all__ = ["ConsistencyTest", "chi2_bounds", "ensemble_test"]
 
@@ -142,25 +145,36 @@ class ConsistencyTest:
         }
 
     def plot(self, t: np.ndarray | None = None) -> Figure:
-        """The ensemble average over time with the acceptance interval."""
+        """The ensemble average over time with the acceptance interval.
+
+        The steps whose average the log axis cannot draw (not finite, beyond
+        :data:`~depth_design.core.drawable.DRAW_LIMIT` or below its inverse: a run that
+        diverged) are marked on the upper edge and counted in the title.
+        """
+        from matplotlib.figure import Figure
+
         fig = Figure(figsize=(9, 3.6), layout="constrained")
         ax = fig.subplots()
         x = np.arange(self.ensemble_mean.size) if t is None else t
-        ax.plot(x, self.ensemble_mean, color="C0", lw=0.7, label=f"mean {self.statistic.upper()}")
+        shown, off = drawable(self.ensemble_mean, log=True)
+        ax.plot(x, shown, color="C0", lw=0.7, label=f"mean {self.statistic.upper()}")
         for bound in (self.lower, self.upper):
             ax.axhline(bound, color="C3", ls="--", lw=1.0)
         ax.axhline(self.dof, color="k", lw=0.6, label=f"dof = {self.dof}")
         if self.first_step > 0:
             ax.axvline(x[self.first_step], color="0.5", ls=":", lw=1.0, label="start of the test")
         ax.set_yscale("log")
+        note = off_scale_note(off, "steps")
         ax.set(
             xlabel="time [s]" if t is not None else "step",
             ylabel=f"{self.statistic.upper()} averaged over {self.runs} runs",
-            title=(
+            title=with_note(
                 f"{self.statistic.upper()}: {100 * self.inside_fraction:.1f} % of steps inside "
-                f"the {100 * self.confidence:g} % interval — {self.verdict}"
+                f"the {100 * self.confidence:g} % interval — {self.verdict}",
+                note,
             ),
         )
+        mark_off_scale(ax, x, off, "not drawn (off scale)")
         ax.legend(loc="best", fontsize="small")
         ax.grid(True, alpha=0.3, which="both")
         return fig

@@ -33,6 +33,7 @@ from ..analysis.plots import (
 from ..campaigns.montecarlo import run_montecarlo
 from ..config.config import Config
 from ..config.toml import config_to_toml
+from ..core.drawable import drawable, off_scale_note, with_note
 from ..core.files import staged_output_dir, write_text_atomic
 from ..core.validation import Flag, InstanceOf, PathLike, checked
 from ..estimation.nis import FilterHealth
@@ -631,19 +632,26 @@ def _divergence_text(health: FilterHealth) -> str:
 
 
 def _nis_figure(result: SimulationResult, health: FilterHealth) -> Figure:
-    """NIS per step and its windowed mean, with the windows' χ² bounds (scipy.stats.chi2)."""
+    """NIS per step and its windowed mean, with the windows' χ² bounds (scipy.stats.chi2);
+    the title counts the samples the log axis cannot draw (a diverging filter's)."""
     ts = result.config.scenario.ts
     m = max(1, round(health.window_s / ts))
     nis = np.asarray(result.nis, dtype=float)
     n_win = nis.size // m
     fig = Figure(figsize=(9, 3.6), layout="constrained")
     ax = fig.subplots()
-    ax.semilogy(result.t, np.where(nis > 0, nis, np.nan), ".", ms=1.5, color="0.6",
+    # a NIS of zero or NaN (no measurement) is not drawn on the log axis, nor counted
+    shown, off = drawable(np.where(nis == 0, np.nan, nis), log=True)
+    off &= ~np.isnan(nis) & (nis != 0)
+    ax.semilogy(result.t, shown, ".", ms=1.5, color="0.6",
                 label="NIS per sample")  # fmt: skip
     if n_win:
         windows = nis[: n_win * m].reshape(n_win, m)
         centres = (np.arange(n_win) + 0.5) * m * ts
-        ax.semilogy(centres, np.nanmean(windows, axis=1), "o-", color="C0", ms=3,
+        with warnings.catch_warnings():  # a window of NaN (no measurement): a gap
+            warnings.simplefilter("ignore", RuntimeWarning)
+            window_mean, _ = drawable(np.nanmean(windows, axis=1), log=True)
+        ax.semilogy(centres, window_mean, "o-", color="C0", ms=3,
                     label=f"mean over {health.window_s:g} s windows")  # fmt: skip
         lo_q, hi_q = (1 - health.confidence) / 2, 1 - (1 - health.confidence) / 2
         dof = 3 * m
@@ -651,7 +659,8 @@ def _nis_figure(result: SimulationResult, health: FilterHealth) -> Figure:
                    label=f"{100 * health.confidence:g} % bounds of the window mean")  # fmt: skip
         ax.axhline(chi2.ppf(lo_q, dof) / m, color="C3", ls="--", lw=1)
     ax.axhline(3.0, color="k", lw=0.8, label="expected mean (3)")
-    ax.set(xlabel="time [s]", ylabel="NIS [–]", title="Normalised innovation squared")
+    title = with_note("Normalised innovation squared", off_scale_note(off, "samples"))
+    ax.set(xlabel="time [s]", ylabel="NIS [–]", title=title)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize="small", loc="upper right")
     return fig

@@ -9,16 +9,19 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from matplotlib.figure import Figure
 
+from ..core.drawable import drawable, off_scale_note, with_note
 from ..core.errors import ConfigError, SimulationDivergedError
 from ..core.html import html_table
 from ..model.scenario import ScenarioSignals
 from .result import SimulationResult
 from .spec import BatchSpec
+
+if TYPE_CHECKING:  # pragma: no cover
+    from matplotlib.figure import Figure
 
 __all__ = ["BatchResult", "BatchTrajectories"]
 
@@ -165,7 +168,12 @@ class BatchResult:
         )  # fmt: skip
 
     def plot(self) -> Figure:
-        """The depth of every run against the reference (needs trajectories or samples)."""
+        """The depth of every run against the reference (needs trajectories or samples); a
+        diverged run's curve stops where its depth is no longer drawable, and the title
+        counts the samples not drawn."""
+
+        from matplotlib.figure import Figure
+
         fig = Figure(figsize=(9, 3.6), layout="constrained")
         ax = fig.subplots()
         t = self.signals.t
@@ -177,10 +185,12 @@ class BatchResult:
             raise ConfigError(
                 "plot needs trajectories or depth samples; run with keep= or sample_every="
             )
+        z, off = drawable(z)
         for row in z:
             ax.plot(tz, row, color="C0", lw=0.5, alpha=max(0.05, 1.0 / math.sqrt(len(z))))
         ax.plot(t, self.signals.z_ref, "k--", lw=1.0, label="z reference")
-        ax.set(xlabel="time [s]", ylabel="z [m]", title=f"Depth of {len(z)} runs")
+        note = off_scale_note(off, "samples of the runs' depth")
+        ax.set(xlabel="time [s]", ylabel="z [m]", title=with_note(f"Depth of {len(z)} runs", note))
         ax.invert_yaxis()
         ax.legend(loc="best", fontsize="small")
         ax.grid(True, alpha=0.3)

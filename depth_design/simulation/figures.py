@@ -3,7 +3,9 @@
 Each function takes a :class:`~depth_design.simulation.result.SimulationResult` and returns
 a :class:`matplotlib.figure.Figure` (titled, axes labelled with units); they
 draw on figures created with :class:`matplotlib.figure.Figure` directly, so no
-pyplot state or GUI backend is involved.
+pyplot state or GUI backend is involved. Samples no axis can draw (beyond
+:data:`~depth_design.core.drawable.DRAW_LIMIT`: a run on its way to diverging) are
+left out of the curves and counted in the title.
 
 Examples
 --------
@@ -23,18 +25,22 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from matplotlib.figure import Figure
 
+from ..core.drawable import off_scale_note, plot_drawable, with_note
 from ..core.validation import HasAttributes, checked
 from .metrics import estimation_errors, result_fault_spans, running_stats, tracking_errors
 
 if TYPE_CHECKING:  # pragma: no cover
+    from matplotlib.figure import Figure
+
     from .result import SimulationResult
 
 __all__ = ["PAPER_FIGURES", "paper_figures"]
 
 
 def _figure(nrows: int = 1, height: float = 3.6) -> tuple[Figure, np.ndarray]:
+    from matplotlib.figure import Figure
+
     fig = Figure(figsize=(9, height * nrows), layout="constrained")
     axes = np.atleast_1d(fig.subplots(nrows, 1, sharex=True, squeeze=False)[:, 0])
     return fig, axes
@@ -61,15 +67,20 @@ def _state_figure(
     r: SimulationResult, idx: int, name: str, unit: str, title: str, ref: np.ndarray | None
 ) -> Figure:
     fig, (ax,) = _figure()
-    ax.plot(r.t, r.y[:, idx], color="0.7", lw=0.6, label=f"{name} measured")
+    off = [plot_drawable(ax, r.t, r.y[:, idx], color="0.7", lw=0.6, label=f"{name} measured")]
     if ref is not None:
         ax.plot(r.t, ref, "k--", lw=1.0, label=f"{name} reference")
     else:
         ax.axhline(0.0, color="k", ls="--", lw=1.0, label=f"{name} reference = 0")
-    ax.plot(r.t, r.x[:, idx], color="C0", lw=1.2, label=f"{name} true")
-    ax.plot(r.t, r.x_hat[:, idx], color="C3", lw=0.9, ls=":", label=f"{name} estimated")
+    off.append(plot_drawable(ax, r.t, r.x[:, idx], color="C0", lw=1.2, label=f"{name} true"))
+    off.append(
+        plot_drawable(
+            ax, r.t, r.x_hat[:, idx], color="C3", lw=0.9, ls=":", label=f"{name} estimated"
+        )
+    )
     _mark_faults(ax, r)
-    ax.set(xlabel="time [s]", ylabel=f"{name} [{unit}]", title=title)
+    note = off_scale_note(np.concatenate(off), "samples")
+    ax.set(xlabel="time [s]", ylabel=f"{name} [{unit}]", title=with_note(title, note))
     ax.legend(loc="best", fontsize="small")
     ax.grid(True, alpha=0.3)
     return fig
@@ -94,17 +105,22 @@ def fig_command(r: SimulationResult) -> Figure:
     """Fig. 4: the rudder command with its limits and the saturated samples."""
     fig, (ax,) = _figure()
     lim = r.config.controller.u_limit
-    ax.plot(r.t, r.delta_cmd, color="C0", lw=1.0, label="δ_cmd")
-    ax.plot(r.t, r.u_unsat, color="C1", lw=0.6, alpha=0.6, label="PID output before saturation")
+    off = [plot_drawable(ax, r.t, r.delta_cmd, color="C0", lw=1.0, label="δ_cmd")]
+    off.append(
+        plot_drawable(
+            ax, r.t, r.u_unsat, color="C1", lw=0.6, alpha=0.6, label="PID output before saturation"
+        )
+    )
     for sign in (1, -1):
         ax.axhline(sign * lim, color="k", ls="--", lw=0.8)
     ax.fill_between(
         r.t, -lim, lim, where=r.saturated, color="C3", alpha=0.12, step="mid", label="saturated"
     )
     ax.set_ylim(-2.5 * lim, 2.5 * lim)
-    ax.set(xlabel="time [s]", ylabel="δ_cmd [rad]",
-           title=f"Fig. 4 — control signal (limit ±{r.config.controller.u_limit_deg:g}°, "
-           f"saturated {100 * np.mean(r.saturated):.0f} % of the run)")  # fmt: skip
+    title = (f"Fig. 4 — control signal (limit ±{r.config.controller.u_limit_deg:g}°, "
+             f"saturated {100 * np.mean(r.saturated):.0f} % of the run)")  # fmt: skip
+    note = off_scale_note(np.concatenate(off), "samples")
+    ax.set(xlabel="time [s]", ylabel="δ_cmd [rad]", title=with_note(title, note))
     ax.legend(loc="upper right", fontsize="small")
     ax.grid(True, alpha=0.3)
     return fig
@@ -114,11 +130,17 @@ def fig_normalized_errors(r: SimulationResult) -> Figure:
     """Fig. 5: tracking errors of z, θ, q, each divided by its maximum |·|."""
     fig, (ax,) = _figure()
     units = {"z": "m", "theta": "rad", "q": "rad/s"}
+    off = []
     for name, e in tracking_errors(r).items():
         peak = float(np.max(np.abs(e))) or 1.0
-        ax.plot(r.t, e / peak, lw=0.9, label=f"e_{name} / {peak:.3g} {units[name]}")
-    ax.set(xlabel="time [s]", ylabel="normalised error [–]",
-           title="Fig. 5 — normalised tracking errors (divided by their maxima)")  # fmt: skip
+        with np.errstate(invalid="ignore"):  # an infinite peak: not drawn, counted below
+            curve = e / peak
+        off.append(
+            plot_drawable(ax, r.t, curve, lw=0.9, label=f"e_{name} / {peak:.3g} {units[name]}")
+        )
+    title = "Fig. 5 — normalised tracking errors (divided by their maxima)"
+    note = off_scale_note(np.concatenate(off), "samples")
+    ax.set(xlabel="time [s]", ylabel="normalised error [–]", title=with_note(title, note))
     ax.legend(loc="best", fontsize="small")
     ax.grid(True, alpha=0.3)
     return fig
@@ -128,13 +150,15 @@ def fig_running_indices(r: SimulationResult) -> Figure:
     """Fig. 6: running MAE, RMSE, bias and STD of the tracking errors."""
     fig, axes = _figure(3, 2.6)
     units = {"z": "m", "theta": "rad", "q": "rad/s"}
+    off = []
     for ax, (name, e) in zip(axes, tracking_errors(r).items(), strict=True):
         for index, curve in running_stats(e).items():
-            ax.plot(r.t, curve, lw=1.0, label=index.upper())
+            off.append(plot_drawable(ax, r.t, curve, lw=1.0, label=index.upper()))
         ax.set(ylabel=f"e_{name} [{units[name]}]")
         ax.grid(True, alpha=0.3)
         ax.legend(loc="upper right", fontsize="small", ncols=4)
-    axes[0].set_title("Fig. 6 — running error indices over [0, t]")
+    note = off_scale_note(np.concatenate(off), "samples")
+    axes[0].set_title(with_note("Fig. 6 — running error indices over [0, t]", note))
     axes[-1].set_xlabel("time [s]")
     return fig
 
@@ -143,12 +167,14 @@ def fig_estimation_errors(r: SimulationResult) -> Figure:
     """Fig. 7: estimation errors ``x − x̂`` of z, θ, q."""
     fig, axes = _figure(3, 2.4)
     units = {"z": "m", "theta": "rad", "q": "rad/s"}
+    off = []
     for ax, (name, e) in zip(axes, estimation_errors(r).items(), strict=True):
-        ax.plot(r.t, e, lw=0.7)
+        off.append(plot_drawable(ax, r.t, e, lw=0.7))
         _mark_faults(ax, r)
         ax.set(ylabel=f"{name} − {name}̂ [{units[name]}]")
         ax.grid(True, alpha=0.3)
-    axes[0].set_title("Fig. 7 — estimation errors (true − estimated)")
+    note = off_scale_note(np.concatenate(off), "samples")
+    axes[0].set_title(with_note("Fig. 7 — estimation errors (true − estimated)", note))
     if any(result_fault_spans(r).values()):
         axes[0].legend(loc="upper right", fontsize="small")
     axes[-1].set_xlabel("time [s]")

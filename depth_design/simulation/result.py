@@ -9,17 +9,20 @@ notebook and a figure (:meth:`SimulationResult.plot`).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from matplotlib.figure import Figure
 
 from ..config.config import Config
+from ..core.drawable import off_scale_note, plot_drawable, with_note
 from ..core.html import Mark, html_table
 from ..model.faults import FaultLog
 from ..model.scenario import ScenarioSignals
 from ..system.models import LoopModels
 from .metrics import metrics_dict
+
+if TYPE_CHECKING:  # pragma: no cover
+    from matplotlib.figure import Figure
 
 __all__ = ["TRAJECTORY_COLUMNS", "SimulationResult"]
 
@@ -149,23 +152,31 @@ class SimulationResult:
         )
 
     def plot(self) -> Figure:
-        """Depth against its reference, the command against its limit, and the pitch."""
+        """Depth against its reference, the command against its limit, and the pitch (the
+        title counts the samples not drawn: beyond
+        :data:`~depth_design.core.drawable.DRAW_LIMIT`)."""
+
+        from matplotlib.figure import Figure
+
         fig = Figure(figsize=(9, 7.5), layout="constrained")
         ax_z, ax_u, ax_th = fig.subplots(3, 1, sharex=True)
         t = self.t
         ax_z.plot(t, self.z_ref, "k--", lw=1, label="z_ref")
-        ax_z.plot(t, self.x[:, 0], label="z")
-        ax_z.plot(t, self.x_hat[:, 0], lw=0.8, label="ẑ")
-        ax_z.set(ylabel="depth [m]", title=self._caption())
-        ax_z.invert_yaxis()
+        off = [
+            plot_drawable(ax_z, t, self.x[:, 0], label="z"),
+            plot_drawable(ax_z, t, self.x_hat[:, 0], lw=0.8, label="ẑ"),
+        ]
         lim = self.config.controller.u_limit
-        ax_u.plot(t, self.delta_cmd, label="δ_cmd")
+        off.append(plot_drawable(ax_u, t, self.delta_cmd, label="δ_cmd"))
         for s in (-lim, lim):
             ax_u.axhline(s, color="C3", ls=":", lw=1)
         ax_u.set(ylabel="command [rad]")
-        ax_th.plot(t, self.x[:, 1], label="θ")
-        ax_th.plot(t, self.x_hat[:, 1], lw=0.8, label="θ̂")
+        off.append(plot_drawable(ax_th, t, self.x[:, 1], label="θ"))
+        off.append(plot_drawable(ax_th, t, self.x_hat[:, 1], lw=0.8, label="θ̂"))
         ax_th.set(xlabel="time [s]", ylabel="pitch [rad]")
+        note = off_scale_note(np.concatenate(off), "samples")
+        ax_z.set(ylabel="depth [m]", title=with_note(self._caption(), note))
+        ax_z.invert_yaxis()
         for ax in (ax_z, ax_u, ax_th):
             ax.grid(True, alpha=0.3)
             ax.legend(loc="best", fontsize="small")

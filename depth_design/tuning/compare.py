@@ -28,17 +28,21 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from matplotlib.figure import Figure
+import numpy as np
 
 from ..config.config import Config
 from ..config.toml import load_config
+from ..core.drawable import off_scale_note, plot_drawable, with_note
 from ..core.errors import ConfigError
 from ..core.html import Mark, html_table
 from .evaluation import STEP_SIZES_M, StepSweep
 from .requirements import LOOPS, MarginRequirements, step_requirements
 from .result import TuningResult, evaluate_design
+
+if TYPE_CHECKING:  # pragma: no cover
+    from matplotlib.figure import Figure
 
 __all__ = ["EXAMPLE_DESIGNS", "Comparison", "compare_designs", "default_designs"]
 
@@ -220,7 +224,11 @@ class Comparison:
         return "\n".join(lines)
 
     def plot(self) -> Figure:
-        """One figure: each design's depth on the scenario, whole run and 25–40 s."""
+        """One figure: each design's depth on the scenario, whole run and 25–40 s (the
+        title counts the samples of a diverging run not drawn)."""
+
+        from matplotlib.figure import Figure
+
         fig = Figure(figsize=(10, 7), layout="constrained")
         ax_all, ax_zoom = fig.subplots(2, 1)
         first = next(iter(self.results.values()), None)
@@ -228,14 +236,16 @@ class Comparison:
             r0 = first.scenario_run
             for ax in (ax_all, ax_zoom):
                 ax.plot(r0.t, r0.z_ref, "k--", lw=1.2, label="z_ref")
+        off = []
         for name, r in self.results.items():
             if r.scenario_run is None:
                 continue
             run = r.scenario_run
             for ax in (ax_all, ax_zoom):
-                ax.plot(run.t, run.x[:, 0], lw=1.1, label=name)
+                off.append(plot_drawable(ax, run.t, run.x[:, 0], lw=1.1, label=name))
+        note = off_scale_note(np.concatenate(off[::2]), "samples") if off else ""
         ax_all.set(xlabel="t [s]", ylabel="depth z [m]",
-                   title="Depth on the paper scenario (true depth)")  # fmt: skip
+                   title=with_note("Depth on the paper scenario (true depth)", note))  # fmt: skip
         ax_zoom.set(xlabel="t [s]", ylabel="depth z [m]", xlim=(25.0, 40.0), ylim=(9.0, 11.0),
                     title="25–40 s: the 0.2 m sine after the disturbance")  # fmt: skip
         for ax in (ax_all, ax_zoom):

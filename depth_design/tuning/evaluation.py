@@ -53,12 +53,12 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from matplotlib.figure import Figure
 
 from ..config.config import Config
+from ..core.drawable import off_scale_note, plot_drawable, with_note
 from ..core.errors import ConfigError
 from ..core.html import Mark, html_table
 from ..core.validation import Interval, OptionalInterval
@@ -70,6 +70,9 @@ from ..simulation.metrics import SETTLING_BAND_FRACTION, metrics_dict, step_figu
 from ..simulation.result import SimulationResult
 from ..system.models import LoopModels, as_models
 from .time_scale import RMSE_WINDOW_S, STEP_DURATION_S, rmse_window_s, step_duration
+
+if TYPE_CHECKING:  # pragma: no cover
+    from matplotlib.figure import Figure
 
 __all__ = [
     "HOLD_END_S",
@@ -360,18 +363,23 @@ class StepResponse:
         )
 
     def plot(self) -> Figure:
-        """The depth against the reference and the 2 % band, and the command."""
+        """The depth against the reference and the 2 % band, and the command (the title
+        counts the samples of a diverging run not drawn)."""
+
+        from matplotlib.figure import Figure
+
         fig = Figure(figsize=(9, 5.5), layout="constrained")
         ax, ax_u = fig.subplots(2, 1, sharex=True)
         r, rep = self.run, self.report
         ax.plot(r.t, r.z_ref, "k--", lw=1, label="z_ref")
-        ax.plot(r.t, r.x[:, 0], label="z")
+        off = [plot_drawable(ax, r.t, r.x[:, 0], label="z")]
         level = r.signals.z_base[-1]
         ax.axhspan(level - rep.band_m, level + rep.band_m, color="C2", alpha=0.2,
                    label=f"±{rep.band_m:g} m")  # fmt: skip
-        ax.set(ylabel="depth [m]", title=f"{rep.size_m:g} m step")
+        off.append(plot_drawable(ax_u, r.t, r.delta_cmd, label="δ_cmd"))
+        note = off_scale_note(np.concatenate(off), "samples")
+        ax.set(ylabel="depth [m]", title=with_note(f"{rep.size_m:g} m step", note))
         ax.invert_yaxis()
-        ax_u.plot(r.t, r.delta_cmd, label="δ_cmd")
         lim = r.config.controller.u_limit
         for s in (-lim, lim):
             ax_u.axhline(s, color="C3", ls=":", lw=1)

@@ -15,14 +15,14 @@ from __future__ import annotations
 import time
 import warnings
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from matplotlib.figure import Figure
 
 from ..analysis.margins import LoopMargins
 from ..analysis.summary import design_margins
 from ..config.config import Config
+from ..core.drawable import off_scale_note, plot_drawable, with_note
 from ..core.html import html_table
 from ..core.validation import InstanceOf, Optional, checked
 from ..simulation.batch import simulate_batch
@@ -42,6 +42,9 @@ from .evaluation import (
     step_report,
 )
 from .requirements import MarginRequirements, StepRequirements, step_requirements
+
+if TYPE_CHECKING:  # pragma: no cover
+    from matplotlib.figure import Figure
 
 __all__ = [
     "REFERENCE_RUNS",
@@ -197,22 +200,28 @@ class TuningResult:
         }
 
     def plot(self) -> Figure:
-        """The 10 m step and the scenario's depth, reference and band."""
+        """The 10 m step and the scenario's depth, reference and band (each title counts
+        the samples of a diverging run not drawn)."""
+
+        from matplotlib.figure import Figure
+
         fig = Figure(figsize=(9, 6), layout="constrained")
         ax1, ax2 = fig.subplots(2, 1)
+        note1 = note2 = ""
         if self.step_run is not None:
             r = self.step_run
             ax1.plot(r.t, r.z_ref, "k--", lw=1, label="z_ref")
-            ax1.plot(r.t, r.x[:, 0], label="z")
+            note1 = off_scale_note(plot_drawable(ax1, r.t, r.x[:, 0], label="z"), "samples")
             lvl = r.signals.z_base[-1]
             ax1.axhspan(lvl - self.step.band_m, lvl + self.step.band_m, color="C2", alpha=0.2,
                         label="±0.2 m")  # fmt: skip
-        ax1.set(xlabel="t [s]", ylabel="depth [m]", title=f"{self.structure}: 10 m step")
+        title1 = with_note(f"{self.structure}: 10 m step", note1)
+        ax1.set(xlabel="t [s]", ylabel="depth [m]", title=title1)
         if self.scenario_run is not None:
             r = self.scenario_run
             ax2.plot(r.t, r.z_ref, "k--", lw=1, label="z_ref")
-            ax2.plot(r.t, r.x[:, 0], label="z")
-        ax2.set(xlabel="t [s]", ylabel="depth [m]", title="paper scenario")
+            note2 = off_scale_note(plot_drawable(ax2, r.t, r.x[:, 0], label="z"), "samples")
+        ax2.set(xlabel="t [s]", ylabel="depth [m]", title=with_note("paper scenario", note2))
         for ax in (ax1, ax2):
             ax.grid(True, alpha=0.3)
             ax.legend(loc="lower right")
