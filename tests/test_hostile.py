@@ -14,14 +14,18 @@ examples, derandomized, so the cases are the same on every run.
 
 from __future__ import annotations
 
+import io
+import json
 import tempfile
 from pathlib import Path
 
+import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from depth_design.cli import main
+from depth_design.estimation.consistency import ensemble_test
 
 pytestmark = pytest.mark.filterwarnings(
     "ignore::depth_design.system.warnings.DepthDesignWarning",
@@ -152,3 +156,16 @@ def test_compare_of_a_hostile_design(tmp_path: Path, capsys: pytest.CaptureFixtu
     cfg, out = _design(tmp_path, "deep"), tmp_path / "compare"
     if _run(capsys, "compare", "--design", f"deep={cfg}", "--out", str(out)) == 0:
         assert (out / "depth_responses.png").stat().st_size > 0
+
+
+def test_a_diverged_filter_s_consistency_is_json_and_a_figure() -> None:
+    """An ensemble NEES that overflowed to inf after 2 of 5 steps (and one beyond the
+    draw limit): its JSON holds the mean as null (``allow_nan=False``, as the commands
+    write it), and its figure leaves out and counts the 3 steps it cannot draw."""
+    sums = np.array([4.0, 5.0, 1e250, np.inf, np.inf])
+    test = ensemble_test("nees", sums, runs=1, dof=4)
+    assert json.loads(json.dumps(test.to_dict(), allow_nan=False))["mean"] is None
+    fig = test.plot()
+    fig.savefig(io.BytesIO(), format="png")
+    title = fig.axes[0].get_title()
+    assert "3 of 5 steps not drawn" in title, title

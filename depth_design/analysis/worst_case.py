@@ -473,16 +473,13 @@ class WorstCaseMargins:
 
     def plot(self, points: int = 41) -> Figure:
         """Each margin against each parameter, the others at that margin's worst plant (one
-        line per loop; the search's worst point marked; the title counts the margins of
-        stable plants not drawn: infinite, no crossover)."""
-
+        line per loop; the search's worst point marked; infinite margins counted in the title)."""
         from matplotlib.figure import Figure
 
         m = self.models if self.models is not None else None
         if m is None:
             raise ConfigError("the worst case was computed without its models: nothing to plot")
-        box = self.box
-        d = box.dim
+        box, d = self.box, self.box.dim
         # a margin no plant of the box has (no lower gain margin, say) gets no row
         shown = [
             c for c in CRITERIA
@@ -490,8 +487,7 @@ class WorstCaseMargins:
         ] or list(CRITERIA[:1])  # fmt: skip
         fig = Figure(figsize=(3.2 * d + 1, 2.4 * len(shown) + 0.6), layout="constrained")
         axes = fig.subplots(len(shown), d, squeeze=False)
-        grid = np.linspace(-1.0, 1.0, points)
-        off: list[np.ndarray] = []  # the stable plants' margins not drawn (infinite)
+        grid, off = np.linspace(-1.0, 1.0, points), list[np.ndarray]()
         labels = {"gm_db": "GM up [dB]", "gm_lower_db": "GM down [dB]", "pm_deg": "|PM| [°]",
                   "disk_margin": "disk α"}  # fmt: skip
         for r, c in enumerate(shown):
@@ -506,9 +502,9 @@ class WorstCaseMargins:
                     sm = box_loops(m, box, U, 1.0, [loop])[loop].margins(
                         points_per_decade=SEARCH_POINTS_PER_DECADE
                     )
-                    y, off_y = drawable(_signed_rows(sm)[CRITERIA.index(c)])
-                    off.append(off_y & sm.stable)
-                    y = np.where(sm.stable, y, np.nan)
+                    y = _signed_rows(sm)[CRITERIA.index(c)]
+                    y, off_y = drawable(np.where(sm.stable, y, np.nan))
+                    off.append(off_y & sm.stable)  # a stable plant's infinite margin
                     x = box.absolute(U)[:, j]
                     ax.plot(x, y, color=f"C{i}", lw=1.2, label=loop)
                     if w.stable and w.value is not None:
@@ -519,10 +515,9 @@ class WorstCaseMargins:
                 if j == 0:
                     ax.set_ylabel(labels[c])
         axes[0, 0].legend(fontsize=7)
-        title = (f"Margins over {box.describe()}: each parameter swept, the others at "
-                 "the margin's worst plant (gaps: unstable)")  # fmt: skip
         note = off_scale_note(np.concatenate(off), "stable plants' margins") if off else ""
-        fig.suptitle(with_note(title, note), fontsize=9)
+        title = f"Margins over {box.describe()}: each parameter swept, the others at the margin's"
+        fig.suptitle(with_note(f"{title} worst plant (gaps: unstable)", note), fontsize=9)
         return fig
 
 

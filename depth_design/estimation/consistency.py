@@ -126,9 +126,10 @@ class ConsistencyTest:
     ensemble_mean: np.ndarray
 
     def to_dict(self) -> dict[str, Any]:
-        """Everything but the per-step curve, JSON-ready."""
+        """Everything but the per-step curve, JSON-ready (an infinite mean, a diverged
+        filter's, as None)."""
         return {
-            "mean": self.mean,
+            "mean": self.mean if math.isfinite(self.mean) else None,
             "lower": self.lower,
             "upper": self.upper,
             "passed": self.passed,

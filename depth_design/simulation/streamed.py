@@ -373,8 +373,9 @@ class StreamedMetrics:
         out: dict[str, np.ndarray] = {}
         for i, group in enumerate((*_ERROR_NAMES, *_ESTIMATE_NAMES)):
             out[f"{group}.mae"] = F[SUMABS + i] / n
-            # mean(e²) = var + mean², both terms ≥ 0: no cancellation
-            out[f"{group}.rmse"] = np.sqrt(F[M2 + i] / n + F[MEAN + i] ** 2)
+            # mean(e²) = var + mean², both terms ≥ 0: no cancellation (a diverged run's: inf)
+            with np.errstate(over="ignore"):
+                out[f"{group}.rmse"] = np.sqrt(F[M2 + i] / n + F[MEAN + i] ** 2)
             out[f"{group}.bias"] = F[SUM + i] / n
             out[f"{group}.std"] = np.sqrt(F[M2 + i] / n)
             out[f"{group}.max_abs"] = F[MAXABS + i].copy()
