@@ -9,7 +9,8 @@ status 2 and one line ``depth-design <command>: error: …`` (a value the comman
 refuses, a run that left the floating-point range); an exception escaping
 :func:`depth_design.cli.main` — a traceback on the console — fails the test. The
 scenarios last 3 s so that each command takes about a second; hypothesis draws few
-examples, derandomized, so the cases are the same on every run.
+examples, derandomized (the cases are the same on every run), besides the chosen ones
+of ``@example``.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from depth_design.cli import main
@@ -64,7 +65,7 @@ MONTECARLO_FILES = {"config.toml", "consistency_nees.png", "consistency_nis.png"
                     "histograms.png", "margins.png", "montecarlo.json", "runs.csv"}  # fmt: skip
 
 FEW = settings(
-    max_examples=4,
+    max_examples=3,
     deadline=None,
     derandomize=True,
     database=None,
@@ -98,8 +99,11 @@ vary = st.lists(
 )  # fmt: skip
 
 
-@FEW
+@settings(FEW, max_examples=3)
 @given(items=vary, design=st.sampled_from(sorted(DESIGNS)))
+@example(items=[("a2", 2000)], design="deep")
+@example(items=[("b1", 5000)], design="paper")  # the rudder reversed in about half the runs
+@example(items=[("a2", 5000), ("tau_act", 50)], design="flipped")
 def test_montecarlo_over_hostile_ranges_writes_its_figures(
     items: list[tuple[str, int]], design: str, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -126,12 +130,14 @@ def test_the_diverging_campaign_of_the_issue_draws_its_consistency(
     assert {p.name for p in out.iterdir()} == MONTECARLO_FILES
 
 
-@settings(FEW, max_examples=3)
+@settings(FEW, max_examples=2)
 @given(
     design=st.sampled_from(sorted(DESIGNS)),
     scale=st.sampled_from((-50.0, -1.0, 0.02, 50.0)),
     coefficient=st.sampled_from(("a1", "a2", "b1")),
 )
+@example(design="noisy", scale=-50.0, coefficient="a2")
+@example(design="deep", scale=-1.0, coefficient="b1")
 def test_simulate_and_margins_of_a_hostile_design_write_their_figures(
     design: str, scale: float, coefficient: str, capsys: pytest.CaptureFixture[str]
 ) -> None:
