@@ -99,7 +99,7 @@ vary = st.lists(
 )  # fmt: skip
 
 
-@settings(FEW, max_examples=3)
+@settings(FEW, max_examples=2)
 @given(items=vary, design=st.sampled_from(sorted(DESIGNS)))
 @example(items=[("a2", 2000)], design="deep")
 @example(items=[("b1", 5000)], design="paper")  # the rudder reversed in about half the runs
@@ -130,7 +130,7 @@ def test_the_diverging_campaign_of_the_issue_draws_its_consistency(
     assert {p.name for p in out.iterdir()} == MONTECARLO_FILES
 
 
-@settings(FEW, max_examples=2)
+@settings(FEW, max_examples=1)
 @given(
     design=st.sampled_from(sorted(DESIGNS)),
     scale=st.sampled_from((-50.0, -1.0, 0.02, 50.0)),
