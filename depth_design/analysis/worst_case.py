@@ -57,13 +57,13 @@ import math
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from matplotlib.figure import Figure
 from scipy.stats import qmc
 
 from ..config.config import Config
+from ..core.drawable import drawable, off_scale_note, with_note
 from ..core.errors import ConfigError
 from ..core.html import Mark, html_table
 from ..system.loops import LOOP_KEYS
@@ -72,6 +72,9 @@ from .gate import CriterionResult, GateResult, GateThresholds
 from .requirements import MarginRequirements, worst_shortfalls
 from .stacked_margins import SEARCH_POINTS_PER_DECADE, StackedMargins
 from .uncertainty import UncertainBox, box_loops
+
+if TYPE_CHECKING:  # pragma: no cover
+    from matplotlib.figure import Figure
 
 __all__ = [
     "CRITERIA",
@@ -470,12 +473,13 @@ class WorstCaseMargins:
 
     def plot(self, points: int = 41) -> Figure:
         """Each margin against each parameter, the others at that margin's worst plant (one
-        line per loop; the search's worst point marked)."""
+        line per loop; the search's worst point marked; infinite margins counted in the title)."""
+        from matplotlib.figure import Figure
+
         m = self.models if self.models is not None else None
         if m is None:
             raise ConfigError("the worst case was computed without its models: nothing to plot")
-        box = self.box
-        d = box.dim
+        box, d = self.box, self.box.dim
         # a margin no plant of the box has (no lower gain margin, say) gets no row
         shown = [
             c for c in CRITERIA
@@ -483,7 +487,7 @@ class WorstCaseMargins:
         ] or list(CRITERIA[:1])  # fmt: skip
         fig = Figure(figsize=(3.2 * d + 1, 2.4 * len(shown) + 0.6), layout="constrained")
         axes = fig.subplots(len(shown), d, squeeze=False)
-        grid = np.linspace(-1.0, 1.0, points)
+        grid, off = np.linspace(-1.0, 1.0, points), list[np.ndarray]()
         labels = {"gm_db": "GM up [dB]", "gm_lower_db": "GM down [dB]", "pm_deg": "|PM| [°]",
                   "disk_margin": "disk α"}  # fmt: skip
         for r, c in enumerate(shown):
@@ -499,7 +503,8 @@ class WorstCaseMargins:
                         points_per_decade=SEARCH_POINTS_PER_DECADE
                     )
                     y = _signed_rows(sm)[CRITERIA.index(c)]
-                    y = np.where(sm.stable & np.isfinite(y), y, np.nan)
+                    y, off_y = drawable(np.where(sm.stable, y, np.nan))
+                    off.append(off_y & sm.stable)  # a stable plant's infinite margin
                     x = box.absolute(U)[:, j]
                     ax.plot(x, y, color=f"C{i}", lw=1.2, label=loop)
                     if w.stable and w.value is not None:
@@ -510,8 +515,9 @@ class WorstCaseMargins:
                 if j == 0:
                     ax.set_ylabel(labels[c])
         axes[0, 0].legend(fontsize=7)
-        fig.suptitle(f"Margins over {box.describe()}: each parameter swept, the others at "
-                     "the margin's worst plant (gaps: unstable)", fontsize=9)  # fmt: skip
+        note = off_scale_note(np.concatenate(off), "stable plants' margins") if off else ""
+        title = f"Margins over {box.describe()}: each parameter swept, the others at the margin's"
+        fig.suptitle(with_note(f"{title} worst plant (gaps: unstable)", note), fontsize=9)
         return fig
 
 
