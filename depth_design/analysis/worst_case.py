@@ -63,7 +63,6 @@ import numpy as np
 from scipy.stats import qmc
 
 from ..config.config import Config
-from ..core.drawable import drawable, off_scale_note, with_note
 from ..core.errors import ConfigError
 from ..core.html import Mark, html_table
 from ..system.loops import LOOP_KEYS
@@ -471,54 +470,39 @@ class WorstCaseMargins:
             )  # fmt: skip
         return out
 
-    def plot(self, points: int = 41) -> Figure:
-        """Each margin against each parameter, the others at that margin's worst plant (one
-        line per loop; the search's worst point marked; infinite margins counted in the title)."""
-        from matplotlib.figure import Figure
-
-        m = self.models if self.models is not None else None
-        if m is None:
+    def sweep(self, loop: str, criterion: str, j: int, points: int = 41) -> tuple[
+        np.ndarray, np.ndarray, np.ndarray
+    ]:  # fmt: skip
+        """``criterion`` of ``loop`` along parameter ``j`` of the box, the others at that
+        margin's worst plant: the parameter's ``points`` values, the margin (signed, NaN
+        where the loop is unstable) and whether each plant's loop is stable."""
+        if self.models is None:
             raise ConfigError("the worst case was computed without its models: nothing to plot")
-        box, d = self.box, self.box.dim
-        # a margin no plant of the box has (no lower gain margin, say) gets no row
-        shown = [
+        w = self.worst[loop][criterion]
+        U = np.tile(w.u, (points, 1))
+        U[:, j] = np.linspace(-1.0, 1.0, points)
+        sm = box_loops(self.models, self.box, U, 1.0, [loop])[loop].margins(
+            points_per_decade=SEARCH_POINTS_PER_DECADE
+        )
+        y = _signed_rows(sm)[CRITERIA.index(criterion)]
+        return self.box.absolute(U)[:, j], np.where(sm.stable, y, np.nan), sm.stable
+
+    def shown_criteria(self) -> list[str]:
+        """The criteria some plant of the box has a margin of (no lower gain margin, say,
+        leaves that one out); the first when none has."""
+        return [
             c for c in CRITERIA
             if any(v[c].stable and v[c].value is not None for v in self.worst.values())
         ] or list(CRITERIA[:1])  # fmt: skip
-        fig = Figure(figsize=(3.2 * d + 1, 2.4 * len(shown) + 0.6), layout="constrained")
-        axes = fig.subplots(len(shown), d, squeeze=False)
-        grid, off = np.linspace(-1.0, 1.0, points), list[np.ndarray]()
-        labels = {"gm_db": "GM up [dB]", "gm_lower_db": "GM down [dB]", "pm_deg": "|PM| [°]",
-                  "disk_margin": "disk α"}  # fmt: skip
-        for r, c in enumerate(shown):
-            for j in range(d):
-                ax = axes[r, j]
-                for i, (loop, crits) in enumerate(self.worst.items()):
-                    w = crits[c]
-                    if w.u.size == 0:
-                        continue
-                    U = np.tile(w.u, (points, 1))
-                    U[:, j] = grid
-                    sm = box_loops(m, box, U, 1.0, [loop])[loop].margins(
-                        points_per_decade=SEARCH_POINTS_PER_DECADE
-                    )
-                    y = _signed_rows(sm)[CRITERIA.index(c)]
-                    y, off_y = drawable(np.where(sm.stable, y, np.nan))
-                    off.append(off_y & sm.stable)  # a stable plant's infinite margin
-                    x = box.absolute(U)[:, j]
-                    ax.plot(x, y, color=f"C{i}", lw=1.2, label=loop)
-                    if w.stable and w.value is not None:
-                        ax.plot(box.absolute(w.u[None])[0, j], w.value, "o", color=f"C{i}", ms=4)
-                ax.grid(alpha=0.3)
-                if r == len(shown) - 1:
-                    ax.set_xlabel(box.names[j])
-                if j == 0:
-                    ax.set_ylabel(labels[c])
-        axes[0, 0].legend(fontsize=7)
-        note = off_scale_note(np.concatenate(off), "stable plants' margins") if off else ""
-        title = f"Margins over {box.describe()}: each parameter swept, the others at the margin's"
-        fig.suptitle(with_note(f"{title} worst plant (gaps: unstable)", note), fontsize=9)
-        return fig
+
+    def plot(self, points: int = 41) -> Figure:
+        """Each margin against each parameter, the others at that margin's worst plant
+        (:func:`~depth_design.analysis.worst_case_figure.worst_case_figure`)."""
+        from .worst_case_figure import worst_case_figure
+
+        if self.models is None:
+            raise ConfigError("the worst case was computed without its models: nothing to plot")
+        return worst_case_figure(self, points)
 
 
 def _signed_rows(sm: StackedMargins) -> np.ndarray:

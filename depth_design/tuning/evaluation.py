@@ -58,7 +58,6 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..config.config import Config
-from ..core.drawable import off_scale_note, plot_drawable, with_note
 from ..core.errors import ConfigError
 from ..core.html import Mark, html_table
 from ..core.validation import Interval, OptionalInterval
@@ -363,31 +362,11 @@ class StepResponse:
         )
 
     def plot(self) -> Figure:
-        """The depth against the reference and the 2 % band, and the command (the title
-        counts the samples of a diverging run not drawn)."""
+        """The depth against the reference and the 2 % band, and the command
+        (:func:`~depth_design.tuning.figures.step_response_figure`)."""
+        from .figures import step_response_figure
 
-        from matplotlib.figure import Figure
-
-        fig = Figure(figsize=(9, 5.5), layout="constrained")
-        ax, ax_u = fig.subplots(2, 1, sharex=True)
-        r, rep = self.run, self.report
-        ax.plot(r.t, r.z_ref, "k--", lw=1, label="z_ref")
-        off = [plot_drawable(ax, r.t, r.x[:, 0], label="z")]
-        level = r.signals.z_base[-1]
-        ax.axhspan(level - rep.band_m, level + rep.band_m, color="C2", alpha=0.2,
-                   label=f"±{rep.band_m:g} m")  # fmt: skip
-        off.append(plot_drawable(ax_u, r.t, r.delta_cmd, label="δ_cmd"))
-        note = off_scale_note(np.concatenate(off), "samples")
-        ax.set(ylabel="depth [m]", title=with_note(f"{rep.size_m:g} m step", note))
-        ax.invert_yaxis()
-        lim = r.config.controller.u_limit
-        for s in (-lim, lim):
-            ax_u.axhline(s, color="C3", ls=":", lw=1)
-        ax_u.set(xlabel="time [s]", ylabel="command [rad]")
-        for a in (ax, ax_u):
-            a.grid(True, alpha=0.3)
-            a.legend(loc="best", fontsize="small")
-        return fig
+        return step_response_figure(self)
 
 
 def step_response(
