@@ -384,6 +384,27 @@ def _critical(
     return out, out_w
 
 
+def _refined_crossings(
+    kind: str,
+    num: np.ndarray,
+    den: np.ndarray,
+    w: np.ndarray,
+    rows: np.ndarray,
+    cols: np.ndarray,
+    loop: str,
+    ts: float | None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The ``kind`` crossovers of the loops ``rows`` between grid points ``cols`` and
+    ``cols + 1``, refined: their frequencies and the numerator and denominator there."""
+    num_r, den_r = num[rows], den[rows]
+    wx = _refine(
+        lambda x: _crossing_values(kind, num_r, den_r, x, loop, ts),
+        w[rows, cols], w[rows, cols + 1],
+    )  # fmt: skip
+    n, d = _response(num_r, den_r, wx, loop, ts)
+    return wx, n, d
+
+
 def _margins_chunk(
     num: np.ndarray, den: np.ndarray, loop: str, ts: float | None, points: int
 ) -> tuple[np.ndarray, ...]:
@@ -395,23 +416,13 @@ def _margins_chunk(
     phase_sign = np.sign(prod.imag)
     # gain crossovers: |L| − 1 changes sign between neighbours
     r_g, c_g = np.nonzero(gain_sign[:, :-1] * gain_sign[:, 1:] < 0)
-    num_g, den_g = num[r_g], den[r_g]
-    wg = _refine(
-        lambda x: _crossing_values("gain", num_g, den_g, x, loop, ts),
-        w[r_g, c_g], w[r_g, c_g + 1],
-    )  # fmt: skip
-    ng, dg = _response(num_g, den_g, wg, loop, ts)
+    wg, ng, dg = _refined_crossings("gain", num, den, w, r_g, c_g, loop, ts)
     pm = np.remainder(np.angle(ng / dg, deg=True), 360.0) - 180.0
     pm_loop, wgc = _critical(r_g, np.abs(pm), pm, wg, N, math.inf)
     # phase crossovers: Im L changes sign where Re L < 0
     neg = (prod.real[:, :-1] < 0) | (prod.real[:, 1:] < 0)
     r_p, c_p = np.nonzero((phase_sign[:, :-1] * phase_sign[:, 1:] < 0) & neg)
-    num_p, den_p = num[r_p], den[r_p]
-    wp = _refine(
-        lambda x: _crossing_values("phase", num_p, den_p, x, loop, ts),
-        w[r_p, c_p], w[r_p, c_p + 1],
-    )  # fmt: skip
-    npc, dpc = _response(num_p, den_p, wp, loop, ts)
+    wp, npc, dpc = _refined_crossings("phase", num, den, w, r_p, c_p, loop, ts)
     lp = npc / dpc
     keep = lp.real < 0
     r_p, wp, lp = r_p[keep], wp[keep], lp[keep]

@@ -279,37 +279,17 @@ def max_stable_ts(
     rho_ts = excess(m.ts) + 1.0
     grid = np.geomspace(ts_lo, ts_hi, n_scan)
     values = [excess(t) for t in grid]
+    ts_max: float | None = None
     if values[0] >= 0.0:
-        return StableSampling(
-            method,
-            loop,
-            None,
-            ts_lo,
-            ts_hi,
-            rho_ts,
-            f"unstable already at ts = {ts_lo:g} s (spectral radius {values[0] + 1:.6f})",
-        )
-    for i in range(1, n_scan):
-        if values[i] >= 0.0:
-            ts_max = float(brentq(excess, grid[i - 1], grid[i], xtol=1e-12, rtol=1e-12))
-            return StableSampling(
-                method,
-                loop,
-                ts_max,
-                ts_lo,
-                ts_hi,
-                rho_ts,
-                f"stable for every scanned ts up to {ts_max:.6g} s; spectral radius 1 there",
-            )
-    return StableSampling(
-        method,
-        loop,
-        None,
-        ts_lo,
-        ts_hi,
-        rho_ts,
-        f"stable over the whole scan up to ts = {ts_hi:g} s",
-    )
+        note = f"unstable already at ts = {ts_lo:g} s (spectral radius {values[0] + 1:.6f})"
+    else:
+        note = f"stable over the whole scan up to ts = {ts_hi:g} s"
+        for i in range(1, n_scan):
+            if values[i] >= 0.0:
+                ts_max = float(brentq(excess, grid[i - 1], grid[i], xtol=1e-12, rtol=1e-12))
+                note = f"stable for every scanned ts up to {ts_max:.6g} s; spectral radius 1 there"
+                break
+    return StableSampling(method, loop, ts_max, ts_lo, ts_hi, rho_ts, note)
 
 
 def _match(poles: np.ndarray, exact: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

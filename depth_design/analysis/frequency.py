@@ -6,15 +6,6 @@ zeros (up to the Nyquist frequency of a discrete loop), and
 :func:`frequency_grids` the same grids for many loops at once, from their poles
 and zeros. The margins, the
 figures and the describing-function analysis use them.
-
-Examples
---------
->>> import control as ct
->>> w = frequency_grid(ct.tf([1.0], [1.0, 1.0]), points_per_decade=10)
->>> float(w[0]), float(w[-1])
-(0.001, 1000.0)
->>> complex(frequency_response(ct.tf([1.0], [1.0, 1.0]), [1.0])[0])
-(0.5-0.5j)
 """
 
 from __future__ import annotations
@@ -56,6 +47,12 @@ def frequency_response(L: ct.LTI, omega: np.ndarray) -> np.ndarray:
     :func:`numpy.linalg.solve` over every frequency: the same arithmetic as
     python-control's ``StateSpace.__call__``, which solves one frequency at a
     time and is some twenty times slower on the grids used here.
+
+    Examples
+    --------
+    >>> import control as ct
+    >>> complex(frequency_response(ct.tf([1.0], [1.0, 1.0]), [1.0])[0])
+    (0.5-0.5j)
     """
     omega = np.asarray(omega, dtype=float)
     x = np.exp(1j * omega * L.dt) if is_discrete(L) else 1j * omega

@@ -454,6 +454,9 @@ def predict_limit_cycle(
             f"describing_function_response found {len(library)} intersection(s), "
             f"the exact phase crossovers {len(intersections)}"
         )
+    nan = math.nan
+    a = w_lc = frac = nan
+    amps = {"z": nan, "theta": nan, "q": nan}
     if stable_ones:
         a, w_lc, _ = min(stable_ones, key=lambda x: x[0])
         N = F.describing_function(a)
@@ -463,27 +466,12 @@ def predict_limit_cycle(
         frac = 2.0 / math.pi * math.asin(d / a)
         if len(stable_ones) > 1:
             notes["amplitude"] = f"{len(stable_ones)} stable cycles; reported the smallest"
-        return DescribingFunctionPrediction(
-            predicted=True,
-            amplitude=a,
-            frequency_rad_s=w_lc,
-            amplitudes=amps,
-            unsaturated_fraction=frac,
-            intersections=tuple(intersections),
-            library_intersections=library,
-            model=model,
-            u_limit=d,
-            notes=notes,
-            response=response,
-            linear_part=H,
-        )
-    nan = math.nan
     return DescribingFunctionPrediction(
-        predicted=False,
-        amplitude=nan,
-        frequency_rad_s=nan,
-        amplitudes={"z": nan, "theta": nan, "q": nan},
-        unsaturated_fraction=nan,
+        predicted=bool(stable_ones),
+        amplitude=a,
+        frequency_rad_s=w_lc,
+        amplitudes=amps,
+        unsaturated_fraction=frac,
         intersections=tuple(intersections),
         library_intersections=library,
         model=model,
@@ -521,12 +509,10 @@ def measure_oscillation(result: SimulationResult, tail_fraction: float = 0.4) ->
 
     Examples
     --------
-    >>> from dataclasses import replace
     >>> from depth_design.config import Config
     >>> from depth_design.simulation.loop import simulate
-    >>> cfg = Config()
-    >>> cfg = replace(cfg, scenario=replace(cfg.scenario, duration=40.0, steps=((0.5, 10.0),),
-    ...                                        disturbance=(), sine_amplitude=0.0))
+    >>> cfg = Config().with_(scenario={"duration": 40.0, "steps": [[0.5, 10.0]],
+    ...                                "disturbance": [], "sine_amplitude": 0.0})
     >>> osc = measure_oscillation(simulate(cfg))
     >>> osc.is_limit_cycle, round(osc.frequency_rad_s, 2)
     (True, 1.01)

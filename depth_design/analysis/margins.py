@@ -288,18 +288,11 @@ def loop_margins(
     )
     gain_crossings = tuple((x, float(np.degrees(np.angle(-resp(x))))) for x in wc)
 
-    if phase_crossings:
-        i = int(np.argmin([abs(g) for _, g in phase_crossings]))
-        wpc, gm_db = phase_crossings[i]
-        if len(phase_crossings) > 1:
-            notes["gm_db"] = (
-                f"{len(phase_crossings)} phase crossovers; reported the one nearest 0 dB"
-            )
-    else:
-        wpc, gm_db = math.nan, math.inf
-        notes["gm_db"] = (
-            "no phase crossover: the Nyquist curve never crosses the negative real axis"
-        )
+    wpc, gm_db = _reported(
+        phase_crossings, notes, "gm_db",
+        "{} phase crossovers; reported the one nearest 0 dB",
+        "no phase crossover: the Nyquist curve never crosses the negative real axis",
+    )  # fmt: skip
     uppers = [g for _, g in phase_crossings if g > 0]
     lowers = [g for _, g in phase_crossings if g < 0]
     gm_upper = min(uppers, default=math.inf)
@@ -309,16 +302,11 @@ def loop_margins(
     if not lowers:
         notes["gm_lower_db"] = "no phase crossover with |L| > 1: the gain may fall to zero"
 
-    if gain_crossings:
-        j = int(np.argmin([abs(p) for _, p in gain_crossings]))
-        wgc, pm_deg = gain_crossings[j]
-        if len(gain_crossings) > 1:
-            notes["pm_deg"] = (
-                f"{len(gain_crossings)} gain crossovers; reported the one with the smallest |PM|"
-            )
-    else:
-        wgc, pm_deg = math.nan, math.inf
-        notes["pm_deg"] = "no gain crossover: |L| never crosses 1"
+    wgc, pm_deg = _reported(
+        gain_crossings, notes, "pm_deg",
+        "{} gain crossovers; reported the one with the smallest |PM|",
+        "no gain crossover: |L| never crosses 1",
+    )  # fmt: skip
 
     # closed loop
     poles = np.atleast_1d(ct.feedback(L, 1).poles()).astype(complex)
@@ -375,6 +363,24 @@ def loop_margins(
         notes=notes,
         system=L,
     )
+
+
+def _reported(
+    crossings: tuple[tuple[float, float], ...],
+    notes: dict[str, str],
+    key: str,
+    several: str,
+    none: str,
+) -> tuple[float, float]:
+    """The crossover ``(ω, margin)`` of smallest ``|margin|``, or ``(nan, inf)`` without
+    one; ``notes[key]`` says so (``several`` formatted with their number) when there are
+    several or none."""
+    if not crossings:
+        notes[key] = none
+        return math.nan, math.inf
+    if len(crossings) > 1:
+        notes[key] = several.format(len(crossings))
+    return crossings[int(np.argmin([abs(m) for _, m in crossings]))]
 
 
 def _peak_sensitivity(resp: Any, w: np.ndarray, Lw: np.ndarray) -> tuple[float, float]:

@@ -27,11 +27,8 @@ and ``bounded_fraction`` is what the sampled vehicles did.
 
 Examples
 --------
->>> from dataclasses import replace
 >>> from depth_design.config import Config
->>> cfg = Config()
->>> cfg = replace(cfg, scenario=replace(cfg.scenario, duration=4.0, steps=((0.5, 5.0),),
-...                                        disturbance=()))
+>>> cfg = Config().with_(scenario={"duration": 4.0, "steps": [[0.5, 5.0]], "disturbance": []})
 >>> mc = run_montecarlo(cfg, 20, vary="a2=±20%", progress=False)
 >>> mc.n, round(mc.metrics["tracking.z.rmse"].mean, 2) > 0
 (20, True)

@@ -27,27 +27,15 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
     p.add_argument("--force", action="store_true", help="replace a non-empty output folder")
     defaults = GateThresholds()
-    p.add_argument(
-        "--min-gm-db",
-        type=float,
-        default=defaults.min_gm_db,
-        metavar="X",
-        help="gain-margin threshold of the summary [dB] (default %(default)s)",
-    )
-    p.add_argument(
-        "--min-pm-deg",
-        type=float,
-        default=defaults.min_pm_deg,
-        metavar="Y",
-        help="phase-margin threshold of the summary [deg] (default %(default)s)",
-    )
-    p.add_argument(
-        "--min-disk-margin",
-        type=float,
-        default=None,
-        metavar="Z",
-        help="disk-margin threshold α of the summary (default: not checked)",
-    )
+    for flag, default, metavar, what in (
+        ("--min-gm-db", defaults.min_gm_db, "X", "gain-margin threshold of the summary [dB]"),
+        ("--min-pm-deg", defaults.min_pm_deg, "Y", "phase-margin threshold of the summary [deg]"),
+        ("--min-disk-margin", None, "Z", "disk-margin threshold α of the summary"),
+    ):
+        shown = ": not checked" if default is None else " %(default)s"
+        p.add_argument(
+            flag, type=float, default=default, metavar=metavar, help=f"{what} (default{shown})"
+        )
     p.add_argument(
         "--uncertain",
         metavar="SPEC",

@@ -32,7 +32,6 @@ depth_design.core.errors.ConfigError: schedule.points must be None or a list of 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -57,16 +56,6 @@ _EXTRA_COLUMNS: dict[str, tuple[str, ...]] = {
     "cascade": ("cascade.theta_limit_deg",),
     "lqi": ("lqi.r", *(f"lqi.K[{i}]" for i in range(5))),
 }
-
-
-def _finite(value: Any) -> bool:
-    """A real number (not a bool) that converts to a finite float."""
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        return False
-    try:
-        return math.isfinite(float(value))
-    except OverflowError:
-        return False
 
 
 def schedule_columns(name: str) -> tuple[str, ...]:
@@ -108,24 +97,13 @@ class SpeedTable(Events):
         )
 
     def check(self, name: str, value: Any) -> tuple[tuple[float, ...], ...]:
-        if isinstance(value, str) or not isinstance(value, Sequence):
-            raise self.fail(name, value)
-        rows: list[tuple[float, ...]] = []
-        for row in value:
-            if (
-                isinstance(row, str)
-                or not isinstance(row, Sequence)
-                or len(row) < self.min_columns
-                or not all(_finite(v) for v in row)
-            ):
-                raise self.fail(name, value)
-            rows.append(tuple(float(v) for v in row))
+        rows = self.float_rows(name, value, lambda n: n >= self.min_columns)
         if len({len(r) for r in rows}) > 1:
-            raise self.fail(name, tuple(rows))
+            raise self.fail(name, rows)
         for i, row in enumerate(rows):
             if row[0] <= 0.0 or (i and row[0] <= rows[i - 1][0]):
-                raise self.fail(name, tuple(rows))
-        return tuple(rows)
+                raise self.fail(name, rows)
+        return rows
 
     def invalid_examples(self) -> list[Any]:
         return [

@@ -129,6 +129,35 @@ class Constraint:
     def fail(self, name: str, value: Any) -> ConfigError:
         return ConfigError(f"{name} must be {self.describe()}; got {_fmt(value)}")
 
+    def float_rows(
+        self, name: str, value: Any, fits: Callable[[int], bool]
+    ) -> tuple[tuple[float, ...], ...]:
+        """``value`` as rows of floats: a list (not a string) of lists of finite reals, each
+        of a length that ``fits``; otherwise this constraint's error (:meth:`fail`).
+
+        Examples
+        --------
+        >>> Windows().float_rows("w", [[0, 1.5]], lambda n: n == 2)
+        ((0.0, 1.5),)
+        >>> Windows().float_rows("w", [[0, 1.5, 2]], lambda n: n == 2)
+        Traceback (most recent call last):
+        ...
+        depth_design.core.errors.ConfigError: w must be a list of [t_start, t_end] rows of ...
+        """
+        if isinstance(value, str) or not isinstance(value, Sequence):
+            raise self.fail(name, value)
+        rows: list[tuple[float, ...]] = []
+        for row in value:
+            if (
+                isinstance(row, str)
+                or not isinstance(row, Sequence)
+                or not fits(len(row))
+                or not all(_is_finite_real(v) for v in row)
+            ):
+                raise self.fail(name, value)
+            rows.append(tuple(float(v) for v in row))
+        return tuple(rows)
+
 
 def _is_real(value: Any) -> bool:
     return isinstance(value, int | float) and not isinstance(value, bool)
@@ -309,26 +338,15 @@ class Events(Constraint):
         return f"a list of [{cols}] rows of finite floats, times ≥ 0, {order}"
 
     def check(self, name: str, value: Any) -> tuple[tuple[float, ...], ...]:
-        if isinstance(value, str) or not isinstance(value, Sequence):
-            raise self.fail(name, value)
-        rows: list[tuple[float, ...]] = []
-        for row in value:
-            if (
-                isinstance(row, str)
-                or not isinstance(row, Sequence)
-                or len(row) != self.width
-                or not all(_is_finite_real(v) for v in row)
-            ):
-                raise self.fail(name, value)
-            rows.append(tuple(float(v) for v in row))
+        rows = self.float_rows(name, value, lambda n: n == self.width)
         for i, row in enumerate(rows):
             if row[0] < 0:
-                raise self.fail(name, tuple(rows))
+                raise self.fail(name, rows)
             if self.width == 3 and row[1] <= row[0]:
-                raise self.fail(name, tuple(rows))
+                raise self.fail(name, rows)
             if i and row[0] < rows[i - 1][self.width - 2 if self.width == 3 else 0]:
-                raise self.fail(name, tuple(rows))
-        return tuple(rows)
+                raise self.fail(name, rows)
+        return rows
 
     def invalid_examples(self) -> list[Any]:
         row = [1.0] + [2.0] * (self.width - 1)
@@ -370,23 +388,12 @@ class Windows(Constraint):
             "ordered and not overlapping"
         )
 
-    def check(self, name: str, value: Any) -> tuple[tuple[float, float], ...]:
-        if isinstance(value, str) or not isinstance(value, Sequence):
-            raise self.fail(name, value)
-        rows: list[tuple[float, float]] = []
-        for row in value:
-            if (
-                isinstance(row, str)
-                or not isinstance(row, Sequence)
-                or len(row) != 2
-                or not all(_is_finite_real(v) for v in row)
-            ):
-                raise self.fail(name, value)
-            rows.append((float(row[0]), float(row[1])))
+    def check(self, name: str, value: Any) -> tuple[tuple[float, ...], ...]:
+        rows = self.float_rows(name, value, lambda n: n == 2)
         for i, (t0, t1) in enumerate(rows):
             if t0 < 0 or t1 <= t0 or (i and t0 < rows[i - 1][1]):
-                raise self.fail(name, tuple(rows))
-        return tuple(rows)
+                raise self.fail(name, rows)
+        return rows
 
     def invalid_examples(self) -> list[Any]:
         return [

@@ -12,13 +12,10 @@ plant instead of replaying.
 Examples
 --------
 >>> import tempfile, pathlib
->>> from dataclasses import replace
 >>> from depth_design.config import Config
 >>> from depth_design.system import build_models
 >>> from depth_design.export import write_export
->>> cfg = Config()
->>> cfg = replace(cfg, scenario=replace(cfg.scenario, duration=2.0, steps=((0.5, 1.0),),
-...                                        disturbance=()))
+>>> cfg = Config().with_(scenario={"duration": 2.0, "steps": [[0.5, 1.0]], "disturbance": []})
 >>> models = build_models(cfg)
 >>> out = pathlib.Path(tempfile.mkdtemp()) / "py"
 >>> _ = write_export(models, "python", out)

@@ -29,6 +29,7 @@ import contextlib
 import re
 from abc import ABC, abstractmethod
 from collections.abc import Iterator
+from typing import ClassVar
 
 from .program import C_DOUBLE, C_FLOAT, PYTHON, Dialect
 
@@ -38,10 +39,21 @@ _FIELD = re.compile(r"@([A-Za-z_][A-Za-z0-9_]*)")
 
 
 class Emitter(ABC):
-    """The lines of one function body in a target language."""
+    """The lines of one function body in a target language.
+
+    A language is its :attr:`dialect` (expressions, literals), the ``str.format``
+    templates of its statement forms (:attr:`forms`) and the line that closes a block
+    (:attr:`block_end`, none where indentation alone does); a block's body is one
+    level deeper than its opening line.
+    """
 
     dialect: Dialect
     indent_unit = "    "
+    #: The statement forms: ``isfinite``, ``not``, ``or``, ``and`` (conditions),
+    #: ``comment``, ``int`` (an integer local), ``assign``, ``add``, and the opening lines
+    #: of ``loop`` (``{var}``, ``{n}``) and ``if`` blocks.
+    forms: ClassVar[dict[str, str]]
+    block_end: ClassVar[str | None] = None
 
     def __init__(self, level: int = 0) -> None:
         self.lines: list[str] = []
@@ -60,30 +72,30 @@ class Emitter(ABC):
         """The literal 1 when ``i == j``, else 0 (of ``real`` type)."""
         return f"({i} == {j} ? {self.lit(1.0)} : {self.lit(0.0)})"
 
-    @abstractmethod
     def isfinite(self, value: str) -> str:
         """The condition that ``value`` is finite."""
+        return self.forms["isfinite"].format(value)
 
-    @abstractmethod
     def not_(self, cond: str) -> str:
         """The negation of ``cond``."""
+        return self.forms["not"].format(cond)
 
-    @abstractmethod
     def or_(self, a: str, b: str) -> str:
         """``a`` or ``b``."""
+        return self.forms["or"].format(a, b)
 
-    @abstractmethod
     def and_(self, a: str, b: str) -> str:
         """``a`` and ``b``."""
+        return self.forms["and"].format(a, b)
 
     # ------------------------------------------------------------------ statements
     def line(self, text: str) -> None:
         """One line at the current indentation."""
         self.lines.append(self.indent_unit * self.level + text)
 
-    @abstractmethod
     def comment(self, text: str) -> None:
         """A comment line."""
+        self.line(self.forms["comment"].format(text))
 
     @abstractmethod
     def declare(
@@ -91,59 +103,60 @@ class Emitter(ABC):
     ) -> None:
         """A ``real`` local: an array of ``shape`` (zero), or a scalar with ``init``."""
 
-    @abstractmethod
     def declare_int(self, name: str, init: str) -> None:
         """An integer local."""
+        self.line(self.forms["int"].format(name, init))
 
-    @abstractmethod
     def assign(self, lhs: str, rhs: str) -> None:
         """``lhs = rhs``."""
+        self.line(self.forms["assign"].format(self.x(lhs), self.x(rhs)))
 
-    @abstractmethod
     def add(self, lhs: str, rhs: str) -> None:
         """``lhs += rhs``."""
+        self.line(self.forms["add"].format(self.x(lhs), self.x(rhs)))
 
-    @abstractmethod
     def loop(self, var: str, n: int) -> contextlib.AbstractContextManager[None]:
         """The block of a loop of ``var`` over ``0 … n−1``."""
+        return self._block(self.forms["loop"].format(var=var, n=n))
 
-    @abstractmethod
     def if_(self, cond: str) -> contextlib.AbstractContextManager[None]:
         """The block run when ``cond`` holds."""
+        return self._block(self.forms["if"].format(self.x(cond)))
+
+    @contextlib.contextmanager
+    def _block(self, opening: str) -> Iterator[None]:
+        self.line(opening)
+        self.level += 1
+        yield
+        self._close()
+
+    def _close(self) -> None:
+        self.level -= 1
+        if self.block_end is not None:
+            self.line(self.block_end)
 
     @abstractmethod
     def else_(self) -> None:
         """Right after an :meth:`if_` block: open its ``else`` block."""
 
-    @abstractmethod
     def end_else(self) -> None:
         """Close the ``else`` block."""
+        self._close()
 
 
 class CEmitter(Emitter):
     """C99: ``real`` is the generated file's floating type (``double`` or ``float``)."""
 
+    forms: ClassVar[dict[str, str]] = {
+        "isfinite": "isfinite({})", "not": "!({})", "or": "({} || {})", "and": "({} && {})",
+        "comment": "/* {} */", "int": "int {} = {};", "assign": "{} = {};", "add": "{} += {};",
+        "loop": "for (int {var} = 0; {var} < {n}; ++{var}) {{", "if": "if ({}) {{",
+    }  # fmt: skip
+    block_end = "}"
+
     def __init__(self, level: int = 0, single: bool = False) -> None:
         super().__init__(level)
         self.dialect = C_FLOAT if single else C_DOUBLE
-
-    def isfinite(self, value: str) -> str:
-        return f"isfinite({value})"
-
-    def not_(self, cond: str) -> str:
-        return f"!({cond})"
-
-    def or_(self, a: str, b: str) -> str:
-        return f"({a} || {b})"
-
-    def and_(self, a: str, b: str) -> str:
-        return f"({a} && {b})"
-
-    def declare_int(self, name: str, init: str) -> None:
-        self.line(f"int {name} = {init};")
-
-    def comment(self, text: str) -> None:
-        self.line(f"/* {text} */")
 
     def declare(
         self, name: str, shape: tuple[int, ...] = (), init: str | None = None, const: bool = False
@@ -152,64 +165,25 @@ class CEmitter(Emitter):
         value = "" if init is None else f" = {self.x(init)}"
         self.line(f"{'const ' if const else ''}real {name}{dims}{value};")
 
-    def assign(self, lhs: str, rhs: str) -> None:
-        self.line(f"{self.x(lhs)} = {self.x(rhs)};")
-
-    def add(self, lhs: str, rhs: str) -> None:
-        self.line(f"{self.x(lhs)} += {self.x(rhs)};")
-
-    @contextlib.contextmanager
-    def loop(self, var: str, n: int) -> Iterator[None]:
-        self.line(f"for (int {var} = 0; {var} < {n}; ++{var}) {{")
-        self.level += 1
-        yield
-        self.level -= 1
-        self.line("}")
-
-    @contextlib.contextmanager
-    def if_(self, cond: str) -> Iterator[None]:
-        self.line(f"if ({self.x(cond)}) {{")
-        self.level += 1
-        yield
-        self.level -= 1
-        self.line("}")
-
     def else_(self) -> None:
         # the closing brace of the if_ block above is replaced by "} else {"
         last = self.lines.pop()
         self.lines.append(last[: len(last) - 1] + "} else {")
         self.level += 1
 
-    def end_else(self) -> None:
-        self.level -= 1
-        self.line("}")
-
 
 class PythonEmitter(Emitter):
     """Python: plain floats and lists (the generated module imports ``math`` alone)."""
 
     dialect = PYTHON
-
-    def isfinite(self, value: str) -> str:
-        return f"math.isfinite({value})"
-
-    def not_(self, cond: str) -> str:
-        return f"not ({cond})"
-
-    def or_(self, a: str, b: str) -> str:
-        return f"({a} or {b})"
-
-    def and_(self, a: str, b: str) -> str:
-        return f"({a} and {b})"
-
-    def declare_int(self, name: str, init: str) -> None:
-        self.line(f"{name} = {init}")
+    forms: ClassVar[dict[str, str]] = {
+        "isfinite": "math.isfinite({})", "not": "not ({})", "or": "({} or {})",
+        "and": "({} and {})", "comment": "# {}", "int": "{} = {}", "assign": "{} = {}",
+        "add": "{} += {}", "loop": "for {var} in range({n}):", "if": "if {}:",
+    }  # fmt: skip
 
     def eq_index(self, i: str, j: str) -> str:
         return f"({self.lit(1.0)} if {i} == {j} else {self.lit(0.0)})"
-
-    def comment(self, text: str) -> None:
-        self.line(f"# {text}")
 
     def declare(
         self, name: str, shape: tuple[int, ...] = (), init: str | None = None, const: bool = False
@@ -222,29 +196,6 @@ class PythonEmitter(Emitter):
         else:
             self.line(f"{name} = {self.x(init) if init is not None else self.lit(0.0)}")
 
-    def assign(self, lhs: str, rhs: str) -> None:
-        self.line(f"{self.x(lhs)} = {self.x(rhs)}")
-
-    def add(self, lhs: str, rhs: str) -> None:
-        self.line(f"{self.x(lhs)} += {self.x(rhs)}")
-
-    @contextlib.contextmanager
-    def loop(self, var: str, n: int) -> Iterator[None]:
-        self.line(f"for {var} in range({n}):")
-        self.level += 1
-        yield
-        self.level -= 1
-
-    @contextlib.contextmanager
-    def if_(self, cond: str) -> Iterator[None]:
-        self.line(f"if {self.x(cond)}:")
-        self.level += 1
-        yield
-        self.level -= 1
-
     def else_(self) -> None:
         self.line("else:")
         self.level += 1
-
-    def end_else(self) -> None:
-        self.level -= 1

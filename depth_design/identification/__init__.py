@@ -17,11 +17,9 @@
 
 Examples
 --------
->>> from dataclasses import replace
 >>> from depth_design.config import Config
 >>> from depth_design.identification import identify, run_experiment
->>> cfg = Config()
->>> cfg = replace(cfg, scenario=replace(cfg.scenario, discretization="zoh"))
+>>> cfg = Config().with_(scenario={"discretization": "zoh"})
 >>> ident = identify(run_experiment(cfg, seed=0).to_log())
 >>> round(ident.vehicle.a2, 2), ident.parameters["a2"].contains(cfg.vehicle.a2)
 (1.2, True)

@@ -199,11 +199,8 @@ def design_report(
 
     Examples
     --------
-    >>> from dataclasses import replace
     >>> from depth_design.config import Config
-    >>> cfg = Config()
-    >>> cfg = replace(cfg, scenario=replace(cfg.scenario, duration=8.0, steps=((1.0, 10.0),),
-    ...                                     disturbance=()))
+    >>> cfg = Config().with_(scenario={"duration": 8.0, "steps": [[1.0, 10.0]], "disturbance": []})
     >>> report = design_report(cfg)
     >>> report.sections[0].title, report.sections[0].status
     ('Summary', 'fail')

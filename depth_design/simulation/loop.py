@@ -33,11 +33,8 @@ process noise as one ``(n_steps, 4)`` array scaled by ``process_noise_std``
 
 Examples
 --------
->>> from dataclasses import replace
 >>> from depth_design.config import Config
->>> cfg = Config()
->>> cfg = replace(cfg, scenario=replace(cfg.scenario, duration=1.0, steps=((0.2, 1.0),),
-...                                        disturbance=()))
+>>> cfg = Config().with_(scenario={"duration": 1.0, "steps": [[0.2, 1.0]], "disturbance": []})
 >>> result = simulate(cfg)
 >>> result.t.shape, result.x.shape
 ((51,), (51, 4))

@@ -64,22 +64,25 @@ class BatchNoise:
         ``(3, B)``, the process normals ``(B, T, 4)`` (``(B, 0, 4)`` without process noise)
         and theirs ``(4, B)``; runs first, as each run's generator fills them. The noise of
         step ``j`` of run ``b`` is ``normals[b, j] · scale[:, b]`` (given noise: scale 1)."""
-        T = k1 - k0
-        if self.given_v is not None:
-            V = np.ascontiguousarray(self.given_v[:, k0:k1, :])
-        else:
-            V = np.empty((self.B, T, 3))
-            for b, g in enumerate(self.gen_v):
-                g.standard_normal(out=V[b])
-        if not self.has_w:
-            W = np.empty((self.B, 0, 4))
-        elif self.given_w is not None:
-            W = np.ascontiguousarray(self.given_w[:, k0:k1, :])
-        else:
-            W = np.empty((self.B, T, 4))
-            for b, g in enumerate(self.gen_w):
-                g.standard_normal(out=W[b])
+        V = self._normals(self.given_v, self.gen_v, k0, k1, 3)
+        W = (
+            self._normals(self.given_w, self.gen_w, k0, k1, 4)
+            if self.has_w
+            else np.empty((self.B, 0, 4))
+        )
         return V, self.v_scale, W, self.w_scale
+
+    def _normals(
+        self, given: np.ndarray | None, gens: list[np.random.Generator], k0: int, k1: int, m: int
+    ) -> np.ndarray:
+        """Steps ``k0 … k1−1`` of ``m`` normals ``(B, k1 − k0, m)``: the given ones, or
+        each run's generator's next ones."""
+        if given is not None:
+            return np.ascontiguousarray(given[:, k0:k1, :])
+        out = np.empty((self.B, k1 - k0, m))
+        for b, g in enumerate(gens):
+            g.standard_normal(out=out[b])
+        return out
 
 
 def check_batch_noise(arr: Any, B: int, n: int, width: int, name: str) -> np.ndarray:
