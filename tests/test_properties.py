@@ -82,8 +82,10 @@ def rows_in(duration: float, width: int) -> st.SearchStrategy[list[list[float]]]
     @st.composite
     def build(draw: Any) -> list[list[float]]:
         cuts = sorted(draw(st.lists(st.floats(0.0, duration), max_size=6)))
-        if width == 2:  # [t, level]
-            return [[t, draw(st.floats(-50.0, 50.0))] for t in cuts]
+        if width == 2:  # [t, level], to the millimetre: a step of 1e-308 m (drawn once) is
+            # no step a depth sensor resolves, and its overshoot in percent of its size
+            # overflows to inf or not as the last bits of the run's noise fall
+            return [[t, round(draw(st.floats(-50.0, 50.0)), 3)] for t in cuts]
         rows = []
         for a, b in zip(cuts[::2], cuts[1::2], strict=False):
             if b > a:
