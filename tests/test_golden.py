@@ -37,12 +37,19 @@ them at 1e-4 and above).
 Two kinds of value are located by a search, and are held to what the search can locate.
 The frequency of the peak sensitivity (``wms_rad_s``) is the argument of a maximum: ``|S|``
 is flat there (it moves as the square of the step), so a change of the last bits of ``|S|``
-moves the argument by about ``sqrt(eps) ≈ 1.5e-8`` of itself (measured: 1.5e-8 under
-Haswell's kernels); it is held to ``ARGMAX_TOL = 1e-6``. The disk margin and its gain and
-phase (``disk_*``) are the largest value on a grid placed around the coarse grid's largest
-point, and which point that is can change with the last bits (measured: 7e-10 of the value);
-they are held to ``PEAK_TOL = 1e-7``. Eigenvalues (``poles``) come in the order LAPACK finds
-them, which another BLAS changes: each recorded pole is compared with the nearest pole got.
+moves the argument by about ``sqrt(eps) ≈ 1.5e-8`` of itself, more where the peak is
+flatter (measured: 1.5e-8 under Haswell's kernels; 2.3e-6 under Sandybridge's for the
+Tustin loop's peak at 157 rad/s, by the Nyquist frequency); it is held to
+``ARGMAX_TOL = 1e-4``. A changed design is still caught, by the values beside it: a
+0.1 % change of the paper's ``kp`` moves the peak's frequency by 1e-5 to 1.3e-3 of itself
+and every loop's gain and phase margins by 2.5e-4 to 3.3e-4. A loop's poles are each held
+to ``TOL`` of the largest pole (an eigenvalue is computed to ``eps·‖A‖``: a pole at 3.9e-7
+beside poles near 1 moved by 1.1e-16 under Sandybridge's kernels). The disk margin and
+its gain and phase (``disk_*``) are the largest value on a grid placed around the coarse
+grid's largest point, and which point that is can change with the last bits (measured:
+7e-10 of the value); they are held to ``PEAK_TOL = 1e-7``. Eigenvalues (``poles``) come in
+the order LAPACK finds them, which another BLAS changes: each recorded pole is compared
+with the nearest pole got.
 
 One recorded result was wrong and is not compared: the Monte Carlo summary's
 stability and margins of a cascade or an LQI design. The flat layout computed
@@ -76,7 +83,7 @@ TOL = 1e-10
 #: relative on a mean of cancelling errors); it is held to its contract with the reference.
 BATCH_TOL = 1e-9
 #: The argument of a maximum found by a bounded search (see above).
-ARGMAX_TOL = 1e-6
+ARGMAX_TOL = 1e-4
 #: A largest value on a grid whose placement depends on the coarse grid's largest point.
 PEAK_TOL = 1e-7
 #: The values located by a search, by the last key of their path, and their tolerance.
@@ -104,31 +111,37 @@ def _scale(values: Any) -> float:
 
 
 def _differences(
-    want: Any, got: Any, path: str, out: list[str], tol: float = TOL, scale: float = 0.0
-) -> None:
+    want: Any, got: Any, path: str, out: list[str], tol: float = TOL, scale: float = 0.0,
+    fixed: bool = False,
+) -> None:  # fmt: skip
     """Collect where ``got`` differs from ``want`` beyond ``tol`` of each value's scale.
 
     A dict's values are scaled by the largest of them (its metrics side by side); a
-    list's elements by the largest element (one trajectory's samples).
+    list's elements by the largest element (one trajectory's samples); with ``fixed``,
+    everything below by ``scale`` (the poles of one loop, by the largest of them).
     """
     if isinstance(want, dict):
         if not isinstance(got, dict) or set(want) != set(got):
             keys = set(got) if isinstance(got, dict) else set()
             out.append(f"{path}: keys differ {sorted(set(want) ^ keys)}")
             return
-        s = _scale(want.values())
+        s = scale if fixed else _scale(want.values())
         for k in want:
-            g = _nearest_order(want[k], got[k]) if k == "poles" else got[k]
-            _differences(want[k], g, f"{path}.{k}", out, max(tol, LOCATED.get(k, 0.0)), s)
+            t = max(tol, LOCATED.get(k, 0.0))
+            if k == "poles":  # a loop's eigenvalues, each to eps of the largest: ‖A‖
+                g = _nearest_order(want[k], got[k])
+                _differences(want[k], g, f"{path}.{k}", out, t, _scale(want[k]), fixed=True)
+            else:
+                _differences(want[k], got[k], f"{path}.{k}", out, t, s, fixed)
     elif isinstance(want, list):
         if not isinstance(got, list) or len(want) != len(got):
             out.append(
                 f"{path}: length {len(want)} vs {len(got) if isinstance(got, list) else got}"
             )
             return
-        s = _scale(want)
+        s = scale if fixed else _scale(want)
         for i, (a, b) in enumerate(zip(want, got, strict=True)):
-            _differences(a, b, f"{path}[{i}]", out, tol, s)
+            _differences(a, b, f"{path}[{i}]", out, tol, s, fixed)
     else:
         a, b = _num(want), _num(got)
         if isinstance(a, float) and isinstance(b, float | int) and not isinstance(b, bool):
@@ -213,7 +226,12 @@ def test_the_scaled_tolerance_holds_near_zero_and_catches_a_change() -> None:
     # a peak's frequency is held to ARGMAX_TOL of itself, not to TOL
     _check({"wms_rad_s": 127.0}, {"wms_rad_s": 127.0 * (1 + 1e-8)}, "d")
     with pytest.raises(AssertionError, match="1 values differ"):
-        _check({"wms_rad_s": 127.0}, {"wms_rad_s": 127.0 * (1 + 1e-5)}, "d")
+        _check({"wms_rad_s": 127.0}, {"wms_rad_s": 127.0 * (1 + 1e-3)}, "d")
+    # a pole near zero is held to the largest pole of its loop, not to itself
+    small = {"poles": [[3.856933632473414e-07, 0.0], [0.99, 0.0]]}
+    _check(small, {"poles": [[3.856933631363191e-07, 0.0], [0.99, 0.0]]}, "d")
+    with pytest.raises(AssertionError, match="1 values differ"):
+        _check(small, {"poles": [[3.9e-07, 0.0], [0.99, 0.0]]}, "d")
 
 
 @pytest.fixture(autouse=True)
