@@ -3,6 +3,7 @@ source it compiles, the same numbers on one thread as on several."""
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import subprocess
@@ -58,12 +59,50 @@ def test_one_compile_serves_every_option_of_a_structure(path: str, params: str) 
 
 def test_the_cache_key_covers_every_compiled_source() -> None:
     files = set(kernel._sources())
-    for fn in [kernel.run_block, *COMPILED_HELPERS, *LAW_STEPS.values()]:
+    for fn in [kernel.run_block, *COMPILED_HELPERS]:
         assert Path(fn.__code__.co_filename).resolve() in {f.resolve() for f in files}
-    # the laws, the reference, the fault filter, the streamed metrics and the loop itself
+    # what the laws' steps are rendered from (the structures, the reference, the program),
+    # the fault filter, the streamed metrics and the loop itself
     names = {f.name for f in files}
-    assert {"kernel.py", "pid.py", "cascade.py", "lqi.py", "reference.py", "fault_filter.py",
-            "streamed.py", "runaxis.py", "compiled.py"} <= names  # fmt: skip
+    assert {"kernel.py", "pid.py", "cascade.py", "lqi.py", "reference.py", "program.py",
+            "base.py", "fault_filter.py", "streamed.py", "runaxis.py",
+            "compiled.py"} <= names  # fmt: skip
+    # the rendered steps: files of the cache folder, each named after its source's hash
+    simulate_batch([_short(load_config(EXAMPLES / "lqi.toml"))])
+    assert LAW_STEPS
+    for fn in LAW_STEPS.values():
+        path = Path(fn.__code__.co_filename)
+        digest = hashlib.sha256(path.read_bytes()).hexdigest()[:16]
+        assert path.parent == kernel.cache_dir() and path.stem == f"depth_design_step_{digest}"
+
+
+def test_each_law_is_stepped_as_its_program_writes_it() -> None:
+    # the batch engine's step, called from Python, against the python-control block the
+    # reference loop runs, over a reference and fed-back signals that clip the rudder and
+    # (cascade) the pitch command: equal to 1e-12 (the same operations in the same order;
+    # the block's NumPy matrix product may round its last bit apart)
+    from depth_design.system import build_models
+
+    rng = np.random.default_rng(3)
+    for name in ("passing_pid.toml", "cascade.toml", "lqi.toml"):
+        models = build_models(load_config(EXAMPLES / name))
+        c = models.config.controller
+        gains = np.array([[c.kp, c.ki, c.kd, c.u_limit]])
+        F, Bf = models.filter_model.A[..., None], models.filter_model.B[:, :1]
+        law = models.structure.batch_law([models.law], gains, F, Bf)
+        params, step = kernel.law_kernel(law)
+        ctl = models.law.controller()
+        x = np.zeros(ctl.nstates)
+        S = law.state.copy()
+        for k in range(300):
+            z_ref = 10.0 * (k >= 20) + 0.5 * np.sin(0.05 * k)
+            fed = rng.normal(0.0, [2.0, 0.2, 0.1, 0.1])
+            u_in = np.array([z_ref, *fed][: len(ctl.input_labels)])
+            delta, u_ref = ctl.output(k * models.ts, x, u_in)
+            x = ctl.dynamics(k * models.ts, x, u_in)
+            u, d, sat = step(params, S, 0, z_ref, *fed)
+            assert abs(u - u_ref) <= 1e-12 * max(1.0, abs(u_ref)), (name, k)
+            assert abs(d - delta) <= 1e-12 and sat == (d != u)
 
 
 def test_editing_a_compiled_source_changes_the_cache_folder(tmp_path: Path) -> None:

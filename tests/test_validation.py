@@ -65,9 +65,9 @@ EXEMPT = {
     "depth_design.core.validation.validate_dataclass": "called by the dataclasses on themselves",
     "depth_design.model.vehicle.measurement_matrix": "takes no argument",
     "depth_design.control.base.laws_of": "internal helper of the structures' batch laws",
+    "depth_design.control.base.batch_law_of": "internal helper of the structures' batch laws",
     "depth_design.control.base.compiled_step": "a decorator registering a compiled step",
     "depth_design.control.base.law_step": "compiled by numba inside the batch loop",
-    "depth_design.control.pid.pid_step": "compiled by numba inside the batch loop",
     "depth_design.control.base.relabel": "internal helper naming python-control's results",
     "depth_design.estimation.nis.nis_window_edges": "internal helper shared with the batch engine",
     "depth_design.estimation.nis.window_verdicts": "internal helper shared with the batch engine",
@@ -114,7 +114,7 @@ def test_unknown_keyword_is_a_type_error(qualname: str, func: Callable[..., Any]
 
 def _valid_arguments(tmp: Path) -> dict[str, dict[str, Any]]:
     """A valid call of every checked public function (the baseline of the invalid cases)."""
-    from depth_design.control.pid import pid_controller
+    from depth_design.control.pid import PidLaw, pid_controller
     from depth_design.model.vehicle import vehicle_ss
 
     cfg = short_config(2.0, steps=((0.5, 1.0),), disturbance=())
@@ -143,6 +143,7 @@ def _valid_arguments(tmp: Path) -> dict[str, dict[str, Any]]:
         "control.base.saturation_block": {"u_limit": 0.3, "ts": 0.02, "name": "s"},
         "control.pid.pid_controller": {"gains": Controller(), "ts": 0.02},
         "control.base.initial_state": {"controller": pid_controller(Controller(), 0.02)},
+        "control.base.written_step": {"law": PidLaw(Controller(), 0.02)},
         "control.pid.pid_law_ss": {"gains": Controller(), "ts": 0.02},
         "estimation.kalman.kalman_filter": {"kalman": cfg.kalman, "model": filter_model(cfg)},
         "estimation.kalman.steady_state_kalman_gain": {

@@ -10,9 +10,11 @@ A control structure — the paper's PID, the cascade, the LQI — is one module 
   models (:meth:`ControlStructure.build` → :class:`ControlLaw`): the saturated
   controller as a python-control block for the reference loop, its linear part
   as a state space for the loop analysis, and the continuous law it samples;
-* its **compiled step** for the batch engine (:meth:`ControlStructure.batch_law`
-  → :class:`BatchLaw`, and a step function registered with :func:`compiled_step`),
-  the same arithmetic run by run, compiled with numba by the engine;
+* its **step**, written once (:meth:`ControlLaw.export_step`, with a
+  :class:`StepWriter`): the exported controller renders it as C and Python, and the
+  batch engine as its compiled step (:meth:`ControlStructure.batch_law` →
+  :class:`BatchLaw`, whose constants are each run's), the same arithmetic run by run,
+  compiled with numba by the engine;
 * its **tuner search space** (:meth:`ControlStructure.search_space`) and how a
   searched vector is written into a design (:meth:`ControlStructure.apply`).
 
@@ -36,9 +38,17 @@ Examples
 
 from __future__ import annotations
 
+import hashlib
+import importlib.util
+import os
+import re
+import sys
+import threading
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from pathlib import Path
+from types import ModuleType
 from typing import TYPE_CHECKING, Any, ClassVar, Protocol
 
 import numpy as np
@@ -47,6 +57,7 @@ from ..core.errors import ConfigError
 from ..core.validation import InstanceOf, Interval, checked
 from ..model.discretization import DiscreteModel
 from ..model.vehicle import Vehicle
+from .program import KERNEL_INPUTS, Expr, LawProgram, kernel_source, lift
 
 if TYPE_CHECKING:
     import control as ct
@@ -56,6 +67,7 @@ __all__ = [
     "FEEDBACKS",
     "LAW_STEPS",
     "STATE_LAW_INPUTS",
+    "STEP_MODULE_PREFIX",
     "BatchLaw",
     "ControlLaw",
     "ControlStructure",
@@ -63,12 +75,14 @@ __all__ = [
     "LawSignals",
     "SearchSpace",
     "StepWriter",
+    "batch_law_of",
     "compiled_step",
     "initial_state",
     "law_step",
     "laws_of",
     "relabel",
     "saturation_block",
+    "written_step",
 ]
 
 #: Inputs of every control law's linear part: the reference and the fed-back signals.
@@ -256,11 +270,13 @@ class ControlLaw(ABC):
 
     def export_step(self, w: StepWriter, signals: LawSignals) -> tuple[Any, Any]:
         """Write the law's step, as its :meth:`controller` runs it, with the writer ``w``
-        (:class:`StepWriter`), for the exported controller.
+        (:class:`StepWriter`): the one definition of the step, from which the exported
+        controller (C, Python, JSON) and the batch engine's compiled step are rendered.
 
         Returns the command before saturation ``u`` and the saturated ``delta_cmd``; the
         step declares its constants and states and gives every state's next value.
-        A structure that does not write one cannot be exported (this default says so).
+        A structure that does not write one can be neither exported nor flown by the
+        batch engine (this default says so).
         """
         raise ConfigError(
             f"controller.structure {self.structure!r} has no exported step; the structures "
@@ -286,31 +302,84 @@ class ControlLaw(ABC):
 
 @dataclass(frozen=True)
 class BatchLaw:
-    """The laws of B runs as the compiled batch engine steps them.
+    """The laws of B runs as the compiled batch engine steps them: one step, written by
+    the laws' :meth:`ControlLaw.export_step`, and its constants for every run.
 
-    The engine (:mod:`depth_design.simulation.kernel`) calls, for run ``b`` at
-    every step, the step function registered for the class of ``params`` with
-    :func:`compiled_step`; it reads ``params`` and reads and writes the run's
-    column of ``state``.
+    The engine (:mod:`depth_design.simulation.kernel`) renders ``program`` as a step in
+    numba's subset of Python (:func:`~.program.kernel_source`, loaded by :meth:`load`)
+    and calls it for run ``b`` at every step: it reads the run's constants and reads
+    and writes the run's column of ``state``.
 
     Attributes
     ----------
-    params : NamedTuple
-        The runs' parameters: arrays with the runs on the last axis, and floats.
-        Its class must be defined at module level (the compiled code is cached on
-        disk by the types of its arguments).
+    structure : str
+        The structure's name (the name of the step's parameter class).
+    program : LawProgram
+        The step, as the first run's law wrote it (every run's law writes the same
+        operations; only the constants differ).
+    u, delta_cmd : Expr
+        The command before saturation and the saturated one, as the step computes them.
+    constants : dict of str to ndarray
+        Each of ``program``'s constants for every run, the runs on the last axis
+        (``(B,)``, ``(n, B)``, ``(n, m, B)``), in the order they were declared.
     state : ndarray, shape (n_state, B)
-        The laws' state at step 0 (float64; the engine steps a copy of it).
+        The laws' state at step 0 (float64 zeros, a row per state of ``program``; the
+        engine steps a copy of it).
     """
 
-    params: Any
+    structure: str
+    program: LawProgram
+    u: Expr
+    delta_cmd: Expr
+    constants: dict[str, np.ndarray]
     state: np.ndarray
+
+    @property
+    def source(self) -> str:
+        """The Python source of the step's module (:func:`~.program.kernel_source`)."""
+        return kernel_source(self.program, self.u, self.delta_cmd, self.class_name)
+
+    @property
+    def class_name(self) -> str:
+        """The name of the step's parameter class: ``PidKernelParams`` for ``"pid"``."""
+        words = re.split(r"[^A-Za-z0-9]+", self.structure)
+        return "".join(w[:1].upper() + w[1:] for w in words if w) + "KernelParams"
+
+    def load(self, folder: Path) -> tuple[Any, LawStep]:
+        """The runs' parameters and the step function, from the step's module.
+
+        The module (:attr:`source`) is written into ``folder`` as
+        ``depth_design_step_<hash>.py``, the hash that of its source, and imported once
+        per process; its step is registered for its parameter class with
+        :func:`compiled_step`. Its parameters are :attr:`constants` as an instance of
+        that class.
+
+        Examples
+        --------
+        >>> import tempfile
+        >>> from depth_design.config import Config
+        >>> from depth_design.system import build_models
+        >>> models = build_models(Config())
+        >>> law = models.structure.batch_law([models.law], np.array([[1.0, 0.5, 0.0, 0.3]]),
+        ...                                  np.zeros((4, 4, 1)), np.zeros((4, 1)))
+        >>> params, step = law.load(Path(tempfile.mkdtemp()))
+        >>> type(params).__name__, params._fields
+        ('PidKernelParams', ('KP', 'KI', 'KD', 'TS', 'U_LIMIT'))
+        >>> u, d, sat = step(params, law.state, 0, 1.0, 0.0, 0.0, 0.0, 0.0)
+        >>> float(u), float(d), bool(sat)  # u = 1·1 + 0.5·(0 + 1·ts): clipped at 0.3
+        (1.01, 0.3, True)
+        """
+        module = _load_step_module(self.source, folder)
+        cls = getattr(module, self.class_name)
+        return cls(**self.constants), LAW_STEPS[cls]
 
 
 #: A compiled law step: ``(params, state, b, z_ref, z, theta, q, delta_act) -> (u, d, sat)``.
 LawStep = Callable[..., tuple[float, float, bool]]
 #: Step function of each law parameter class (:func:`compiled_step`).
 LAW_STEPS: dict[type, LawStep] = {}
+#: The prefix of the step modules' names (and files) :meth:`BatchLaw.load` writes.
+STEP_MODULE_PREFIX = "depth_design_step_"
 
 
 def law_step(
@@ -324,10 +393,14 @@ def law_step(
 
     Examples
     --------
-    >>> import numpy as np
-    >>> from depth_design.control.pid import PidKernelParams
-    >>> P = PidKernelParams(*(np.array([v]) for v in (1.0, 0.0, 0.0, 0.3)), ts=0.1)
-    >>> u, d, sat = law_step(P, np.zeros((3, 1)), 0, 0.1, 0.0, 0.0, 0.0, 0.0)
+    >>> import tempfile
+    >>> from depth_design.config import Config
+    >>> from depth_design.system import build_models
+    >>> models = build_models(Config())
+    >>> law = models.structure.batch_law([models.law], np.array([[1.0, 0.0, 0.0, 0.3]]),
+    ...                                  np.zeros((4, 4, 1)), np.zeros((4, 1)))
+    >>> params, _ = law.load(Path(tempfile.mkdtemp()))
+    >>> u, d, sat = law_step(params, law.state, 0, 0.1, 0.0, 0.0, 0.0, 0.0)
     >>> float(u), float(d), bool(sat)
     (0.1, 0.1, False)
     """
@@ -339,13 +412,13 @@ def compiled_step(params_class: type) -> Callable[[LawStep], LawStep]:
     are ``params_class`` instances.
 
     The function, ``step(params, state, b, z_ref, z, theta, q, delta_act) -> (u, d,
-    sat)``, is written in the subset of Python that numba compiles: for run ``b`` it
-    takes the reference and the fed-back signals (``delta_act`` is the estimate's
-    actuator angle, or the true one with ``feedback = "truth"``), advances
-    ``state[:, b]`` and returns the command before saturation ``u``, the saturated
-    command ``d`` and whether it clipped ``sat``. It stays a plain function here (this
-    module does not import numba); the batch engine compiles it when it first runs a
-    batch of that structure.
+    sat)``, is written in the subset of Python that numba compiles (the modules
+    :func:`~.program.kernel_source` renders are): for run ``b`` it takes the reference
+    and the fed-back signals (``delta_act`` is the estimate's actuator angle, or the
+    true one with ``feedback = "truth"``), advances ``state[:, b]`` and returns the
+    command before saturation ``u``, the saturated command ``d`` and whether it clipped
+    ``sat``. It stays a plain function here (this module does not import numba); the
+    batch engine compiles it when it first runs a batch of that structure.
     """
 
     def register(fn: LawStep) -> LawStep:
@@ -353,6 +426,116 @@ def compiled_step(params_class: type) -> Callable[[LawStep], LawStep]:
         return fn
 
     return register
+
+
+def _load_step_module(source: str, folder: Path) -> ModuleType:
+    """The module of a law's step (``source``, from :func:`~.program.kernel_source`),
+    written into ``folder`` (unless it is there already) and imported once per process
+    under the name ``depth_design_step_<hash of source>``; its step registered for its
+    parameter class (:func:`compiled_step`).
+
+    The file is written whole or not at all (a temporary file renamed), so that
+    processes sharing the folder never read half of it.
+    """
+    name = STEP_MODULE_PREFIX + hashlib.sha256(source.encode()).hexdigest()[:16]
+    module = sys.modules.get(name)
+    if module is None:
+        path = Path(folder) / f"{name}.py"
+        if not (path.is_file() and path.read_text() == source):
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_name(f".{name}.{os.getpid()}.{threading.get_ident()}.tmp")
+            tmp.write_text(source)
+            os.replace(tmp, path)
+        spec = importlib.util.spec_from_file_location(name, path)
+        if spec is None or spec.loader is None:
+            raise ImportError(f"cannot import the law step module {str(path)!r}")
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        try:
+            spec.loader.exec_module(module)
+        except BaseException:
+            del sys.modules[name]
+            raise
+    # its parameter class: registered here too when the module was imported by name
+    # (the batch engine's cache names the classes of the steps compiled into it)
+    for value in vars(module).values():
+        if isinstance(value, type) and value.__module__ == name:
+            compiled_step(value)(module.step)
+    return module
+
+
+@checked(law=InstanceOf(ControlLaw, "a ControlLaw"))
+def written_step(law: ControlLaw) -> tuple[LawProgram, Expr, Expr]:
+    """``law``'s step as its :meth:`ControlLaw.export_step` writes it, on the inputs the
+    batch engine passes (:data:`~.program.KERNEL_INPUTS`): the program, ``u`` and
+    ``delta_cmd``.
+
+    Examples
+    --------
+    >>> from depth_design.config import Config
+    >>> from depth_design.system import build_models
+    >>> program, u, d = written_step(build_models(Config()).law)
+    >>> list(program.states), list(program.constants)
+    (['pid_I', 'pid_e_prev', 'pid_primed'], ['KP', 'KI', 'KD', 'TS', 'U_LIMIT'])
+    """
+    w = LawProgram()
+    signals = LawSignals(*(w.input(name) for name in KERNEL_INPUTS))
+    u, d = law.export_step(w, signals)
+    w.check_complete()
+    return w, lift(u), lift(d)
+
+
+def batch_law_of(
+    structure: str, laws: Sequence[ControlLaw], per_run: Mapping[str, np.ndarray]
+) -> BatchLaw:
+    """The :class:`BatchLaw` of runs flying ``laws`` (one per run; one object may serve
+    many runs, its step written once): each constant taken from the run's law, but those
+    of ``per_run`` (name → ``(…, B)`` array), which the batch gives for each run.
+
+    Raises
+    ------
+    ConfigError
+        When two runs' laws write different steps (not only different constants), or a
+        constant of ``per_run`` does not have the shape the step's constant has, for B
+        runs.
+    """
+    if not laws:
+        raise ConfigError("a batch law needs at least one run's law; got none")
+    index: dict[int, int] = {}
+    written: list[tuple[LawProgram, Expr, Expr]] = []
+    rows = np.empty(len(laws), dtype=np.int64)
+    for r, law in enumerate(laws):
+        k = index.get(id(law))
+        if k is None:
+            k = index[id(law)] = len(written)
+            written.append(written_step(law))
+        rows[r] = k
+    program, u, d = written[0]
+    first = kernel_source(program, u, d, "Step")
+    for i, (p, pu, pd) in enumerate(written[1:], 1):
+        shapes = [c.value.shape for c in p.constants.values()]
+        if kernel_source(p, pu, pd, "Step") != first or shapes != [
+            c.value.shape for c in program.constants.values()
+        ]:
+            raise ConfigError(
+                f"the laws of one batch must write the same step; run {int(np.argmax(rows == i))}"
+                f"'s {structure} law differs from run 0's in more than its constants"
+            )
+    B = len(laws)
+    constants: dict[str, np.ndarray] = {}
+    for name, c in program.constants.items():
+        if name in per_run:
+            value = np.asarray(per_run[name], dtype=float)
+            if value.shape != (*c.value.shape, B):
+                raise ConfigError(
+                    f"the batch's {name} must have shape {(*c.value.shape, B)} (the step's "
+                    f"constant for {B} runs); got {value.shape}"
+                )
+        else:
+            value = np.stack([p.constants[name].value for p, _, _ in written], axis=-1)[..., rows]
+        constants[name] = np.ascontiguousarray(value, dtype=float)
+    state = np.zeros((len(program.states), B))
+    return BatchLaw(structure, program, u, d, constants, state)
 
 
 @dataclass(frozen=True)
@@ -451,7 +634,6 @@ class ControlStructure(ABC):
     def build(self, ctx: LawContext) -> ControlLaw:
         """The design's law from its parameters and models."""
 
-    @abstractmethod
     def batch_law(
         self,
         laws: Sequence[ControlLaw],
@@ -459,7 +641,9 @@ class ControlStructure(ABC):
         A: np.ndarray,
         B: np.ndarray,
     ) -> BatchLaw:
-        """The laws of B runs, for the compiled batch engine.
+        """The laws of B runs, for the compiled batch engine: their step as their
+        :meth:`ControlLaw.export_step` writes it, each run's constants from its law but
+        those the batch gives per run (:meth:`run_constants`).
 
         Parameters
         ----------
@@ -474,9 +658,18 @@ class ControlStructure(ABC):
         Returns
         -------
         BatchLaw
-            Parameters of a class with a step registered by :func:`compiled_step`,
-            and the laws' initial state.
+            The step and every run's constants and initial state.
         """
+        laws = list(laws)
+        return batch_law_of(self.name, laws, self.run_constants(laws, gains, A, B))
+
+    def run_constants(
+        self, laws: Sequence[ControlLaw], gains: np.ndarray, A: np.ndarray, B: np.ndarray
+    ) -> dict[str, np.ndarray]:
+        """The constants of the step the batch gives for each run (runs last) instead of
+        taking them from the run's law (the arguments of :meth:`batch_law`): here the
+        command limit ``U_LIMIT``, a campaign's ``u_limit_deg``."""
+        return {"U_LIMIT": np.asarray(gains, dtype=float)[:, 3]}
 
     @abstractmethod
     def search_space(self) -> SearchSpace:

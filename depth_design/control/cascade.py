@@ -23,7 +23,8 @@ blocks:
 
 :meth:`CascadeLaw.law_ss` is its linear part (no limit active) from
 ``[z_ref, z, theta, q]`` to ``u``, the law the analysis closes with the filter;
-:func:`cascade_step` the same step for one run of the compiled batch engine.
+:meth:`CascadeLaw.export_step` its step written once (the exported controller's and,
+run by run, the compiled batch engine's).
 
 Examples
 --------
@@ -46,35 +47,29 @@ Examples
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, replace
-from typing import TYPE_CHECKING, Any, ClassVar, NamedTuple
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
-from ..core.compiled import clip
 from ..core.params import param
 from ..core.validation import Interval, validate_dataclass
 from .base import (
     CONTROL_LAW_INPUTS,
-    BatchLaw,
     LawContext,
     LawSignals,
     StepWriter,
-    compiled_step,
     relabel,
     saturation_block,
 )
 from .reference import (
     REFERENCE_OUTPUTS,
-    REFERENCE_STATE_ROWS,
     ModelFollowingLaw,
     ModelFollowingStructure,
     ReferenceModel,
     ShapedReference,
     model_following_parameters,
-    reference_command,
-    reference_update,
 )
 
 if TYPE_CHECKING:
@@ -84,11 +79,9 @@ __all__ = [
     "CASCADE",
     "CASCADE_THETA_HEADROOM_DEG",
     "Cascade",
-    "CascadeKernelParams",
     "CascadeLaw",
     "CascadeStructure",
     "cascade_block",
-    "cascade_step",
 ]
 
 _NON_NEGATIVE = Interval(0.0, None, "left")
@@ -300,52 +293,6 @@ class CascadeLaw(ModelFollowingLaw):
         } | model_following_parameters(self.ctx, ref)  # fmt: skip
 
 
-class CascadeKernelParams(NamedTuple):
-    """The cascades of B runs as the compiled engine steps them (:func:`cascade_step`):
-    the shaped reference's fields (:func:`~.reference.reference_arrays`), then the
-    cascade's gains and limits (runs last)."""
-
-    K: np.ndarray
-    kzm: np.ndarray
-    thm: np.ndarray
-    ulm: np.ndarray
-    tsu0: np.ndarray
-    Am: np.ndarray
-    Bm: np.ndarray
-    kz: np.ndarray
-    kiz: np.ndarray
-    ktheta: np.ndarray
-    kq: np.ndarray
-    theta_lim: np.ndarray  # rad
-    lim: np.ndarray  # rad
-    ts: float
-
-
-@compiled_step(CascadeKernelParams)
-def cascade_step(
-    P: CascadeKernelParams, S: np.ndarray, b: int, z_ref: float, z: float, theta: float,
-    q: float, delta_act: float,
-) -> tuple[float, float, bool]:  # fmt: skip
-    """Run ``b``'s cascade step (:func:`cascade_block`), fed back ``z, θ, q``.
-
-    State rows: the reference's (:data:`~.reference.REFERENCE_STATE_ROWS`), then the
-    depth-error integral, grown only when neither the pitch command nor the rudder
-    clipped (conditional integration).
-    """
-    u_m = reference_command(P, S, b, z_ref)
-    e = S[0, b] - z
-    raw = S[1, b] + P.kz[b] * e + P.kiz[b] * (S[6, b] + e * P.ts)
-    theta_c = clip(raw, P.theta_lim[b])
-    theta_clipped = raw - theta_c != 0.0
-    u = u_m + P.ktheta[b] * (theta_c - theta) + P.kq[b] * (S[2, b] - q)
-    d = clip(u, P.lim[b])
-    sat = d != u
-    if not (theta_clipped or sat):
-        S[6, b] = S[6, b] + e * P.ts
-    reference_update(P, S, b, u_m, z_ref)
-    return u, d, sat
-
-
 class CascadeStructure(ModelFollowingStructure):
     """Outer depth PI → limited pitch command → inner pitch PD, on a shaped reference.
 
@@ -364,18 +311,6 @@ class CascadeStructure(ModelFollowingStructure):
         ("log10:cascade.ktheta", -1.3, 1.3),
         ("log10:cascade.kq", -1.3, 1.3),
     )
-
-    def kernel_law(
-        self, laws: Sequence[Any], reference: dict[str, np.ndarray], u_limit: np.ndarray
-    ) -> BatchLaw:
-        g = [law.gains for law in laws]
-        params = CascadeKernelParams(
-            **reference, kz=np.array([c.kz for c in g]), kiz=np.array([c.kiz for c in g]),
-            ktheta=np.array([c.ktheta for c in g]), kq=np.array([c.kq for c in g]),
-            theta_lim=np.array([math.radians(c.theta_limit_deg) for c in g]),
-            lim=np.asarray(u_limit, dtype=float), ts=float(laws[0].ts),
-        )  # fmt: skip
-        return BatchLaw(params, np.zeros((REFERENCE_STATE_ROWS + 1, len(laws))))
 
     def apply_gains(self, config: Any, values: Mapping[str, float]) -> Cascade:
         return replace(

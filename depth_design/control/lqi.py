@@ -20,8 +20,8 @@ the paper's PID).
 The controller the reference loop runs is a python-control
 :class:`~control.InterconnectedSystem` of ``reference``, ``lqi`` and
 ``saturation`` blocks; :meth:`LqiLaw.law_ss` is its linear part from
-``[z_ref, z, theta, q, delta_act]`` to ``u``, and :func:`lqi_step` the same
-step for one run of the compiled batch engine.
+``[z_ref, z, theta, q, delta_act]`` to ``u``, and :meth:`LqiLaw.export_step` its step
+written once (the exported controller's and, run by run, the compiled batch engine's).
 
 Examples
 --------
@@ -38,36 +38,30 @@ Examples
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, replace
-from typing import TYPE_CHECKING, Any, ClassVar, NamedTuple
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
-from ..core.compiled import clip
 from ..core.params import param
 from ..core.validation import Interval, Optional, Vector, validate_dataclass
 from ..model.discretization import DiscreteModel
 from .base import (
     STATE_LAW_INPUTS,
-    BatchLaw,
     LawContext,
     LawSignals,
     StepWriter,
-    compiled_step,
     relabel,
     saturation_block,
 )
 from .reference import (
     REFERENCE_OUTPUTS,
-    REFERENCE_STATE_ROWS,
     ModelFollowingLaw,
     ModelFollowingStructure,
     ReferenceModel,
     ShapedReference,
     model_following_parameters,
-    reference_command,
-    reference_update,
 )
 
 if TYPE_CHECKING:
@@ -76,13 +70,11 @@ if TYPE_CHECKING:
 __all__ = [
     "LQI",
     "Lqi",
-    "LqiKernelParams",
     "LqiLaw",
     "LqiStructure",
     "augmented_model",
     "lqi_block",
     "lqi_gain",
-    "lqi_step",
 ]
 
 _NON_NEGATIVE = Interval(0.0, None, "left")
@@ -317,50 +309,6 @@ class LqiLaw(ModelFollowingLaw):
         } | model_following_parameters(self.ctx, self.reference)  # fmt: skip
 
 
-class LqiKernelParams(NamedTuple):
-    """The LQIs of B runs as the compiled engine steps them (:func:`lqi_step`): the shaped
-    reference's fields (:func:`~.reference.reference_arrays`), then the state gain
-    ``Kx`` (4, B), the integral's gain ``Kxi`` (B,) and the limit (runs last)."""
-
-    K: np.ndarray
-    kzm: np.ndarray
-    thm: np.ndarray
-    ulm: np.ndarray
-    tsu0: np.ndarray
-    Am: np.ndarray
-    Bm: np.ndarray
-    Kx: np.ndarray
-    Kxi: np.ndarray
-    lim: np.ndarray  # rad
-    ts: float
-
-
-@compiled_step(LqiKernelParams)
-def lqi_step(
-    P: LqiKernelParams, S: np.ndarray, b: int, z_ref: float, z: float, theta: float,
-    q: float, delta_act: float,
-) -> tuple[float, float, bool]:  # fmt: skip
-    """Run ``b``'s LQI step (:func:`lqi_block`), fed back ``z, θ, q, δ_act``.
-
-    ``u = u_m − Kx·(x − x_m) − Kxi·ξ``; state rows: the reference's
-    (:data:`~.reference.REFERENCE_STATE_ROWS`), then ``ξ``, the depth-error integral,
-    held when the rudder clipped.
-    """
-    u_m = reference_command(P, S, b, z_ref)
-    Kx = P.Kx
-    fb = (
-        Kx[0, b] * (z - S[0, b]) + Kx[1, b] * (theta - S[1, b])
-        + Kx[2, b] * (q - S[2, b]) + Kx[3, b] * (delta_act - S[3, b])
-    )  # fmt: skip
-    u = u_m - fb - P.Kxi[b] * S[6, b]
-    d = clip(u, P.lim[b])
-    sat = d != u
-    if not sat:
-        S[6, b] = S[6, b] + P.ts * (S[0, b] - z)
-    reference_update(P, S, b, u_m, z_ref)
-    return u, d, sat
-
-
 class LqiStructure(ModelFollowingStructure):
     """State feedback on the filter's whole estimate and the depth-error integral.
 
@@ -381,16 +329,6 @@ class LqiStructure(ModelFollowingStructure):
         ("log10:lqi.q_diag[3]", -4.0, 2.0),
         ("log10:lqi.q_diag[4]", -3.0, 3.0),
     )
-
-    def kernel_law(
-        self, laws: Sequence[Any], reference: dict[str, np.ndarray], u_limit: np.ndarray
-    ) -> BatchLaw:
-        K = np.array([law.K for law in laws]).T  # (5, B)
-        params = LqiKernelParams(
-            **reference, Kx=np.ascontiguousarray(K[:4]), Kxi=np.ascontiguousarray(K[4]),
-            lim=np.asarray(u_limit, dtype=float), ts=float(laws[0].ts),
-        )  # fmt: skip
-        return BatchLaw(params, np.zeros((REFERENCE_STATE_ROWS + 1, len(laws))))
 
     def apply_gains(self, config: Any, values: Mapping[str, float]) -> Lqi:
         w = tuple(values[f"lqi.q_diag[{i}]"] for i in range(5))

@@ -18,9 +18,9 @@ The controller the reference loop runs is an :class:`control.InterconnectedSyste
 The saturated command is fed back into the ``pid`` block, whose state update
 implements the paper's anti-windup (NOTES 8): when ``delta_cmd ≠ u`` the step's
 ``e·ts`` is not added to the integral (conditional integration).
-:func:`pid_law_ss` is its linear part, :func:`pid_step` the same step for one run of
-the compiled batch engine (its parameters :class:`PidKernelParams`), and :class:`Pid`
-the structure the registry lists.
+:func:`pid_law_ss` is its linear part, :meth:`PidLaw.export_step` its step written once
+(the exported controller's and, run by run, the compiled batch engine's), and
+:class:`Pid` the structure the registry lists.
 
 Examples
 --------
@@ -38,22 +38,19 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import replace
-from typing import TYPE_CHECKING, Any, ClassVar, NamedTuple
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
-from ..core.compiled import clip
 from ..core.validation import HasAttributes, Interval, checked
 from .base import (
     CONTROL_LAW_INPUTS,
-    BatchLaw,
     ControlLaw,
     ControlStructure,
     LawContext,
     LawSignals,
     SearchSpace,
     StepWriter,
-    compiled_step,
     initial_state,
     saturation_block,
 )
@@ -64,12 +61,10 @@ if TYPE_CHECKING:
 __all__ = [
     "PID",
     "Pid",
-    "PidKernelParams",
     "PidLaw",
     "initial_state",
     "pid_controller",
     "pid_law_ss",
-    "pid_step",
 ]
 
 _GAINS = HasAttributes(("kp", "ki", "kd", "u_limit_deg"), "a Controller")
@@ -209,7 +204,19 @@ class PidLaw(ControlLaw):
         return pid_law_ss(replace(self.gains, ki=0.0), self.ts)
 
     def export_step(self, w: StepWriter, signals: LawSignals) -> tuple[Any, Any]:
-        """The ``pid`` block's step (:func:`pid_controller`), the same operations in order."""
+        """The ``pid`` block's step (:func:`pid_controller`), the same operations in order.
+
+        Examples
+        --------
+        >>> from depth_design.control.base import written_step
+        >>> from depth_design.control.program import KERNEL
+        >>> from depth_design.control.settings import Controller
+        >>> program, u, d = written_step(PidLaw(Controller(), ts=0.02))
+        >>> for name, value in program.lets[:2]:
+        ...     print(name, "=", KERNEL.render(value))
+        e = (z_ref - fb_z)
+        derivative = ((s_pid_primed * (v_e - s_pid_e_prev)) / P.TS[b])
+        """
         kp = w.const("KP", self.kp, "rad/m", "proportional gain (controller.kp)")
         ki = w.const("KI", self.ki, "rad/(m·s)", "integral gain (controller.ki)")
         kd = w.const("KD", self.kd, "rad·s/m", "derivative gain (controller.kd)")
@@ -244,53 +251,6 @@ class PidLaw(ControlLaw):
         }  # fmt: skip
 
 
-class PidKernelParams(NamedTuple):
-    """The PIDs of B runs as the compiled engine steps them (:func:`pid_step`)."""
-
-    kp: np.ndarray
-    ki: np.ndarray
-    kd: np.ndarray
-    lim: np.ndarray  # rad
-    ts: float
-
-
-@compiled_step(PidKernelParams)
-def pid_step(
-    P: PidKernelParams, S: np.ndarray, b: int, z_ref: float, z: float, theta: float,
-    q: float, delta_act: float,
-) -> tuple[float, float, bool]:  # fmt: skip
-    """Run ``b``'s PID step: the same float operations as the ``pid`` block.
-
-    ``e = z_ref − z``, the candidate integral ``I + e·ts``,
-    ``u = kp·e + ki·(I + e·ts) + kd·(e − e_prev)/ts`` (no derivative at k = 0),
-    ``δ = clip(u, ±u_limit)``, and the integral kept when ``δ ≠ u``. State rows:
-    the integral, the previous error, and whether a step has run.
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> P = PidKernelParams(*(np.array([v]) for v in (1.0, 0.5, 0.0, 0.3)), ts=0.1)
-    >>> S = np.zeros((3, 1))
-    >>> u, d, sat = pid_step(P, S, 0, 1.0, 0.0, 0.0, 0.0, 0.0)  # u = 1 + 0.5·0.1
-    >>> float(u), float(d), bool(sat)  # clipped at the limit
-    (1.05, 0.3, True)
-    >>> float(S[0, 0])  # the integral held
-    0.0
-    """
-    e = z_ref - z
-    cand = S[0, b] + e * P.ts
-    u = P.kp[b] * e + P.ki[b] * cand
-    if S[2, b] != 0.0:
-        u += P.kd[b] * ((e - S[1, b]) / P.ts)
-    d = clip(u, P.lim[b])
-    sat = d != u
-    if not sat:
-        S[0, b] = cand
-    S[1, b] = e
-    S[2, b] = 1.0
-    return u, d, sat
-
-
 _SPACE = (
     ("log10:controller.kp", -3.0, 0.0),
     ("log10:controller.ki", -5.0, -1.0),
@@ -310,14 +270,12 @@ class Pid(ControlStructure):
     def build(self, ctx: LawContext) -> PidLaw:
         return PidLaw(ctx.sections["controller"], ctx.ts)
 
-    def batch_law(
+    def run_constants(
         self, laws: Sequence[ControlLaw], gains: np.ndarray, A: np.ndarray, B: np.ndarray
-    ) -> BatchLaw:
+    ) -> dict[str, np.ndarray]:
         """Each run's ``[kp, ki, kd, u_limit]`` row of ``gains`` (a campaign may vary them)."""
         g = np.asarray(gains, dtype=float)
-        kp, ki, kd, lim = (np.ascontiguousarray(g[:, i]) for i in range(4))
-        params = PidKernelParams(kp=kp, ki=ki, kd=kd, lim=lim, ts=float(laws[0].ts))
-        return BatchLaw(params, np.zeros((3, g.shape[0])))
+        return {name: g[:, i] for i, name in enumerate(("KP", "KI", "KD", "U_LIMIT"))}
 
     def search_space(self) -> SearchSpace:
         """``kp``, ``ki``, ``kd`` on log scales."""

@@ -28,11 +28,11 @@ limit. ``Δz_ref,0 = 0``.
 
 :class:`ReferenceModel` holds the parameters; :class:`ShapedReference` is the
 model built once for a design (its gain, its python-control block and state
-space); :func:`reference_arrays`, :func:`reference_command` and
-:func:`reference_update` are the same model for one run of the compiled batch
-engine. What the two model-following designs share besides — their step order
-in that engine (:meth:`ModelFollowingStructure.kernel_law`) and the part of the tuner's search
-that shapes the reference (:data:`REFERENCE_SEARCH`) — is here too.
+space, and its step written once, :meth:`ShapedReference.export_step`, the part of
+the law's step the exported controller and the compiled batch engine run). What the
+two model-following designs share besides — the constants the batch engine gives
+each run (:meth:`ModelFollowingStructure.run_constants`) and the part of the tuner's
+search that shapes the reference (:data:`REFERENCE_SEARCH`) — is here too.
 
 Examples
 --------
@@ -60,13 +60,11 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
-from ..core.compiled import clip, compiled_helper
 from ..core.errors import ConfigError
 from ..core.params import param
 from ..core.validation import Interval, validate_dataclass
 from ..model.discretization import DiscreteModel
 from .base import (
-    BatchLaw,
     ControlLaw,
     ControlStructure,
     LawContext,
@@ -81,17 +79,13 @@ if TYPE_CHECKING:
 __all__ = [
     "REFERENCE_OUTPUTS",
     "REFERENCE_SEARCH",
-    "REFERENCE_STATE_ROWS",
     "ModelFollowingLaw",
     "ModelFollowingStructure",
     "ReferenceModel",
     "ShapedReference",
     "apply_reference_search",
     "model_following_parameters",
-    "reference_arrays",
-    "reference_command",
     "reference_poles",
-    "reference_update",
     "shaped_reference",
 ]
 
@@ -305,67 +299,6 @@ class ShapedReference:
         )  # fmt: skip
 
 
-#: Rows of a model-following law's state (``(n_state, B)``) that its reference uses:
-#: ``x_m`` (4), the previous reference and whether a step has run; the law's own follow.
-REFERENCE_STATE_ROWS = 6
-
-
-def reference_arrays(
-    refs: Sequence[ShapedReference], u_limit: np.ndarray, A: np.ndarray, B: np.ndarray
-) -> dict[str, np.ndarray]:
-    """The shaped references of B runs as arrays for the compiled step (runs last).
-
-    Parameters
-    ----------
-    refs : sequence of ShapedReference
-        Each run's reference (one object may serve many runs).
-    u_limit : ndarray, shape (B,)
-        Each run's rudder limit [rad]; the model's command limit is ``u_fraction`` of it.
-    A, B : ndarray, shapes (4, 4, B) and (4, B)
-        Each run's filter model, which its reference flies.
-
-    Returns
-    -------
-    dict of str to ndarray
-        ``K`` (4, B), ``kzm``, ``thm`` (the pitch-command limit), ``ulm`` (the command
-        limit), ``tsu0`` (``ts·u0``), each (B,), and ``Am`` (4, 4, B), ``Bm`` (4, B): the
-        fields :func:`reference_command` and :func:`reference_update` read.
-    """
-    return {
-        "K": np.ascontiguousarray(np.array([r.K for r in refs]).T),
-        "kzm": np.array([r.kz for r in refs]),
-        "thm": np.array([r.theta_limit for r in refs]),
-        "ulm": np.array([r.u_fraction for r in refs]) * np.asarray(u_limit, dtype=float),
-        "tsu0": np.array([r.ts * r.u0 for r in refs]),
-        "Am": np.ascontiguousarray(A, dtype=float),
-        "Bm": np.ascontiguousarray(B, dtype=float),
-    }
-
-
-@compiled_helper
-def reference_command(P: Any, S: np.ndarray, b: int, z_ref: float) -> float:
-    """Run ``b``'s model command ``u_m,k`` (:meth:`ShapedReference.block`'s ``command``)
-    from its state ``S[:6, b]`` and the fields of :func:`reference_arrays` in ``P``."""
-    theta_ff = S[5, b] * (z_ref - S[4, b]) / P.tsu0[b]
-    theta_c = clip(theta_ff + P.kzm[b] * (z_ref - S[0, b]), P.thm[b])
-    K = P.K
-    u = K[1, b] * (theta_c - S[1, b]) - K[2, b] * S[2, b] - K[3, b] * S[3, b]
-    return clip(u, P.ulm[b])
-
-
-@compiled_helper
-def reference_update(P: Any, S: np.ndarray, b: int, u_m: float, z_ref: float) -> None:
-    """``x_m,k+1 = A x_m,k + B u_m,k`` for run ``b``; the reference remembered."""
-    A = P.Am
-    x0, x1, x2, x3 = S[0, b], S[1, b], S[2, b], S[3, b]
-    for i in range(4):
-        S[i, b] = (A[i, 0, b] * x0 + A[i, 1, b] * x1 + A[i, 2, b] * x2 + A[i, 3, b] * x3) + P.Bm[
-            i, b
-        ] * u_m
-    S[4, b] = z_ref
-    S[5, b] = 1.0
-
-
 # --------------------------------------------------------------------------- shared by the
 # model-following designs (the cascade, the LQI)
 
@@ -457,7 +390,7 @@ def shaped_reference(ctx: LawContext) -> ShapedReference:
 
 class ModelFollowingStructure(ControlStructure):
     """What the model-following structures share: the shaped reference (``[reference]``)
-    and its part of the search; each declares its own section, law, batch law and gains.
+    and its part of the search; each declares its own section, law and gains.
 
     Attributes
     ----------
@@ -476,24 +409,18 @@ class ModelFollowingStructure(ControlStructure):
     def build(self, ctx: LawContext) -> ModelFollowingLaw:
         return self.law_class(ctx, ctx.sections[self.section], shaped_reference(ctx))
 
-    def batch_law(
+    def run_constants(
         self, laws: Sequence[ControlLaw], gains: np.ndarray, A: np.ndarray, B: np.ndarray
-    ) -> BatchLaw:
+    ) -> dict[str, np.ndarray]:
+        """The command limits of ``gains`` (the rudder's, and the model's ``u_fraction``
+        of it) and each run's filter model ``A``, ``B``, which its reference flies."""
         laws_ = laws_of(laws, self.law_class)
         u_limit = np.asarray(gains, dtype=float)[:, 3]
-        ref = reference_arrays([law.reference for law in laws_], u_limit, A, B)
-        return self.kernel_law(laws_, ref, u_limit)
-
-    @abstractmethod
-    def kernel_law(
-        self, laws: Sequence[Any], reference: dict[str, np.ndarray], u_limit: np.ndarray
-    ) -> BatchLaw:
-        """The runs' parameters (with the fields of ``reference``, from
-        :func:`reference_arrays`) and initial state (:data:`REFERENCE_STATE_ROWS` rows for
-        the reference, then the law's own) for the structure's compiled step, whose
-        order is: the model's command (:func:`reference_command`), the law's command,
-        ``δ_cmd = clip(u, ±u_limit)``, the law's integral with its anti-windup, the
-        model's update (:func:`reference_update`)."""
+        fractions = np.array([law.reference.u_fraction for law in laws_])
+        return {
+            "REF_A": np.asarray(A, dtype=float), "REF_B": np.asarray(B, dtype=float),
+            "REF_U_LIMIT": fractions * u_limit, "U_LIMIT": u_limit,
+        }  # fmt: skip
 
     def search_space(self) -> SearchSpace:
         """Its own gains' search, then the shaped reference's (:data:`REFERENCE_SEARCH`)."""

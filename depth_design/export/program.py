@@ -1,13 +1,9 @@
-"""A control law's step as a small program, written once and rendered in C and Python.
+"""A control law's step as a small program, rendered in C and Python for the export.
 
-A law writes its step (:meth:`~depth_design.control.base.ControlLaw.export_step`) with
-a :class:`LawProgram`, the :class:`~depth_design.control.base.StepWriter` of the
-exporter: it declares its constants and states, names its intermediate values and
-gives every state's next value. The values are :class:`Expr` trees; a
-:class:`Dialect` renders them with full parentheses, so that the target evaluates
-them in the order Python does (left to right), the order of the reference loop's
-python-control blocks, and a ``select`` rather than a branch, so that the rendered
-step is one straight sequence of assignments.
+The program and its dialects live in :mod:`depth_design.control.program`, beside the
+:class:`~depth_design.control.base.StepWriter` every structure writes its step with
+(the batch engine's compiled step is rendered from the same program); the exporter
+takes them from here.
 
 Examples
 --------
@@ -24,342 +20,30 @@ Examples
 
 from __future__ import annotations
 
-import keyword
-import math
-import re
-from collections.abc import Iterator, Sequence
-from dataclasses import dataclass, field
-from typing import Any
-
-import numpy as np
-
-from ..core.errors import ConfigError
-
-__all__ = ["C_DOUBLE", "C_FLOAT", "PYTHON", "Constant", "Dialect", "Expr", "LawProgram", "State"]
-
-_BINARY = ("+", "-", "*", "/")
-_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
-#: C keywords and the names the generated code uses itself.
-_RESERVED = {
-    "auto", "break", "case", "char", "const", "continue", "default", "do", "double", "else",
-    "enum", "extern", "float", "for", "goto", "if", "inline", "int", "long", "register",
-    "restrict", "return", "short", "signed", "sizeof", "static", "struct", "switch",
-    "typedef", "union", "unsigned", "void", "volatile", "while", "s", "y", "valid", "z_ref",
-    "clip", "real", "math", "i", "j", "k", "state", "init", "step", "x", "y_held",
-}  # fmt: skip
-
-
-class Expr:
-    """A value of a law's step: a literal, a name, an element of a constant, or an operation.
-
-    Attributes
-    ----------
-    op : str
-        ``"lit"``, ``"const"``, ``"state"``, ``"local"``, ``"input"``, ``"index"``,
-        ``"+"``, ``"-"``, ``"*"``, ``"/"``, ``"neg"``, ``"clip"``, ``"select"``, ``"ne"``
-        or ``"or"``.
-    args : tuple
-        The operands (for ``"lit"`` the float; for a name the name; for ``"index"``
-        the constant's name and the indices).
-    """
-
-    __slots__ = ("args", "op")
-
-    def __init__(self, op: str, *args: Any) -> None:
-        self.op = op
-        self.args = args
-
-    def _bin(self, op: str, other: Any, swap: bool = False) -> Expr:
-        o = lift(other)
-        return Expr(op, o, self) if swap else Expr(op, self, o)
-
-    def __add__(self, other: Any) -> Expr:
-        return self._bin("+", other)
-
-    def __radd__(self, other: Any) -> Expr:
-        return self._bin("+", other, swap=True)
-
-    def __sub__(self, other: Any) -> Expr:
-        return self._bin("-", other)
-
-    def __rsub__(self, other: Any) -> Expr:
-        return self._bin("-", other, swap=True)
-
-    def __mul__(self, other: Any) -> Expr:
-        return self._bin("*", other)
-
-    def __rmul__(self, other: Any) -> Expr:
-        return self._bin("*", other, swap=True)
-
-    def __truediv__(self, other: Any) -> Expr:
-        return self._bin("/", other)
-
-    def __rtruediv__(self, other: Any) -> Expr:
-        return self._bin("/", other, swap=True)
-
-    def __neg__(self) -> Expr:
-        return Expr("neg", self)
-
-    def __bool__(self) -> bool:
-        raise TypeError("an exported step's value has no truth value: use StepWriter.select")
-
-    def __repr__(self) -> str:
-        return f"Expr({PYTHON.render(self)})"
-
-
-def lift(value: Any) -> Expr:
-    """``value`` as an expression (a Python number becomes a literal)."""
-    if isinstance(value, Expr):
-        return value
-    if isinstance(value, (bool, np.bool_)):
-        raise TypeError("a condition is not a number: use StepWriter.select")
-    v = float(value)
-    if not math.isfinite(v):
-        raise ConfigError(f"an exported step's literal must be finite; got {v!r}")
-    return Expr("lit", v)
-
-
-class _Matrix:
-    """The elements of a named constant array, as :class:`Expr` (``m[i]``, ``m[i][j]``)."""
-
-    def __init__(self, name: str, shape: tuple[int, ...], index: tuple[int, ...] = ()) -> None:
-        self.name, self.shape, self.index = name, shape, index
-
-    def __getitem__(self, i: int) -> Any:
-        depth = len(self.index)
-        if not 0 <= i < self.shape[depth]:
-            raise IndexError(f"{self.name}{list(self.index)}[{i}] is outside {self.shape}")
-        index = (*self.index, i)
-        if len(index) == len(self.shape):
-            return Expr("index", self.name, *index)
-        return _Matrix(self.name, self.shape, index)
-
-
-@dataclass(frozen=True)
-class Constant:
-    """A named constant of the design: its value, unit and where it comes from."""
-
-    name: str
-    value: np.ndarray  # a 0-d array for a scalar
-    unit: str
-    doc: str
-
-    @property
-    def scalar(self) -> bool:
-        return self.value.ndim == 0
-
-
-@dataclass(frozen=True)
-class State:
-    """A state of the exported law (zero at ``init``)."""
-
-    name: str
-    unit: str
-    doc: str
-
-
-def _check_name(name: str, upper: bool) -> str:
-    if not isinstance(name, str) or not _NAME.match(name) or keyword.iskeyword(name):
-        raise ValueError(f"an exported name must be an identifier; got {name!r}")
-    if upper:
-        taken = name.startswith("DEPTH_CONTROLLER")  # the header's macros
-    else:
-        taken = name in _RESERVED or name.startswith(("kf_", "fb_", "next_"))
-    if taken:
-        raise ValueError(f"{name!r} is a name the exported code uses itself")
-    if upper != name.isupper():
-        kind = "a constant's name must be upper case" if upper else "lower case"
-        raise ValueError(f"{kind}: got {name!r}")
-    return name
-
-
-@dataclass
-class LawProgram:
-    """The exporter's :class:`~depth_design.control.base.StepWriter`: what a law's
-    :meth:`~depth_design.control.base.ControlLaw.export_step` wrote.
-
-    Attributes
-    ----------
-    constants : dict of str to Constant
-        In the order they were declared.
-    states : dict of str to State
-        In the order they were declared.
-    lets : list of (str, Expr)
-        The step's named values, in order.
-    updates : list of (str, Expr)
-        Each state's next value (every state has one).
-    """
-
-    constants: dict[str, Constant] = field(default_factory=dict)
-    states: dict[str, State] = field(default_factory=dict)
-    lets: list[tuple[str, Expr]] = field(default_factory=list)
-    updates: list[tuple[str, Expr]] = field(default_factory=list)
-    inputs: tuple[str, ...] = ()
-
-    def const(self, name: str, value: float, unit: str, doc: str) -> Expr:
-        self._constant(name, np.asarray(float(value)), unit, doc)
-        return Expr("const", name)
-
-    def matrix(self, name: str, value: np.ndarray, unit: str, doc: str) -> _Matrix:
-        arr = np.array(value, dtype=float)
-        if arr.ndim not in (1, 2):
-            raise ValueError(f"constant {name!r} must be a vector or a matrix; got {arr.shape}")
-        self._constant(name, arr, unit, doc)
-        return _Matrix(name, arr.shape)
-
-    def _constant(self, name: str, value: np.ndarray, unit: str, doc: str) -> None:
-        _check_name(name, upper=True)
-        if not np.all(np.isfinite(value)):
-            raise ConfigError(f"the design's {name} ({doc}) must be finite; got {value.tolist()}")
-        old = self.constants.get(name)
-        if old is not None:
-            if old.value.shape != value.shape or not np.array_equal(old.value, value):
-                raise ValueError(f"constant {name!r} declared twice with different values")
-            return
-        if name.lower() in self.states or any(n == name.lower() for n, _ in self.lets):
-            raise ValueError(f"{name!r} names a state or a value already")
-        self.constants[name] = Constant(name, value, unit, doc)
-
-    def state(self, name: str, unit: str, doc: str) -> Expr:
-        _check_name(name, upper=False)
-        if name in self.states or name in self.inputs or any(n == name for n, _ in self.lets):
-            raise ValueError(f"state {name!r} declared twice")
-        self.states[name] = State(name, unit, doc)
-        return Expr("state", name)
-
-    def let(self, name: str, value: Any) -> Expr:
-        _check_name(name, upper=False)
-        if name in self.states or name in self.inputs or any(n == name for n, _ in self.lets):
-            raise ValueError(f"value {name!r} named twice")
-        self.lets.append((name, lift(value)))
-        return Expr("local", name)
-
-    def update(self, name: str, value: Any) -> None:
-        if name not in self.states:
-            raise ValueError(f"update of {name!r}, which is not a declared state")
-        if any(n == name for n, _ in self.updates):
-            raise ValueError(f"state {name!r} updated twice")
-        self.updates.append((name, lift(value)))
-
-    def input(self, name: str) -> Expr:
-        """One of the step's inputs (the exporter's, not the law's: ``z_ref``, the fed-back
-        signals)."""
-        self.inputs = (*self.inputs, name)
-        return Expr("input", name)
-
-    def clip(self, value: Any, limit: Any) -> Expr:
-        return Expr("clip", lift(value), lift(limit))
-
-    def select(self, condition: Expr, if_true: Any, if_false: Any) -> Expr:
-        if not isinstance(condition, Expr) or condition.op not in ("ne", "or"):
-            raise TypeError("select needs a condition from StepWriter.ne or StepWriter.or_")
-        return Expr("select", condition, lift(if_true), lift(if_false))
-
-    def ne(self, a: Any, b: Any) -> Expr:
-        return Expr("ne", lift(a), lift(b))
-
-    def or_(self, a: Expr, b: Expr) -> Expr:
-        for c in (a, b):
-            if not isinstance(c, Expr) or c.op not in ("ne", "or"):
-                raise TypeError("or_ needs conditions from StepWriter.ne or StepWriter.or_")
-        return Expr("or", a, b)
-
-    def check_complete(self) -> None:
-        """Every state must have its next value."""
-        missing = [n for n in self.states if n not in dict(self.updates)]
-        if missing:
-            raise ValueError(f"the law's step gives no next value to {', '.join(missing)}")
-
-
-@dataclass(frozen=True)
-class Dialect:
-    """How a target language writes an expression.
-
-    Attributes
-    ----------
-    name : str
-        ``"c"`` or ``"python"``.
-    state : str
-        Format of a state's read (``{}`` the name).
-    single : bool
-        Whether literals are single precision (C ``float``).
-    """
-
-    name: str
-    state: str
-    single: bool = False
-
-    def literal(self, value: float) -> str:
-        """A float literal that reads back as ``value`` (rounded to float when single)."""
-        if self.single:
-            text = f"{float(np.float32(value)):.9g}"
-        else:
-            text = repr(float(value))
-        if not math.isfinite(float(text)):
-            raise ConfigError(f"an exported constant must be finite; got {value!r}")
-        if "." not in text and "e" not in text and "n" not in text:
-            text += ".0"
-        return text + ("f" if self.single and self.name == "c" else "")
-
-    def render(self, e: Expr) -> str:
-        """``e`` in this language, every operation in parentheses."""
-        op, a = e.op, e.args
-        if op == "lit":
-            return self.literal(a[0])
-        if op in ("const", "local", "input"):
-            return str(a[0])
-        if op == "state":
-            return self.state.format(a[0])
-        if op == "index":
-            return a[0] + "".join(f"[{i}]" for i in a[1:])
-        if op in _BINARY:
-            return f"({self.render(a[0])} {op} {self.render(a[1])})"
-        if op == "neg":
-            return f"(-{self.render(a[0])})"
-        if op == "clip":
-            return f"clip({self.render(a[0])}, {self.render(a[1])})"
-        if op == "ne":
-            return f"({self.render(a[0])} != {self.render(a[1])})"
-        if op == "or":
-            word = "||" if self.name == "c" else "or"
-            return f"({self.render(a[0])} {word} {self.render(a[1])})"
-        if op == "select":
-            c, t, f = (self.render(x) for x in a)
-            return f"({c} ? {t} : {f})" if self.name == "c" else f"({t} if {c} else {f})"
-        raise ValueError(f"unknown operation {op!r}")
-
-    def array(self, value: np.ndarray) -> str:
-        """A constant array's initialiser (C braces, Python tuples)."""
-        open_, close = ("{", "}") if self.name == "c" else ("(", ")")
-
-        def rows(v: np.ndarray) -> str:
-            if v.ndim == 1:
-                items = [self.literal(x) for x in v]
-                trail = "," if self.name == "python" and len(items) == 1 else ""
-                return open_ + ", ".join(items) + trail + close
-            return open_ + ", ".join(rows(r) for r in v) + close
-
-        return rows(np.asarray(value, dtype=float))
-
-
-C_DOUBLE = Dialect("c", "s->{}")
-C_FLOAT = Dialect("c", "s->{}", single=True)
-PYTHON = Dialect("python", "s.{}")
-
-
-_LEAVES = ("lit", "const", "local", "input", "state", "index")
-
-
-def walk(exprs: Sequence[Expr]) -> Iterator[Expr]:
-    """Every node of ``exprs``, operations and their operands."""
-    stack = list(exprs)
-    while stack:
-        e = stack.pop()
-        yield e
-        if e.op not in _LEAVES:
-            stack.extend(e.args)
-
-
-def used_names(exprs: Sequence[Expr], op: str) -> set[str]:
-    """The names of kind ``op`` (``"const"``, ``"index"``, ``"state"`` …) ``exprs`` read."""
-    return {e.args[0] for e in walk(exprs) if e.op == op}
+from ..control.program import (
+    C_DOUBLE,
+    C_FLOAT,
+    PYTHON,
+    Constant,
+    Dialect,
+    Expr,
+    LawProgram,
+    State,
+    lift,
+    used_names,
+    walk,
+)
+
+__all__ = [
+    "C_DOUBLE",
+    "C_FLOAT",
+    "PYTHON",
+    "Constant",
+    "Dialect",
+    "Expr",
+    "LawProgram",
+    "State",
+    "lift",
+    "used_names",
+    "walk",
+]

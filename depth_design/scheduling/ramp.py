@@ -19,13 +19,14 @@ The truth plant flies the speed of each sample:
 Each controller runs in the toolkit's order, sample by sample (as
 :func:`depth_design.simulation.loop.simulate`): measure (the sensors' noise of
 ``[sensor]``, seeded; no faults), the filter's update (filterpy, :func:`update_filter`),
-the law and its saturation (the structure's own step, :func:`~depth_design.control.base.law_step`
-registered for its parameters, fed the filter's estimate), the plant's step, the filter's
-prediction. The filter's model, its process noise and the law's parameters (the gains, and
-the shaped reference's model) are those of the design frozen at the sample's speed, read
-linearly between the frozen designs of the fine grid: the scheduled design's, or the
-fixed-gain design's (whose gains stay those of its one design point; its filter and
-reference follow the speed like the scheduled one's, so the two differ in their gains alone).
+the law and its saturation (the structure's own step, as the batch engine runs it:
+:func:`~depth_design.simulation.kernel.law_kernel`, fed the filter's estimate), the
+plant's step, the filter's prediction. The filter's model, its process noise and the
+law's parameters (the gains, and the shaped reference's model) are those of the design
+frozen at the sample's speed, read linearly between the frozen designs of the fine grid:
+the scheduled design's, or the fixed-gain design's (whose gains stay those of its one
+design point; its filter and reference follow the speed like the scheduled one's, so the
+two differ in their gains alone). The sampling time is the scenario's, one for the ramp.
 
 Examples
 --------
@@ -43,13 +44,12 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ..config.config import Config
-from ..control.base import LAW_STEPS
 from ..core.errors import ConfigError, SimulationDivergedError
 from ..core.html import html_table
 from ..core.validation import InstanceOf, Interval, IntInterval, Optional, checked
@@ -283,15 +283,14 @@ class _Controller:
                 for m in grid
             ]
         )
+        from ..simulation.kernel import law_kernel  # numba, only when a ramp is flown
+
         law = m0.structure.batch_law([m.law for m in grid], gains, F, Bf)
-        self.params = type(law.params)(
-            *(
-                np.ascontiguousarray(_along(p, j, f)) if isinstance(p, np.ndarray) else p
-                for p in law.params
-            )
-        )
+        along = {name: np.ascontiguousarray(_along(v, j, f)) for name, v in law.constants.items()}
+        if "TS" in along:  # the sampling time is the scenario's, one for the ramp: not read
+            along["TS"] = np.full(j.size, float(m0.law.ts))  # between the designs
+        self.params, self.step_fn = law_kernel(replace(law, constants=along))
         self.state = np.zeros((law.state.shape[0], j.size))
-        self.step_fn = LAW_STEPS[type(law.params)]
         self.F, self.Bf = _along(F, j, f), _along(Bf, j, f)
         self.Q = _along(np.stack([np.diag(m.config.kalman.q_diag) for m in grid], -1), j, f)
         self.kf = kalman_filter(m0.config.kalman, m0.filter_model)

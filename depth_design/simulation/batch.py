@@ -327,10 +327,11 @@ def _simulate_group(
     fs = ff.kernel_state() if ff is not None else empty_fault_state()
     # the structure's law, on each run's filter model
     law = spec.models.structure.batch_law(spec.laws, spec.gains, F_run, Bf_run)
+    params, _ = kernel.law_kernel(law)
     # contiguous, writeable arrays: the compiled loop's signature (one compile per
     # structure) says so; numba types a read-only array apart
-    params = type(law.params)(*(_writeable(f) if isinstance(f, np.ndarray) else f
-                                for f in law.params))  # fmt: skip
+    params = type(params)(*(_writeable(f) if isinstance(f, np.ndarray) else f
+                            for f in params))  # fmt: skip
     S = np.array(law.state, dtype=float, order="C")
     run_block = kernel.compiled()
 

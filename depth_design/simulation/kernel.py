@@ -9,8 +9,10 @@ loop's order —
    under sensor faults, the run's own plan and covariance
    (:func:`~depth_design.estimation.fault_filter.fault_update`);
 3. the structure's law on the fed-back signals, with its saturation and
-   anti-windup (the step registered for the law's parameters with
-   :func:`~depth_design.control.base.compiled_step`);
+   anti-windup: the law's step as its
+   :meth:`~depth_design.control.base.ControlLaw.export_step` writes it, rendered as a
+   module of numba's subset of Python (:func:`law_kernel`) and registered for the
+   class of the runs' parameters;
 4. plant: the truth plant's sample step (:func:`~depth_design.core.compiled.plant_step`:
    for the linear model ``x⁺ = A_d x + B_d δ_cmd + G_d w_z (+ w)``), which returns its
    state in the design model's states;
@@ -33,9 +35,14 @@ class is part of the compiled signature), and is cached on disk: in
 ``$NUMBA_CACHE_DIR`` when it is set, else in this package's ``__pycache__``
 (or, when that is not writable, the user's cache folder). numba keys its cache
 on the source file of the compiled function only; the functions the loop calls
-live in other modules (the laws, the fault filter), so the cache folder is
-named after a hash of every such source file (:func:`cache_key`): editing a
-law compiles anew instead of loading stale code.
+live in other modules (the fault filter, the truth plants), so the cache folder
+is named after a hash of every such source file and of those the laws' steps are
+rendered from (:func:`cache_key`): editing a law compiles anew instead of loading
+stale code. numba caches only functions defined in files, so the laws' step modules
+are written into that folder, each named after the hash of its source (its
+parameter class, in the compiled signature, then names the step it was compiled
+with); the compiled loop imports every step module of the folder before it loads
+its cache, whose index names their classes.
 
 Examples
 --------
@@ -48,8 +55,12 @@ True
 from __future__ import annotations
 
 import hashlib
+import importlib.abc
+import importlib.machinery
+import importlib.util
 import inspect
 import os
+import sys
 import threading
 from collections.abc import Callable
 from pathlib import Path
@@ -60,7 +71,15 @@ import numpy as np
 from numba import prange
 from numba.extending import overload, register_jitable
 
-from ..control.base import LAW_STEPS, law_step
+from ..control import program
+from ..control.base import (
+    LAW_STEPS,
+    STEP_MODULE_PREFIX,
+    BatchLaw,
+    LawStep,
+    law_step,
+)
+from ..control.registry import STRUCTURES
 from ..core.compiled import COMPILED_HELPERS, PLANT_STEPS, plant_step
 from ..estimation.fault_filter import fault_predict, fault_update
 from ..estimation.runaxis import nees_cholesky
@@ -75,6 +94,7 @@ __all__ = [
     "cache_dir",
     "cache_key",
     "compiled",
+    "law_kernel",
     "run_block",
     "threads",
     "use_threads",
@@ -325,12 +345,17 @@ def run_block(
 
 
 def _sources() -> list[Path]:
-    """The source files of the compiled loop and of everything it calls."""
-    fns: list[Callable[..., Any]] = [
-        run_block, *COMPILED_HELPERS, *LAW_STEPS.values(), *PLANT_STEPS.values()
-    ]  # fmt: skip
+    """The source files of the compiled loop and of everything it calls, and those the
+    laws' steps are rendered from: the program and its renderer, and the modules of every
+    registered structure and of its bases in this package."""
+    fns: list[Callable[..., Any]] = [run_block, *COMPILED_HELPERS, *PLANT_STEPS.values()]
     files = {Path(inspect.getsourcefile(fn) or "") for fn in fns}
     files.add(Path(__file__))
+    files.add(Path(inspect.getsourcefile(program) or ""))
+    for structure in STRUCTURES.values():
+        for cls in type(structure).__mro__:
+            if cls.__module__.split(".")[0] == __name__.split(".")[0] or cls is type(structure):
+                files.add(Path(inspect.getsourcefile(cls) or ""))
     return sorted(f for f in files if f.is_file())
 
 
@@ -424,9 +449,51 @@ def _register() -> None:
             _typed.add(cls)
 
 
+class _StepModules(importlib.abc.MetaPathFinder):
+    """Finds the step modules of :func:`cache_dir` by name: the cache's index names their
+    parameter classes (those of every structure compiled into it, by any process), and
+    reading it imports them."""
+
+    def find_spec(
+        self, fullname: str, path: Any = None, target: Any = None
+    ) -> importlib.machinery.ModuleSpec | None:
+        if not fullname.startswith(STEP_MODULE_PREFIX) or "." in fullname:
+            return None
+        file = cache_dir() / f"{fullname}.py"
+        if not file.is_file():
+            return None
+        return importlib.util.spec_from_file_location(fullname, file)
+
+
+def law_kernel(law: BatchLaw) -> tuple[Any, LawStep]:
+    """The runs' parameters and the step of ``law``, its step module written into
+    :func:`cache_dir` (:meth:`BatchLaw.load <depth_design.control.base.BatchLaw.load>`).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from depth_design.config import Config
+    >>> from depth_design.system import build_models
+    >>> models = build_models(Config())
+    >>> c = models.config.controller
+    >>> gains = np.array([[c.kp, c.ki, c.kd, c.u_limit]])
+    >>> law = models.structure.batch_law([models.law], gains, np.zeros((4, 4, 1)),
+    ...                                  np.zeros((4, 1)))
+    >>> params, step = law_kernel(law)
+    >>> type(params).__module__.startswith("depth_design_step_"), params.KP.shape
+    (True, (1,))
+    >>> Path(step.__code__.co_filename).parent == cache_dir()
+    True
+    """
+    with _lock:
+        return law.load(cache_dir())
+
+
 def compiled() -> Callable[..., None]:
     """:func:`run_block` compiled (numba, parallel, cached on disk; built on first use)."""
     with _lock:
+        if not any(isinstance(f, _StepModules) for f in sys.meta_path):
+            sys.meta_path.append(_StepModules())
         _register()  # a structure registered since is typed too
         fn = _compiled.get("run_block")
         if fn is not None:

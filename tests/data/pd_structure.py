@@ -5,30 +5,32 @@
 toolkit on it. The structure is a PD on the depth error with its own section
 ``[pd]``: ``u = kp·e + kd·(e − e_prev)/ts`` (no derivative at k = 0),
 ``δ_cmd = clip(u, ±u_limit)``.
+
+Its law is written twice, as every structure's is: its python-control block (the
+reference the engines are checked against) and its step, once
+(:meth:`PdLaw.export_step`), from which the batch engine's compiled step and the
+exported C, Python and JSON are rendered.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, replace
-from typing import Any, ClassVar, NamedTuple
+from typing import Any, ClassVar
 
 import control as ct
 import numpy as np
 
-from ..core.compiled import clip
 from ..core.params import param
 from ..core.validation import Interval, validate_dataclass
 from .base import (
     CONTROL_LAW_INPUTS,
-    BatchLaw,
     ControlLaw,
     ControlStructure,
     LawContext,
     LawSignals,
     SearchSpace,
     StepWriter,
-    compiled_step,
     saturation_block,
 )
 
@@ -114,23 +116,6 @@ class PdLaw(ControlLaw):
         return {"structure": "pd", "kp": self.gains.kp, "kd": self.gains.kd}
 
 
-class PdKernelParams(NamedTuple):
-    kp: np.ndarray
-    kd: np.ndarray
-    lim: np.ndarray
-    ts: float
-
-
-@compiled_step(PdKernelParams)
-def pd_step(P: PdKernelParams, S: np.ndarray, b: int, z_ref: float, z: float, theta: float,
-            q: float, delta_act: float) -> tuple[float, float, bool]:  # fmt: skip
-    e = z_ref - z
-    u = P.kp[b] * e + P.kd[b] * (S[1, b] * (e - S[0, b]) / P.ts)
-    d = clip(u, P.lim[b])
-    S[0, b], S[1, b] = e, 1.0  # the previous error, and whether a step has run
-    return u, d, d != u
-
-
 class PdStructure(ControlStructure):
     name = "pd"
     title = "a PD on the depth error"
@@ -139,13 +124,6 @@ class PdStructure(ControlStructure):
 
     def build(self, ctx: LawContext) -> PdLaw:
         return PdLaw(ctx)
-
-    def batch_law(self, laws: Sequence[ControlLaw], gains: np.ndarray, A: np.ndarray,
-                  B: np.ndarray) -> BatchLaw:  # fmt: skip
-        pd = [law.gains for law in laws if isinstance(law, PdLaw)]
-        kp, kd = np.array([g.kp for g in pd]), np.array([g.kd for g in pd])
-        params = PdKernelParams(kp, kd, np.asarray(gains[:, 3], dtype=float), float(laws[0].ts))
-        return BatchLaw(params, np.zeros((2, len(pd))))
 
     def search_space(self) -> SearchSpace:
         return SearchSpace.of("pd", (("log10:pd.kp", -3.0, -0.5), ("log10:pd.kd", -3.0, 0.0)))
