@@ -1,18 +1,36 @@
-"""The filterpy-based estimator against an independent few-line Kalman filter.
+"""The filterpy-based estimator against an independent few-line Kalman filter, and the
+batch engine's filter step against filterpy on a 5-state model.
 
 Reference: eqs. (13)–(20) written here with numpy alone, with the Joseph-form
 covariance update (algebraically equal to eq. 20's ``(I−KH)P`` for the optimal
 gain); agreement to 1e-10 over 500 steps with random measurements and inputs.
+The engine's filter (:mod:`depth_design.estimation.filter_step`) takes its sizes
+from the model: a 5-state model with 3 and with 2 outputs is filtered by it and by
+filterpy's ``KalmanFilter``, with missing readings and the NIS gate.
 """
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Callable
 from dataclasses import replace
+from typing import Any
 
 import numpy as np
+import pytest
 
-from depth_design import Config
+from depth_design import Config, Faults
+from depth_design.estimation.fault_filter import FaultyFilters, fault_predict, fault_update
+from depth_design.estimation.filter_step import (
+    gain_update,
+    innovation_nis,
+    predict_mean,
+    scratch_size,
+)
 from depth_design.estimation.kalman import kalman_filter
+from depth_design.model.faults import MISSING, REJECTED, UPDATED
+from depth_design.simulation import kernel
+from depth_design.simulation.kernel import StepScratch
 from depth_design.system.models import filter_model
 
 
@@ -44,3 +62,161 @@ def test_filterpy_estimator_matches_plain_kalman_filter() -> None:
         kf.predict(u=np.array([[u]]))
         np.testing.assert_allclose(kf.x[:, 0], x, rtol=0, atol=1e-10)
         np.testing.assert_allclose(kf.P, P, rtol=0, atol=1e-10)
+
+
+def _five_state_model(m: int) -> tuple[np.ndarray, ...]:
+    """A stable 5-state discrete model measuring its first ``m`` states (seeded), with
+    diagonal Q, R and P0."""
+    rng = np.random.default_rng(11)
+    F = np.eye(5) + 0.02 * rng.normal(size=(5, 5))
+    F *= 0.98 / max(abs(np.linalg.eigvals(F)))  # spectral radius 0.98
+    Bf = rng.normal(size=5) * 0.05
+    H = np.eye(m, 5)
+    q = rng.uniform(1e-5, 1e-4, 5)
+    r = rng.uniform(1e-3, 1e-2, m)
+    p0 = rng.uniform(0.01, 1.0, 5)
+    return F, Bf, H, q, r, p0
+
+
+def _update(
+    fs: Any, rej: Any, reacq: Any, status: Any, nonfin: Any, last: Any, has_last: Any,
+    held: Any, P: Any, k: int, b: int, Y: Any, XP: Any, XH: Any, NIS: Any, PP: Any, YF: Any,
+    W: Any,
+) -> None:  # fmt: skip
+    """The engine's per-run update under faults (step 2 of its loop)."""
+    fault_update(fs, rej, reacq, status, nonfin, last, has_last, held, P, k, 0, b, Y, XP, XH,
+                 NIS, PP, YF, W)  # fmt: skip
+
+
+def _predict(
+    fs: Any, P: Any, b: int, PP: Any, W: Any, FB: Any, XH: Any, u: float, xp: Any
+) -> None:
+    """The engine's per-run prediction under faults (step 5 of its loop)."""
+    fault_predict(fs, P, 0, b, PP, W)
+    predict_mean(FB, 0, XH, 0, u, xp, b)
+
+
+def _nominal(G: Any, SI: Any, XP: Any, Y: Any, XH: Any, FB: Any, u: float, xp: Any) -> float:
+    """The engine's nominal update with a given gain, its NIS and the prediction."""
+    gain_update(G, 0, 0, XP, Y, XH, 0, 0)
+    nis = innovation_nis(SI, 0, 0, Y, XP, 0, 0)
+    predict_mean(FB, 0, XH, 0, u, xp, 0)
+    return nis
+
+
+@functools.cache
+def _compiled(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """``fn`` compiled by numba with the helpers inlined, as the engine's loop compiles
+    them (once per test run; cached on disk beside the engine's compiled loop)."""
+    import numba
+
+    kernel._register()
+    path = kernel.cache_dir()
+    path.mkdir(parents=True, exist_ok=True)
+    config: Any = numba.config
+    saved, config.CACHE_DIR = config.CACHE_DIR, str(path)
+    try:
+        return numba.njit(cache=True)(fn)  # type: ignore[no-any-return]
+    finally:
+        config.CACHE_DIR = saved
+
+
+def _engine(fn: Callable[..., Any], engine: str) -> Callable[..., Any]:
+    return fn if engine == "python" else _compiled(fn)
+
+
+@pytest.mark.parametrize("engine", ["python", "compiled"])
+@pytest.mark.parametrize("m", [3, 2])
+def test_batch_filter_step_filters_a_five_state_model_as_filterpy(m: int, engine: str) -> None:
+    # The batch engine's per-run filter (fault_update / fault_predict, which compose
+    # filter_step: S⁻¹ by the adjugate for m = 3 and by elimination otherwise, the NIS
+    # gate, the gain, the Joseph form, the prediction), its sizes from F and H, on a
+    # 5-state model against filterpy's update / predict, as plain Python and compiled as
+    # the engine compiles it. Steps with a NaN reading predict only; spikes of 50 σ are
+    # rejected by the gate. Agreement to 1e-10 (the states and covariances are O(1), the
+    # NIS O(10)) over 300 steps: the same operations as filterpy's, in other orders.
+    from filterpy.kalman import KalmanFilter
+
+    update, predict = _engine(_update, engine), _engine(_predict, engine)
+    F, Bf, H, q, r, p0 = _five_state_model(m)
+    n, runs, steps, gate = 5, 2, 300, 16.0
+    rng = np.random.default_rng(12)
+    y_all = rng.normal(size=(steps, runs, m)) * np.sqrt(r)
+    y_all[rng.random((steps, runs)) < 0.05] = np.nan
+    spiked = rng.random((steps, runs)) < 0.03
+    y_all[spiked, 0] += 50 * np.sqrt(r[0])
+    u_all = rng.uniform(-0.3, 0.3, (steps, runs))
+    kalman = np.tile(np.concatenate([q, r, p0]), (runs, 1))
+    x0 = np.zeros((runs, n))
+    ff = FaultyFilters(Faults(nis_gate=gate), steps, 0.02, np.arange(runs), kalman, x0,
+                       np.repeat(F[:, :, None], runs, axis=2), H)  # fmt: skip
+    fs = ff.kernel_state()
+    sc = StepScratch.empty(runs, n, m)
+    W = np.zeros((runs, scratch_size(n, m)))
+    FB = np.concatenate([F, Bf[:, None]], axis=1)[None]
+    xp = np.zeros((n, runs))
+    kfs = []
+    for _ in range(runs):
+        kf = KalmanFilter(dim_x=n, dim_z=m, dim_u=1)
+        kf.F, kf.B, kf.H = F.copy(), Bf[:, None].copy(), H.copy()
+        kf.Q, kf.R, kf.P = np.diag(q), np.diag(r), np.diag(p0)
+        kfs.append(kf)
+    counts = {MISSING: 0, REJECTED: 0, UPDATED: 0}
+    for k in range(steps):
+        for b, kf in enumerate(kfs):
+            y = y_all[k, b]
+            sc.XP[0, :, b] = xp[:, b]
+            sc.Y[0, :, b] = y
+            update(fs, *ff.written(), k, b, sc.Y, sc.XP, sc.XH, sc.NIS, sc.PP, sc.YF, W)
+            # the reference: filterpy's update when finite and through the gate
+            status = MISSING
+            if np.all(np.isfinite(y)):
+                res = y - H @ kf.x[:, 0]
+                S = H @ kf.P @ H.T + kf.R
+                nis = float(res @ np.linalg.solve(S, res))
+                np.testing.assert_allclose(sc.NIS[0, b], nis, rtol=1e-10)
+                status = REJECTED if nis > gate else UPDATED
+                if status == UPDATED:
+                    kf.update(y.reshape(m, 1))
+            assert ff.status[k, b] == status
+            counts[status] += 1
+            np.testing.assert_allclose(sc.XH[0, :, b], kf.x[:, 0], rtol=0, atol=1e-10)
+            np.testing.assert_allclose(sc.PP[0, :, :, b], kf.P, rtol=1e-10, atol=1e-14)
+            predict(fs, ff.P, b, sc.PP, W, FB, sc.XH, u_all[k, b], xp)
+            kf.predict(u=np.array([[u_all[k, b]]]))
+            np.testing.assert_allclose(xp[:, b], kf.x[:, 0], rtol=0, atol=1e-10)
+            np.testing.assert_allclose(ff.P[:, :, b], kf.P, rtol=1e-10, atol=1e-14)
+    assert min(counts.values()) >= 5  # every branch was taken: missing, rejected, updated
+
+
+@pytest.mark.parametrize("engine", ["python", "compiled"])
+def test_batch_gain_update_filters_a_five_state_model_as_filterpy(engine: str) -> None:
+    # The engine's nominal path: gain_update with filterpy's own gain of each step as
+    # [I − K H, K], innovation_nis with its S⁻¹, predict_mean, on a 5-state model with 3
+    # outputs; 1e-10 over 300 steps (states O(1), the same operations in other orders).
+    from filterpy.kalman import KalmanFilter
+
+    step = _engine(_nominal, engine)
+    F, Bf, H, q, r, p0 = _five_state_model(3)
+    n, m, steps = 5, 3, 300
+    rng = np.random.default_rng(13)
+    kf = KalmanFilter(dim_x=n, dim_z=m, dim_u=1)
+    kf.F, kf.B, kf.H = F.copy(), Bf[:, None].copy(), H.copy()
+    kf.Q, kf.R, kf.P = np.diag(q), np.diag(r), np.diag(p0)
+    sc = StepScratch.empty(1, n, m)
+    FB = np.concatenate([F, Bf[:, None]], axis=1)[None]
+    xp = np.zeros((n, 1))
+    for _ in range(steps):
+        y, u = rng.normal(size=m) * np.sqrt(r), rng.uniform(-0.3, 0.3)
+        S = H @ kf.P @ H.T + kf.R
+        K = kf.P @ H.T @ np.linalg.inv(S)
+        G = np.ascontiguousarray(np.concatenate([np.eye(n) - K @ H, K], axis=1)[None, None])
+        SI = np.ascontiguousarray(np.linalg.inv(S)[None, None])
+        sc.XP[0, :, 0], sc.Y[0, :, 0] = xp[:, 0], y
+        res = y - H @ kf.x[:, 0]
+        kf.update(y.reshape(m, 1))
+        nis = step(G, SI, sc.XP, sc.Y, sc.XH, FB, u, xp)
+        np.testing.assert_allclose(sc.XH[0, :, 0], kf.x[:, 0], rtol=0, atol=1e-10)
+        np.testing.assert_allclose(nis, res @ np.linalg.solve(S, res), rtol=1e-10)
+        kf.predict(u=np.array([[u]]))
+        np.testing.assert_allclose(xp[:, 0], kf.x[:, 0], rtol=0, atol=1e-10)

@@ -3,9 +3,9 @@
 Without faults every run of one filter model shares one covariance and gain
 sequence (:mod:`.gains`); with sensor faults each run skips or rejects updates
 of its own, so its covariance follows its own path. :class:`FaultyFilters`
-keeps those covariances as one ``(4, 4, B)`` stack (the runs last) and steps
-them with filterpy's arithmetic, applying each run's fault plan as the
-reference loop does. The batch engine
+keeps those covariances as one ``(n, n, B)`` stack (the runs last) and steps
+them with filterpy's arithmetic (:mod:`.filter_step`), applying each run's fault
+plan as the reference loop does. The batch engine
 (:func:`~depth_design.simulation.batch.simulate_batch`) uses it for steps 1,
 2 and 5 of the loop whenever ``[faults]`` is set or the given noise is not finite.
 """
@@ -20,6 +20,15 @@ import numpy as np
 from ..core.compiled import compiled_helper
 from ..core.errors import ConfigError
 from ..model.faults import MISSING, REJECTED, UPDATED, Faults, fault_counts, fault_draws
+from .filter_step import (
+    gain_from_inverse,
+    innovation_inverse,
+    joseph_update_c,
+    mean_update,
+    nis_gate,
+    predict_covariance,
+    scratch_nis,
+)
 
 __all__ = [
     "FaultState",
@@ -36,10 +45,11 @@ class FaultyFilters:
     The reference's :meth:`~depth_design.model.faults.FaultPlan.measure` and
     :func:`~depth_design.estimation.kalman.update_filter` for B runs: each run's plan
     comes from :func:`~depth_design.model.faults.fault_draws` and its seed, and its
-    covariance, ``(4, 4, B)`` with the runs last, is stepped by the compiled engine
+    covariance, ``(n, n, B)`` with the runs last, is stepped by the compiled engine
     with :func:`fault_update` and :func:`fault_predict` (filterpy's arithmetic: update
     in Joseph form when the reading is finite and passes the gate, then predict).
     ``C = [I 0]`` (eq. 6), and ``Q``, ``R`` are diagonal (the ``[kalman]`` diagonals).
+    The sizes, ``n`` states and ``m`` outputs, are those of ``F`` and ``H``.
 
     Parameters
     ----------
@@ -51,13 +61,13 @@ class FaultyFilters:
         Sampling time [s].
     seeds : ndarray of int, shape (B,)
         The runs' seeds.
-    kalman : ndarray, shape (B, 11)
-        ``q_diag``, ``r_diag`` and ``p0_diag`` of each run's filter.
-    x0_est : ndarray, shape (B, 4)
+    kalman : ndarray, shape (B, 2 n + m)
+        ``q_diag`` (n), ``r_diag`` (m) and ``p0_diag`` (n) of each run's filter.
+    x0_est : ndarray, shape (B, n)
         The filters' prior means (the measurement fed back before the first one).
-    F : ndarray, shape (4, 4, B)
+    F : ndarray, shape (n, n, B)
         Each run's filter state matrix.
-    H : ndarray, shape (3, 4)
+    H : ndarray, shape (m, n)
         The measurement matrix (must be ``[I 0]``).
     """
 
@@ -72,8 +82,18 @@ class FaultyFilters:
         F: np.ndarray,
         H: np.ndarray,
     ) -> None:
-        if not np.array_equal(H, np.eye(3, 4)):
-            raise ConfigError("the batch engine's fault path needs C = [I 0] (eq. 6)")
+        nx, ny = F.shape[0], H.shape[0]
+        if not np.array_equal(H, np.eye(ny, nx)):
+            raise ConfigError(
+                f"H of the batch engine's fault path must be [I 0] (eq. 6), of shape "
+                f"({ny}, {nx}); got {H.tolist()}"
+            )
+        if kalman.shape[1:] != (2 * nx + ny,):
+            raise ConfigError(
+                f"kalman of the batch engine's fault path must have {2 * nx + ny} columns "
+                f"(q_diag, r_diag, p0_diag for {nx} states, {ny} outputs); got "
+                f"{kalman.shape[1:]}"
+            )
         f, B = faults, len(seeds)
         draws = [fault_draws(f, n, ts, int(seed)) for seed in seeds]
         self.dropout = np.ascontiguousarray(np.stack([d[0] for d in draws], axis=1), dtype=bool)
@@ -91,15 +111,15 @@ class FaultyFilters:
         self.reacquired = np.zeros((n, B), dtype=bool)
         self.status = np.zeros((n, B), dtype=np.int8)
         self.nonfinite = np.zeros((n, B), dtype=bool)
-        self.last = np.zeros((3, B))  # last finite measurement delivered
+        self.last = np.zeros((ny, B))  # last finite measurement delivered
         self.has_last = np.zeros(B, dtype=bool)
-        self.held = np.array(x0_est.T[:3], dtype=float, order="C")  # fed back before the first
+        self.held = np.array(x0_est.T[:ny], dtype=float, order="C")  # fed back before the first
         k = kalman
-        self.q = np.array(k[:, 0:4].T, order="C")  # (4, B), writeable: one compiled signature
-        self.r = np.array(k[:, 4:7].T, order="C")  # (3, B)
-        self.P = np.zeros((4, 4, B))
-        self.P[range(4), range(4)] = k[:, 7:11].T
-        self.F = np.array(F, dtype=float, order="C")  # (4, 4, B)
+        self.q = np.array(k[:, :nx].T, order="C")  # (n, B), writeable: one compiled signature
+        self.r = np.array(k[:, nx : nx + ny].T, order="C")  # (m, B)
+        self.P = np.zeros((nx, nx, B))
+        self.P[range(nx), range(nx)] = k[:, nx + ny :].T
+        self.F = np.array(F, dtype=float, order="C")  # (n, n, B)
 
     def kernel_state(self) -> FaultState:
         """The plan and the filters' state as the compiled engine reads and writes them
@@ -133,12 +153,12 @@ class FaultyFilters:
 class FaultState(NamedTuple):
     """The arrays of :class:`FaultyFilters` the compiled engine reads and writes (runs last).
 
-    ``dropout`` (n, B), ``stuck`` (n,), ``signs`` (n, 3, B) int8 (empty without
-    outliers) and ``size`` (3,) are the plan; ``gate`` is NaN without a NIS gate and
+    ``dropout`` (steps, B), ``stuck`` (steps,), ``signs`` (steps, m, B) int8 (empty without
+    outliers) and ``size`` (m,) are the plan; ``gate`` is NaN without a NIS gate and
     ``max_rejections`` −1 when the gate never gives way; ``rejections`` (B,),
-    ``last``, ``held`` (3, B), ``has_last`` (B,) and the covariances ``P`` (4, 4, B)
+    ``last``, ``held`` (m, B), ``has_last`` (B,) and the covariances ``P`` (n, n, B)
     are the filters' state; ``reacquired``, ``status`` and ``nonfinite`` (n, B) what
-    happened at each step; ``q`` (4, B), ``r`` (3, B) and ``F`` (4, 4, B) the models.
+    happened at each step; ``q`` (n, B), ``r`` (m, B) and ``F`` (n, n, B) the models.
     """
 
     dropout: np.ndarray
@@ -190,89 +210,39 @@ def fault_update(
     last finite one while the reading is missing) to ``YF[j, :, b]``. The filters'
     state it writes (``rejections`` … ``P``, the fields of ``fs`` of those names) is
     given apart: numba's parallel loop does not store through a tuple's fields. ``W``
-    ``(B, 56)`` is scratch (row ``b``: ``S``'s adjugate, the innovation, ``K``, ``I − K C``
-    and ``(I − K C) P``), so that a step allocates nothing.
+    ``(B, scratch_size(n, m))`` is scratch (:func:`~.filter_step.scratch_size`), so that
+    a step allocates nothing. The filter's arithmetic is :mod:`.filter_step`'s: ``S⁻¹``,
+    the NIS and its gate, the gain, the mean and the Joseph form.
     """
+    m = Y.shape[1]
     if fs.signs.shape[0] > 0:
-        for i in range(3):
+        for i in range(m):
             Y[j, i, b] += fs.signs[k, i, b] * fs.size[i]
     if fs.stuck[k] and has_last[b]:
-        for i in range(3):
+        for i in range(m):
             Y[j, i, b] = last[i, b]
     drop = fs.dropout[k, b]
     if drop:
-        for i in range(3):
+        for i in range(m):
             Y[j, i, b] = np.nan
-    y0, y1, y2 = Y[j, 0, b], Y[j, 1, b], Y[j, 2, b]
-    finite = np.isfinite(y0) and np.isfinite(y1) and np.isfinite(y2)
+    finite = True
+    for i in range(m):
+        finite = finite and np.isfinite(Y[j, i, b])
     nonfinite[k, b] = (not finite) and (not drop)
     if finite:
-        last[0, b], last[1, b], last[2, b] = y0, y1, y2
+        for i in range(m):
+            last[i, b] = Y[j, i, b]
+            held[i, b] = Y[j, i, b]
         has_last[b] = True
-        held[0, b], held[1, b], held[2, b] = y0, y1, y2
-    for i in range(3):
+    for i in range(m):
         YF[j, i, b] = held[i, b]
-    # S = C P Cᵀ + R and its inverse by the adjugate, as runaxis.inv3
-    a, bb, c = P[0, 0, b] + fs.r[0, b], P[0, 1, b], P[0, 2, b]
-    d, e, f = P[1, 0, b], P[1, 1, b] + fs.r[1, b], P[1, 2, b]
-    g, h, i_ = P[2, 0, b], P[2, 1, b], P[2, 2, b] + fs.r[2, b]
-    # W[b]: adjugate 0…8 (3m+n), innovation 9…11, K 12…23 (3m+n), I − K C 24…39 and
-    # (I − K C) P 40…55 (4m+n)
-    W[b, 0], W[b, 1], W[b, 2] = e * i_ - f * h, c * h - bb * i_, bb * f - c * e
-    W[b, 3], W[b, 4], W[b, 5] = f * g - d * i_, a * i_ - c * g, c * d - a * f
-    W[b, 6], W[b, 7], W[b, 8] = d * h - e * g, bb * g - a * h, a * e - bb * d
-    det = a * W[b, 0] + bb * W[b, 3] + c * W[b, 6]
-    W[b, 9], W[b, 10], W[b, 11] = y0 - XP[j, 0, b], y1 - XP[j, 1, b], y2 - XP[j, 2, b]
-    nis = 0.0
-    for m in range(3):
-        for n in range(3):
-            nis += W[b, 9 + m] * (W[b, 3 * m + n] / det) * W[b, 9 + n]
-    if not finite:
-        nis = np.nan
-    rejected = False
-    if not np.isnan(fs.gate):
-        over = finite and not (nis <= fs.gate)
-        if fs.max_rejections >= 0:  # the gate gives way after so many in a row
-            give_way = over and rejections[b] >= fs.max_rejections
-            reacquired[k, b] = give_way
-            over = over and not give_way
-        rejected = over
+    det = innovation_inverse(P, fs.r, Y, XP, j, b, W)
+    nis = scratch_nis(W, b, m, det) if finite else np.nan
+    rejected = nis_gate(nis, finite, fs.gate, fs.max_rejections, rejections, reacquired, k, b)
     used = finite and not rejected
-    if rejected:
-        rejections[b] += 1
-    elif used:
-        rejections[b] = 0
-    for m in range(4):
-        for n in range(3):
-            W[b, 12 + 3 * m + n] = (
-                (P[m, 0, b] * W[b, n] + P[m, 1, b] * W[b, 3 + n] + P[m, 2, b] * W[b, 6 + n]) / det
-                if used else 0.0
-            )  # fmt: skip
-    for m in range(4):
-        corr = 0.0
-        if used:
-            corr = (W[b, 12 + 3 * m] * W[b, 9] + W[b, 13 + 3 * m] * W[b, 10]
-                    + W[b, 14 + 3 * m] * W[b, 11])  # fmt: skip
-        XH[j, m, b] = XP[j, m, b] + corr
-    # Joseph form (I − K C) P (I − K C)ᵀ + K R Kᵀ, C = [I 0], R diagonal
-    for m in range(4):
-        for n in range(4):
-            kmn = W[b, 12 + 3 * m + n] if n < 3 else 0.0
-            W[b, 24 + 4 * m + n] = (1.0 if m == n else 0.0) - kmn
-    for m in range(4):
-        for n in range(4):
-            acc = 0.0
-            for t in range(4):
-                acc += W[b, 24 + 4 * m + t] * P[t, n, b]
-            W[b, 40 + 4 * m + n] = acc
-    for m in range(4):
-        for n in range(4):
-            acc = 0.0
-            for t in range(4):
-                acc += W[b, 40 + 4 * m + t] * W[b, 24 + 4 * n + t]
-            for t in range(3):
-                acc += W[b, 12 + 3 * m + t] * fs.r[t, b] * W[b, 12 + 3 * n + t]
-            PP[j, m, n, b] = acc
+    gain_from_inverse(P, W, b, m, det, used)
+    mean_update(XP, XH, W, j, b, m, used)
+    joseph_update_c(P, fs.r, W, PP, j, b)
     NIS[j, b] = nis
     status[k, b] = MISSING if not finite else (REJECTED if rejected else UPDATED)
 
@@ -282,19 +252,6 @@ def fault_predict(
     fs: FaultState, P: np.ndarray, j: int, b: int, PP: np.ndarray, W: np.ndarray
 ) -> None:
     """Run ``b``'s covariance prediction ``P⁻ = F P⁺ Fᵀ + Q`` (filterpy's predict, Q
-    diagonal) from ``PP[j, :, :, b]`` into ``P[:, :, b]`` (``fs.P``, given apart); ``W[b]``
-    is scratch (``F P⁺`` in 0…15)."""
-    F = fs.F
-    for m in range(4):
-        for n in range(4):
-            acc = 0.0
-            for t in range(4):
-                acc += F[m, t, b] * PP[j, t, n, b]
-            W[b, 4 * m + n] = acc
-    for m in range(4):
-        for n in range(4):
-            acc = 0.0
-            for t in range(4):
-                acc += W[b, 4 * m + t] * F[n, t, b]
-            P[m, n, b] = acc
-        P[m, m, b] += fs.q[m, b]
+    diagonal, :func:`~.filter_step.predict_covariance`) from ``PP[j, :, :, b]`` into
+    ``P[:, :, b]`` (``fs.P``, given apart); ``W[b]`` is scratch."""
+    predict_covariance(fs.F, fs.q, PP, j, b, P, W)

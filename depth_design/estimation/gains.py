@@ -81,10 +81,10 @@ def riccati_step(
 class GainBlock:
     """Filter quantities for steps k0 … k1−1, models on the last axis."""
 
-    UK: np.ndarray  # (T, 4, 7, M): [I − K H, K]
-    SI: np.ndarray  # (T, 3, 3, M): S⁻¹
-    Ppost: np.ndarray  # (T, 4, 4, M): P⁺
-    Pdiag: np.ndarray  # (T, 4, M)
+    UK: np.ndarray  # (T, n, n + m, M): [I − K H, K]
+    SI: np.ndarray  # (T, m, m, M): S⁻¹
+    Ppost: np.ndarray  # (T, n, n, M): P⁺
+    Pdiag: np.ndarray  # (T, n, M)
 
 
 def _parts(g: GainBlock) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -123,33 +123,38 @@ class FilterGains:
         A, B = vehicle_matrices(models)
         Ad, Bd = discretize_stack(A, B, ts, method)
         self.F = Ad
-        self.Bf = Bd[:, :, 0]  # (M, 4): the command's column
+        self.Bf = Bd[:, :, 0]  # (M, n): the command's column
         self.H = measurement_matrix()
-        self.Q = np.stack([np.diag(r) for r in kalman[:, 0:4]])
-        self.R = np.stack([np.diag(r) for r in kalman[:, 4:7]])
-        self._P = np.stack([np.diag(r) for r in kalman[:, 7:11]])
+        nx, ny = self.H.shape[1], self.H.shape[0]
+        self.Q = np.stack([np.diag(r) for r in kalman[:, :nx]])
+        self.R = np.stack([np.diag(r) for r in kalman[:, nx : nx + ny]])
+        self._P = np.stack([np.diag(r) for r in kalman[:, nx + ny : 2 * nx + ny]])
         self._k = 0
         L, M = _MAX_PERIOD, self.M
         # the last L steps of every model (by step mod L): priors, and what the engine reads
-        self._P_ring = np.full((L, M, 4, 4), np.nan)
-        self._ring = GainBlock(
-            np.empty((L, 4, 7, M)), np.empty((L, 3, 3, M)), np.empty((L, 4, 4, M)),
-            np.empty((L, 4, M)),
-        )  # fmt: skip
+        self._P_ring = np.full((L, M, nx, nx), np.nan)
+        self._ring = self._empty(L)
         self._period = np.zeros(M, dtype=np.int64)  # 0 while a model does not repeat
         self.fixed_step: int | None = None
         self._full: GainBlock | None = None
         self._kernel: tuple[np.ndarray, ...] | None = None
-        if self.M * n * 57 * 8 <= _FILTER_BUDGET_BYTES:
+        per_step = nx * (nx + ny) + ny * ny + nx * nx + nx  # doubles of one model's step
+        if self.M * n * per_step * 8 <= _FILTER_BUDGET_BYTES:
             self._full = self._advance(n)
+
+    def _empty(self, T: int) -> GainBlock:
+        """A block of ``T`` steps, its sizes those of the filter models."""
+        (ny, nx), M = self.H.shape, self.M
+        return GainBlock(
+            np.empty((T, nx, nx + ny, M)), np.empty((T, ny, ny, M)), np.empty((T, nx, nx, M)),
+            np.empty((T, nx, M)),
+        )  # fmt: skip
 
     def _advance(self, T: int) -> GainBlock:
         """Steps ``_k … _k+T−1`` of the recursion."""
-        M, L = self.M, _MAX_PERIOD
-        blk = GainBlock(
-            np.empty((T, 4, 7, M)), np.empty((T, 3, 3, M)), np.empty((T, 4, 4, M)),
-            np.empty((T, 4, M)),
-        )  # fmt: skip
+        L = _MAX_PERIOD
+        nx = self.H.shape[1]
+        blk = self._empty(T)
         out, ring = _parts(blk), _parts(self._ring)
         for j in range(T):
             k = self._k
@@ -169,8 +174,8 @@ class FilterGains:
                     P, self.F[act], self.H, self.Q[act], self.R[act]
                 )
                 UK, SI, Ppost, Pdiag = out
-                UK[j][:, :4, act] = (np.eye(4) - K @ self.H).transpose(1, 2, 0)
-                UK[j][:, 4:, act] = K.transpose(1, 2, 0)
+                UK[j][:, :nx, act] = (np.eye(nx) - K @ self.H).transpose(1, 2, 0)
+                UK[j][:, nx:, act] = K.transpose(1, 2, 0)
                 SI[j][..., act] = S_inv.transpose(1, 2, 0)
                 Ppost[j][..., act] = P_post.transpose(1, 2, 0)
                 Pdiag[j][:, act] = np.diagonal(P_post, axis1=1, axis2=2).T
@@ -214,8 +219,8 @@ class FilterGains:
 
     def kernel_block(self, k0: int, k1: int) -> tuple[np.ndarray, ...]:
         """Steps ``k0 … k1−1`` as the batch engine's compiled loop reads them, models before
-        the matrices: ``[I − K H, K]`` (T, M, 4, 7), ``S⁻¹`` (T, M, 3, 3), ``P⁺⁻¹``
-        (T, M, 4, 4) (for the NEES) and ``diag P⁺`` (T, M, 4). Of a kept sequence they are
+        the matrices: ``[I − K H, K]`` (T, M, n, n + m), ``S⁻¹`` (T, M, m, m), ``P⁺⁻¹``
+        (T, M, n, n) (for the NEES) and ``diag P⁺`` (T, M, n). Of a kept sequence they are
         made once, for every call that reads it."""
         if self._full is None:
             return _kernel_layout(self.block(k0, k1))

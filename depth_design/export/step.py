@@ -17,30 +17,57 @@ with an :class:`~.code.Emitter`, in the order of the reference loop
 4. the law's step (:class:`~.program.LawProgram`), its saturation included, every
    state's next value applied after all its values are computed;
 5. the prediction ``x = F x + B δ``, ``P = (F P) Fᵀ + Q``.
+
+The filter's sizes, ``n`` states and ``m`` readings, are those of its measurement
+matrix ``KF_H`` (:func:`filter_sizes`).
 """
 
 from __future__ import annotations
 
 import contextlib
 
+from ..core.errors import ConfigError
 from .code import Emitter
 from .controller import FED_BACK, ControllerExport
 from .program import used_names
 
-__all__ = ["state_fields", "write_init", "write_step"]
+__all__ = ["filter_sizes", "state_fields", "write_init", "write_step"]
+
+
+def filter_sizes(ex: ControllerExport) -> tuple[int, int]:
+    """The exported filter's states ``n`` and readings ``m``: the shape of ``KF_H`` (m, n).
+
+    The update inverts ``S`` (m × m) by the adjugate, written for ``m = 3``.
+
+    Examples
+    --------
+    >>> from depth_design.config import Config
+    >>> from depth_design.export.controller import exported_controller
+    >>> from depth_design.system import build_models
+    >>> filter_sizes(exported_controller(build_models(Config())))
+    (4, 3)
+    """
+    m, n = ex.constants["KF_H"].value.shape
+    if m != 3:
+        raise ConfigError(
+            f"KF_H of an exported filter must have 3 rows (the adjugate inverts a 3 x 3 S); "
+            f"got {m}"
+        )
+    return n, m
 
 
 def state_fields(ex: ControllerExport) -> list[tuple[str, tuple[int, ...], str]]:
     """The fields of the exported state: ``(name, shape, comment)``, the filter's first."""
+    n, m = filter_sizes(ex)
     fields: list[tuple[str, tuple[int, ...], str]] = [
-        ("x", (4,), "the filter's prior estimate [z, theta, q, delta_act] for the next step")
+        ("x", (n,), "the filter's prior estimate [z, theta, q, delta_act] for the next step")
     ]
     if not ex.steady_state_gain:
-        fields.append(("P", (4, 4), "its covariance"))
+        fields.append(("P", (n, n), "its covariance"))
     if ex.nis_gate is not None and ex.max_rejections is not None:
         fields.append(("kf_rejections", (), "readings rejected by the NIS gate in a row"))
     if ex.feedback == "measurement":
-        fields.append(("y_held", (3,), "the last valid readings (fed back while one is missing)"))
+        fields.append(("y_held", (m,), "the last valid readings (fed back while one is missing)"))
     for st in ex.law.states.values():
         fields.append((st.name, (), f"[{st.unit}] {st.doc}"))
     return fields
@@ -63,34 +90,36 @@ def _sum(
 
 def write_init(ex: ControllerExport, e: Emitter) -> None:
     """The state at k = 0: the prior ``x0``, ``P0``, and every law state zero."""
-    with e.loop("i", 4):
+    n, m = filter_sizes(ex)
+    with e.loop("i", n):
         e.assign("@x[i]", "KF_X0[i]")
         if not ex.steady_state_gain:
-            with e.loop("j", 4):
+            with e.loop("j", n):
                 e.assign("@P[i][j]", f"({e.eq_index('i', 'j')}) * KF_P0[i]")
     if ex.nis_gate is not None and ex.max_rejections is not None:
         e.assign("@kf_rejections", "0")
     if ex.feedback == "measurement":
         e.comment("fed back before the first valid reading: the prior's, H x0")
-        _sum(e, "@y_held", (3,), 4, "KF_H[i][j] * KF_X0[j]")
+        _sum(e, "@y_held", (m,), n, "KF_H[i][j] * KF_X0[j]")
     for name in ex.law.states:
         e.assign(f"@{name}", e.lit(0.0))
 
 
 def _update(ex: ControllerExport, e: Emitter) -> None:
     zero = e.lit(0.0)
+    n, m = filter_sizes(ex)
     e.comment("the innovation r = y - H x")
-    e.declare("kf_r", (3,))
-    _sum(e, "kf_r", (3,), 4, "KF_H[i][j] * @x[j]", "y[i] - kf_acc")
+    e.declare("kf_r", (m,))
+    _sum(e, "kf_r", (m,), n, "KF_H[i][j] * @x[j]", "y[i] - kf_acc")
     if ex.steady_state_gain:
         gain, si = "KF_M", "KF_SI"
     else:
         gain, si = "kf_k", "kf_si"
         e.comment("P H', S = H (P H') + R and its inverse by the adjugate")
-        e.declare("kf_pht", (4, 3))
-        _sum(e, "kf_pht", (4, 3), 4, "@P[i][k] * KF_H[j][k]")
-        e.declare("kf_s", (3, 3))
-        _sum(e, "kf_s", (3, 3), 4, "KF_H[i][k] * kf_pht[k][j]",
+        e.declare("kf_pht", (n, m))
+        _sum(e, "kf_pht", (n, m), n, "@P[i][k] * KF_H[j][k]")
+        e.declare("kf_s", (m, m))
+        _sum(e, "kf_s", (m, m), n, "KF_H[i][k] * kf_pht[k][j]",
              f"kf_acc + ({e.eq_index('i', 'j')}) * KF_R[i]")  # fmt: skip
         a, b, c = "kf_s[0][0]", "kf_s[0][1]", "kf_s[0][2]"
         d, f, g = "kf_s[1][0]", "kf_s[1][1]", "kf_s[1][2]"
@@ -100,12 +129,12 @@ def _update(ex: ControllerExport, e: Emitter) -> None:
             [f"{g} * {h} - {d} * {j}", f"{a} * {j} - {c} * {h}", f"{c} * {d} - {a} * {g}"],
             [f"{d} * {i} - {f} * {h}", f"{b} * {h} - {a} * {i}", f"{a} * {f} - {b} * {d}"],
         ]
-        e.declare("kf_si", (3, 3))
-        for m in range(3):
-            for n in range(3):
-                e.assign(f"kf_si[{m}][{n}]", adj[m][n])
+        e.declare("kf_si", (m, m))
+        for p in range(m):
+            for q in range(m):
+                e.assign(f"kf_si[{p}][{q}]", adj[p][q])
         e.declare("kf_det", init=f"{a} * kf_si[0][0] + {b} * kf_si[1][0] + {c} * kf_si[2][0]")
-        with e.loop("i", 3), e.loop("j", 3):
+        with e.loop("i", m), e.loop("j", m):
             e.assign("kf_si[i][j]", "kf_si[i][j] / kf_det")
     gated = ex.nis_gate is not None
     if gated:
@@ -115,7 +144,7 @@ def _update(ex: ControllerExport, e: Emitter) -> None:
             + (f"; it gives way after {ex.max_rejections} rejections in a row" if forced else "")
         )
         e.declare("kf_nis", init=zero)
-        with e.loop("i", 3), e.loop("j", 3):
+        with e.loop("i", m), e.loop("j", m):
             e.add("kf_nis", f"kf_r[i] * {si}[i][j] * kf_r[j]")
         reject = e.not_("kf_nis <= NIS_GATE")
         if forced:
@@ -129,23 +158,23 @@ def _update(ex: ControllerExport, e: Emitter) -> None:
         e.else_()
     if not ex.steady_state_gain:
         e.comment("K = (P H') S^-1, x += K r, P = (I - K H) P (I - K H)' + (K R) K'")
-        e.declare("kf_k", (4, 3))
-        _sum(e, "kf_k", (4, 3), 3, "kf_pht[i][k] * kf_si[k][j]")
+        e.declare("kf_k", (n, m))
+        _sum(e, "kf_k", (n, m), m, "kf_pht[i][k] * kf_si[k][j]")
     else:
         e.comment("x += M r (the converged gain)")
-    _sum(e, "@x", (4,), 3, f"{gain}[i][j] * kf_r[j]", "@x[i] + kf_acc")
+    _sum(e, "@x", (n,), m, f"{gain}[i][j] * kf_r[j]", "@x[i] + kf_acc")
     if not ex.steady_state_gain:
-        e.declare("kf_ikh", (4, 4))
-        _sum(e, "kf_ikh", (4, 4), 3, "kf_k[i][k] * KF_H[k][j]",
+        e.declare("kf_ikh", (n, n))
+        _sum(e, "kf_ikh", (n, n), m, "kf_k[i][k] * KF_H[k][j]",
              f"({e.eq_index('i', 'j')}) - kf_acc")  # fmt: skip
-        e.declare("kf_t", (4, 4))
-        _sum(e, "kf_t", (4, 4), 4, "kf_ikh[i][k] * @P[k][j]")
-        with e.loop("i", 4), e.loop("j", 4):
+        e.declare("kf_t", (n, n))
+        _sum(e, "kf_t", (n, n), n, "kf_ikh[i][k] * @P[k][j]")
+        with e.loop("i", n), e.loop("j", n):
             e.declare("kf_acc", init=zero)
             e.declare("kf_acc2", init=zero)
-            with e.loop("k", 4):
+            with e.loop("k", n):
                 e.add("kf_acc", "kf_t[i][k] * kf_ikh[j][k]")
-            with e.loop("k", 3):
+            with e.loop("k", m):
                 e.add("kf_acc2", "kf_k[i][k] * KF_R[k] * kf_k[j][k]")
             e.assign("@P[i][j]", "kf_acc + kf_acc2")
     if gated:
@@ -158,16 +187,17 @@ def write_step(ex: ControllerExport, e: Emitter) -> None:
     """The step: update, fed-back signals, law and saturation, prediction. The caller
     returns the saturated command (``ex.delta_cmd`` rendered), which the law named."""
     d = e.dialect
+    n, m = filter_sizes(ex)
     e.comment("1. the readings are used only when all three are valid and finite")
     e.declare_int("kf_ok", "1")
-    with e.loop("i", 3), e.if_(e.or_(e.not_("valid[i]"), e.not_(e.isfinite("y[i]")))):
+    with e.loop("i", m), e.if_(e.or_(e.not_("valid[i]"), e.not_(e.isfinite("y[i]")))):
         e.assign("kf_ok", "0")
     filt = "the converged gain" if ex.steady_state_gain else "filterpy's Joseph form"
     e.comment(f"2. the Kalman update ({filt}); a missing reading: prediction only")
     with e.if_("kf_ok"):
         _update(ex, e)
         if ex.feedback == "measurement":
-            with e.loop("i", 3):
+            with e.loop("i", m):
                 e.assign("@y_held[i]", "y[i]")
     exprs = [x for _, x in ex.law.lets] + [x for _, x in ex.law.updates]
     inputs = used_names(exprs, "input")
@@ -185,12 +215,12 @@ def write_step(ex: ControllerExport, e: Emitter) -> None:
         e.assign(f"@{name}", f"next_{name}")
     cmd = d.render(ex.delta_cmd)
     e.comment("4. the prediction with the saturated command")
-    e.declare("kf_xp", (4,))
-    _sum(e, "kf_xp", (4,), 4, "KF_F[i][j] * @x[j]", f"kf_acc + KF_B[i] * {cmd}")
-    with e.loop("i", 4):
+    e.declare("kf_xp", (n,))
+    _sum(e, "kf_xp", (n,), n, "KF_F[i][j] * @x[j]", f"kf_acc + KF_B[i] * {cmd}")
+    with e.loop("i", n):
         e.assign("@x[i]", "kf_xp[i]")
     if not ex.steady_state_gain:
-        e.declare("kf_fp", (4, 4))
-        _sum(e, "kf_fp", (4, 4), 4, "KF_F[i][k] * @P[k][j]")
-        _sum(e, "@P", (4, 4), 4, "kf_fp[i][k] * KF_F[j][k]",
+        e.declare("kf_fp", (n, n))
+        _sum(e, "kf_fp", (n, n), n, "KF_F[i][k] * @P[k][j]")
+        _sum(e, "@P", (n, n), n, "kf_fp[i][k] * KF_F[j][k]",
              f"kf_acc + ({e.eq_index('i', 'j')}) * KF_Q[i]")  # fmt: skip

@@ -286,8 +286,11 @@ def _simulate_group(
     assert spec.models is not None
     signals = spec.models.signals
     H = measurement_matrix()
-    if not np.array_equal(H, np.eye(3, 4)):
-        raise ConfigError("the batch engine needs the measurement matrix C = [I 0] (eq. 6)")
+    ny, nx = H.shape  # the filter's outputs and states
+    if not np.array_equal(H, np.eye(ny, nx)):
+        raise ConfigError(
+            f"the batch engine's measurement matrix must be C = [I 0] (eq. 6); got {H.tolist()}"
+        )
     feedback = kernel.FEEDBACK_CODES[cfg.controller.feedback]
 
     # true plants: the compiled step's parameters per distinct plant (model.truth)
@@ -307,10 +310,10 @@ def _simulate_group(
     )  # fmt: skip
     FB = np.ascontiguousarray(
         np.concatenate([gains_seq.F, gains_seq.Bf[:, :, None]], axis=2)
-    )  # (M, 4, 5)
+    )  # (M, nx, nx + 1)
     midx = np.ascontiguousarray(model_idx, dtype=np.int64)
-    F_run = np.ascontiguousarray(np.moveaxis(gains_seq.F[model_idx], 0, -1))  # (4, 4, B)
-    Bf_run = np.ascontiguousarray(gains_seq.Bf[model_idx].T)  # (4, B)
+    F_run = np.ascontiguousarray(np.moveaxis(gains_seq.F[model_idx], 0, -1))  # (nx, nx, B)
+    Bf_run = np.ascontiguousarray(gains_seq.Bf[model_idx].T)  # (nx, B)
 
     noise_src = BatchNoise(spec, n, noise, process_noise)
     nchunks = -(-B // kernel.CHUNK_RUNS)
@@ -340,9 +343,9 @@ def _simulate_group(
     xp = np.array(spec.x0_est.T, dtype=float, order="C")
     zref_all = _writeable(np.asarray(signals.z_ref, dtype=float))
     wz_all = _writeable(np.asarray(signals.w_z, dtype=float))
-    scratch = kernel.StepScratch.empty(B)
+    scratch = kernel.StepScratch.empty(B, nx, ny)
     keep_traj = keep == "trajectories"
-    traj = kernel.Trajectories.empty(B if keep_traj else 0, n if keep_traj else 0)
+    traj = kernel.Trajectories.empty(B if keep_traj else 0, n if keep_traj else 0, nx, ny)
     sample_index = (
         np.arange(0, n, sample_every) if sample_every is not None else np.zeros(0, dtype=int)
     )

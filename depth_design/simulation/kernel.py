@@ -5,8 +5,9 @@ compiled with numba: for each run, each step of the block, in the reference
 loop's order —
 
 1. measure: ``y = C x + v`` (``C = [I 0]``, eq. 6);
-2. filter update: ``x̂ = (I − K H) x̂⁻ + K y`` with the shared gain sequence, or,
-   under sensor faults, the run's own plan and covariance
+2. filter update: ``x̂ = (I − K H) x̂⁻ + K y`` with the shared gain sequence
+   (:func:`~depth_design.estimation.filter_step.gain_update`), or, under sensor
+   faults, the run's own plan and covariance
    (:func:`~depth_design.estimation.fault_filter.fault_update`);
 3. the structure's law on the fed-back signals, with its saturation and
    anti-windup (the step registered for the law's parameters with
@@ -14,9 +15,15 @@ loop's order —
 4. plant: the truth plant's sample step (:func:`~depth_design.core.compiled.plant_step`:
    for the linear model ``x⁺ = A_d x + B_d δ_cmd + G_d w_z (+ w)``), which returns its
    state in the design model's states;
-5. filter predict: ``x̂⁻ = F x̂ + B_f δ_cmd`` (and, under faults, ``P⁻ = F P Fᵀ + Q``);
+5. filter predict: ``x̂⁻ = F x̂ + B_f δ_cmd``
+   (:func:`~depth_design.estimation.filter_step.predict_mean`; and, under faults,
+   ``P⁻ = F P Fᵀ + Q``);
 
-and, between 3 and 4, the step's NIS and NEES and its part of every streamed
+The filter's sizes, its states and outputs, are those of the step's scratch
+(:class:`StepScratch`), made from the filter model's; the filter's arithmetic is
+:mod:`depth_design.estimation.filter_step`'s.
+
+Between 3 and 4 come the step's NIS and NEES and its part of every streamed
 metric (:func:`~depth_design.simulation.streamed.accumulate_step`: the error
 statistics, saturation, the windowed NIS test, the step figures), and the
 trajectories when they are kept. Nothing of a step is stored unless asked.
@@ -63,6 +70,7 @@ from numba.extending import overload, register_jitable
 from ..control.base import LAW_STEPS, law_step
 from ..core.compiled import COMPILED_HELPERS, PLANT_STEPS, plant_step
 from ..estimation.fault_filter import fault_predict, fault_update
+from ..estimation.filter_step import gain_update, innovation_nis, predict_mean, scratch_size
 from ..estimation.runaxis import nees_cholesky
 from ..model.faults import MISSING, UPDATED
 from .streamed import accumulate_step
@@ -90,10 +98,11 @@ CHUNK_RUNS = 16
 
 
 class StepScratch(NamedTuple):
-    """What one step of a run hands from one stage to the next under faults (runs last):
-    the measurement ``Y`` (1, 3, B), prior ``XP`` and posterior ``XH`` (1, 4, B), NIS
-    (1, B), posterior covariance ``PP`` (1, 4, 4, B) and fed-back measurement ``YF``
-    (1, 3, B)."""
+    """What one step of a run hands from one stage to the next (runs last), for a filter
+    of ``n`` states and ``m`` outputs: the measurement ``Y`` (1, m, B), prior ``XP`` and
+    posterior ``XH`` (1, n, B), NIS (1, B), posterior covariance under faults ``PP``
+    (1, n, n, B) and fed-back measurement ``YF`` (1, m, B); the filter's sizes are
+    those of these arrays."""
 
     Y: np.ndarray
     XP: np.ndarray
@@ -103,10 +112,10 @@ class StepScratch(NamedTuple):
     YF: np.ndarray
 
     @classmethod
-    def empty(cls, B: int) -> StepScratch:
+    def empty(cls, B: int, n: int = 4, m: int = 3) -> StepScratch:
         return cls(
-            Y=np.zeros((1, 3, B)), XP=np.zeros((1, 4, B)), XH=np.zeros((1, 4, B)),
-            NIS=np.zeros((1, B)), PP=np.zeros((1, 4, 4, B)), YF=np.zeros((1, 3, B)),
+            Y=np.zeros((1, m, B)), XP=np.zeros((1, n, B)), XH=np.zeros((1, n, B)),
+            NIS=np.zeros((1, B)), PP=np.zeros((1, n, n, B)), YF=np.zeros((1, m, B)),
         )  # fmt: skip
 
 
@@ -129,10 +138,12 @@ class Trajectories(NamedTuple):
     saturated: np.ndarray
 
     @classmethod
-    def empty(cls, B: int, n: int) -> Trajectories:
+    def empty(cls, B: int, n: int, nx: int = 4, ny: int = 3) -> Trajectories:
+        """Room for ``n`` steps of ``B`` runs, the filter's ``nx`` states and ``ny`` outputs
+        (the true state ``x`` has the design model's 4)."""
         return cls(
-            x=np.empty((B, n, 4)), y=np.empty((B, n, 3)), x_hat=np.empty((B, n, 4)),
-            P_diag=np.empty((B, n, 4)), innovation=np.empty((B, n, 3)),
+            x=np.empty((B, n, 4)), y=np.empty((B, n, ny)), x_hat=np.empty((B, n, nx)),
+            P_diag=np.empty((B, n, nx)), innovation=np.empty((B, n, ny)),
             nis=np.empty((B, n)), nees=np.empty((B, n)), delta_cmd=np.empty((B, n)),
             u_unsat=np.empty((B, n)), saturated=np.empty((B, n), dtype=np.bool_),
         )  # fmt: skip
@@ -156,7 +167,7 @@ def run_block(
         The laws' parameters (:class:`~depth_design.control.base.BatchLaw`).
     S : ndarray, shape (n_state, B)
         The laws' state, advanced in place.
-    x, xp : ndarray, shape (4, B)
+    x, xp : ndarray, shape (4, B) and (nx, B)
         True state and filter prior at ``k0``; left at ``k0 + T``.
     V, vs, W, ws : ndarray
         Measurement normals ``(B, T, 3)`` and their scale ``(3, B)``, process normals
@@ -172,10 +183,11 @@ def run_block(
         The truth plants' own states, advanced in place (for the linear plant, ``x``
         itself).
     UK, SI, Pinv, Pdiag : ndarray
-        The distinct filter models' ``[I − K H, K]`` ``(T, M, 4, 7)``, ``S⁻¹``
-        ``(T, M, 3, 3)``, ``P⁺⁻¹`` ``(T, M, 4, 4)`` and ``diag P⁺`` ``(T, M, 4)`` at each
-        step (unused under faults); ``midx`` (B,) each run's model.
-    FB : ndarray, shape (n_models, 4, 5)
+        The distinct filter models' ``[I − K H, K]`` ``(T, M, nx, nx + ny)``, ``S⁻¹``
+        ``(T, M, ny, ny)``, ``P⁺⁻¹`` ``(T, M, nx, nx)`` and ``diag P⁺`` ``(T, M, nx)`` at
+        each step (unused under faults); ``midx`` (B,) each run's model. The filter's
+        states ``nx`` and outputs ``ny`` are those of ``sc``.
+    FB : ndarray, shape (n_models, nx, nx + 1)
         The filter models ``[F B_f]``.
     feedback : int
         :data:`FEEDBACK_CODES` of ``[controller] feedback``.
@@ -208,7 +220,8 @@ def run_block(
     aF, aI, parts, wtot, wcnt, sf, si = (
         acc.F, acc.I, acc.parts, acc.win_total, acc.win_counts, acc.step_f, acc.step_i,
     )  # fmt: skip
-    work = np.empty((B if faulty else 0, 56))  # the fault filter's scratch, a row per run
+    nx, ny = XP.shape[1], Y.shape[1]  # the filter's states and outputs
+    work = np.empty((B if faulty else 0, scratch_size(nx, ny)))  # the fault filter's, per run
     tx, ty, txh, tpd, tin = traj.x, traj.y, traj.x_hat, traj.P_diag, traj.innovation
     tnis, tnees, td, tu, tsat = traj.nis, traj.nees, traj.delta_cmd, traj.u_unsat, traj.saturated
     for c in prange(nchunks):
@@ -219,12 +232,11 @@ def run_block(
             for j in range(T):
                 k = k0 + j
                 x0, x1, x2, x3 = x[0, b], x[1, b], x[2, b], x[3, b]
-                for i in range(4):
+                for i in range(nx):
                     XP[0, i, b] = xp[i, b]
                 # 1. measure
-                Y[0, 0, b] = x0 + V[b, j, 0] * vs[0, b]
-                Y[0, 1, b] = x1 + V[b, j, 1] * vs[1, b]
-                Y[0, 2, b] = x2 + V[b, j, 2] * vs[2, b]
+                for i in range(ny):
+                    Y[0, i, b] = x[i, b] + V[b, j, i] * vs[i, b]
                 # 2. filter update
                 if faulty:
                     fault_update(
@@ -234,24 +246,9 @@ def run_block(
                     status = fstatus[k, b]
                     nis = NIS[0, b]
                 else:
-                    for i in range(4):
-                        a = 0.0
-                        for m in range(4):
-                            a += UK[j, mi, i, m] * XP[0, m, b]
-                        for m in range(3):
-                            a += UK[j, mi, i, 4 + m] * Y[0, m, b]
-                        XH[0, i, b] = a
+                    gain_update(UK, j, mi, XP, Y, XH, 0, b)
                     status = UPDATED
-                    r0 = Y[0, 0, b] - XP[0, 0, b]
-                    r1 = Y[0, 1, b] - XP[0, 1, b]
-                    r2 = Y[0, 2, b] - XP[0, 2, b]
-                    nis = (
-                        r0 * (SI[j, mi, 0, 0] * r0 + SI[j, mi, 0, 1] * r1 + SI[j, mi, 0, 2] * r2)
-                        + r1 * (SI[j, mi, 1, 0] * r0 + SI[j, mi, 1, 1] * r1
-                                + SI[j, mi, 1, 2] * r2)
-                        + r2 * (SI[j, mi, 2, 0] * r0 + SI[j, mi, 2, 1] * r1
-                                + SI[j, mi, 2, 2] * r2)
-                    )  # fmt: skip
+                    nis = innovation_nis(SI, j, mi, Y, XP, 0, b)
                 h0, h1, h2, h3 = XH[0, 0, b], XH[0, 1, b], XH[0, 2, b], XH[0, 3, b]
                 # 3. the law on the fed-back signals
                 if feedback == 0:
@@ -290,12 +287,13 @@ def run_block(
                 if keep:
                     for i in range(4):
                         tx[b, k, i] = x[i, b]
+                    for i in range(nx):
                         txh[b, k, i] = XH[0, i, b]
                         if faulty:
                             tpd[b, k, i] = PP[0, i, i, b]
                         else:
                             tpd[b, k, i] = Pdiag[j, mi, i]
-                    for i in range(3):
+                    for i in range(ny):
                         ty[b, k, i] = Y[0, i, b]
                         if faulty and status == MISSING:
                             tin[b, k, i] = np.nan
@@ -317,11 +315,7 @@ def run_block(
                 # 5. filter predict
                 if faulty:
                     fault_predict(fs, Pf, 0, b, PP, work)
-                for i in range(4):
-                    xp[i, b] = (
-                        FB[mi, i, 0] * h0 + FB[mi, i, 1] * h1 + FB[mi, i, 2] * h2
-                        + FB[mi, i, 3] * h3 + FB[mi, i, 4] * d
-                    )  # fmt: skip
+                predict_mean(FB, mi, XH, 0, d, xp, b)
 
 
 def _sources() -> list[Path]:
