@@ -81,26 +81,28 @@ def _five_state_model(m: int) -> tuple[np.ndarray, ...]:
 def _update(
     fs: Any, rej: Any, reacq: Any, status: Any, nonfin: Any, last: Any, has_last: Any,
     held: Any, P: Any, k: int, b: int, Y: Any, XP: Any, XH: Any, NIS: Any, PP: Any, YF: Any,
-    W: Any,
+    W: Any, n: int, m: int,
 ) -> None:  # fmt: skip
     """The engine's per-run update under faults (step 2 of its loop)."""
     fault_update(fs, rej, reacq, status, nonfin, last, has_last, held, P, k, 0, b, Y, XP, XH,
-                 NIS, PP, YF, W)  # fmt: skip
+                 NIS, PP, YF, W, n, m)  # fmt: skip
 
 
 def _predict(
-    fs: Any, P: Any, b: int, PP: Any, W: Any, FB: Any, XH: Any, u: float, xp: Any
+    fs: Any, P: Any, b: int, PP: Any, W: Any, FB: Any, XH: Any, u: float, xp: Any, n: int
 ) -> None:
     """The engine's per-run prediction under faults (step 5 of its loop)."""
-    fault_predict(fs, P, 0, b, PP, W)
-    predict_mean(FB, 0, XH, 0, u, xp, b)
+    fault_predict(fs, P, 0, b, PP, W, n)
+    predict_mean(FB, 0, XH, 0, u, xp, b, n)
 
 
-def _nominal(G: Any, SI: Any, XP: Any, Y: Any, XH: Any, FB: Any, u: float, xp: Any) -> float:
+def _nominal(
+    G: Any, SI: Any, XP: Any, Y: Any, XH: Any, FB: Any, u: float, xp: Any, n: int, m: int
+) -> float:
     """The engine's nominal update with a given gain, its NIS and the prediction."""
-    gain_update(G, 0, 0, XP, Y, XH, 0, 0)
-    nis = innovation_nis(SI, 0, 0, Y, XP, 0, 0)
-    predict_mean(FB, 0, XH, 0, u, xp, 0)
+    gain_update(G, 0, 0, XP, Y, XH, 0, 0, n, m)
+    nis = innovation_nis(SI, 0, 0, Y, XP, 0, 0, m)
+    predict_mean(FB, 0, XH, 0, u, xp, 0, n)
     return nis
 
 
@@ -167,7 +169,7 @@ def test_batch_filter_step_filters_a_five_state_model_as_filterpy(m: int, engine
             y = y_all[k, b]
             sc.XP[0, :, b] = xp[:, b]
             sc.Y[0, :, b] = y
-            update(fs, *ff.written(), k, b, sc.Y, sc.XP, sc.XH, sc.NIS, sc.PP, sc.YF, W)
+            update(fs, *ff.written(), k, b, sc.Y, sc.XP, sc.XH, sc.NIS, sc.PP, sc.YF, W, n, m)
             # the reference: filterpy's update when finite and through the gate
             status = MISSING
             if np.all(np.isfinite(y)):
@@ -182,7 +184,7 @@ def test_batch_filter_step_filters_a_five_state_model_as_filterpy(m: int, engine
             counts[status] += 1
             np.testing.assert_allclose(sc.XH[0, :, b], kf.x[:, 0], rtol=0, atol=1e-10)
             np.testing.assert_allclose(sc.PP[0, :, :, b], kf.P, rtol=1e-10, atol=1e-14)
-            predict(fs, ff.P, b, sc.PP, W, FB, sc.XH, u_all[k, b], xp)
+            predict(fs, ff.P, b, sc.PP, W, FB, sc.XH, u_all[k, b], xp, n)
             kf.predict(u=np.array([[u_all[k, b]]]))
             np.testing.assert_allclose(xp[:, b], kf.x[:, 0], rtol=0, atol=1e-10)
             np.testing.assert_allclose(ff.P[:, :, b], kf.P, rtol=1e-10, atol=1e-14)
@@ -215,7 +217,7 @@ def test_batch_gain_update_filters_a_five_state_model_as_filterpy(engine: str) -
         sc.XP[0, :, 0], sc.Y[0, :, 0] = xp[:, 0], y
         res = y - H @ kf.x[:, 0]
         kf.update(y.reshape(m, 1))
-        nis = step(G, SI, sc.XP, sc.Y, sc.XH, FB, u, xp)
+        nis = step(G, SI, sc.XP, sc.Y, sc.XH, FB, u, xp, n, m)
         np.testing.assert_allclose(sc.XH[0, :, 0], kf.x[:, 0], rtol=0, atol=1e-10)
         np.testing.assert_allclose(nis, res @ np.linalg.solve(S, res), rtol=1e-10)
         kf.predict(u=np.array([[u]]))

@@ -199,9 +199,10 @@ def fault_update(
     fs: FaultState, rejections: np.ndarray, reacquired: np.ndarray, status: np.ndarray,
     nonfinite: np.ndarray, last: np.ndarray, has_last: np.ndarray, held: np.ndarray,
     P: np.ndarray, k: int, j: int, b: int, Y: np.ndarray, XP: np.ndarray, XH: np.ndarray,
-    NIS: np.ndarray, PP: np.ndarray, YF: np.ndarray, W: np.ndarray,
+    NIS: np.ndarray, PP: np.ndarray, YF: np.ndarray, W: np.ndarray, n: int, m: int,
 ) -> None:  # fmt: skip
-    """Run ``b``'s measurement and filter update at step ``k`` (row ``j`` of the block).
+    """Run ``b``'s measurement and filter update at step ``k`` (row ``j`` of the block), for
+    a filter of ``n`` states and ``m`` outputs.
 
     The healthy reading ``Y[j, :, b]`` becomes the step's measurement in place
     (spikes added, a stuck sensor's last reading, NaN for a dropout); the update
@@ -214,7 +215,6 @@ def fault_update(
     a step allocates nothing. The filter's arithmetic is :mod:`.filter_step`'s: ``S⁻¹``,
     the NIS and its gate, the gain, the mean and the Joseph form.
     """
-    m = Y.shape[1]
     if fs.signs.shape[0] > 0:
         for i in range(m):
             Y[j, i, b] += fs.signs[k, i, b] * fs.size[i]
@@ -236,22 +236,22 @@ def fault_update(
         has_last[b] = True
     for i in range(m):
         YF[j, i, b] = held[i, b]
-    det = innovation_inverse(P, fs.r, Y, XP, j, b, W)
+    det = innovation_inverse(P, fs.r, Y, XP, j, b, W, n, m)
     nis = scratch_nis(W, b, m, det) if finite else np.nan
     rejected = nis_gate(nis, finite, fs.gate, fs.max_rejections, rejections, reacquired, k, b)
     used = finite and not rejected
-    gain_from_inverse(P, W, b, m, det, used)
-    mean_update(XP, XH, W, j, b, m, used)
-    joseph_update_c(P, fs.r, W, PP, j, b)
+    gain_from_inverse(P, W, b, n, m, det, used)
+    mean_update(XP, XH, W, j, b, n, m, used)
+    joseph_update_c(P, fs.r, W, PP, j, b, n, m)
     NIS[j, b] = nis
     status[k, b] = MISSING if not finite else (REJECTED if rejected else UPDATED)
 
 
 @compiled_helper
 def fault_predict(
-    fs: FaultState, P: np.ndarray, j: int, b: int, PP: np.ndarray, W: np.ndarray
+    fs: FaultState, P: np.ndarray, j: int, b: int, PP: np.ndarray, W: np.ndarray, n: int
 ) -> None:
     """Run ``b``'s covariance prediction ``P⁻ = F P⁺ Fᵀ + Q`` (filterpy's predict, Q
     diagonal, :func:`~.filter_step.predict_covariance`) from ``PP[j, :, :, b]`` into
     ``P[:, :, b]`` (``fs.P``, given apart); ``W[b]`` is scratch."""
-    predict_covariance(fs.F, fs.q, PP, j, b, P, W)
+    predict_covariance(fs.F, fs.q, PP, j, b, P, W, n)

@@ -1,12 +1,13 @@
-"""One step of the batch engine's Kalman filters, its sizes taken from the arrays it is given.
+"""One step of the batch engine's Kalman filters, for any number of states and outputs.
 
 The compiled engine (:mod:`depth_design.simulation.kernel`) holds B runs side by
 side, the runs on the last axis: a step's measurements ``Y`` (rows, m, B), priors
 ``XP`` and posteriors ``XH`` (rows, n, B), covariances ``P`` (n, n, B). Every
 function here is the arithmetic of one part of filterpy's ``update`` / ``predict``
 for one run ``b`` (row ``j`` of those arrays), with the state size ``n`` and the
-output size ``m`` read from the arrays' shapes, for ``C = [I 0]`` (eq. 6: the first
-``m`` states are measured) and diagonal ``Q`` and ``R``:
+output size ``m`` given (the engine passes its filter model's, which numba then
+compiles as constants: the loops unrolled as if written out), for ``C = [I 0]``
+(eq. 6: the first ``m`` states are measured) and diagonal ``Q`` and ``R``:
 
 * :func:`gain_update` — the update with a given gain, ``x̂ = (I − K C) x̂⁻ + K y``
   (the shared gain sequence of :mod:`.gains`);
@@ -24,8 +25,9 @@ Each is written in the subset of Python numba compiles and marked with
 :func:`~depth_design.core.compiled.compiled_helper`, so the engine inlines it; a
 call allocates nothing (the update's intermediate products go to a scratch row
 of :func:`scratch_size` doubles). :mod:`.fault_filter` composes them into the
-per-run filters under faults, the engine's nominal path uses the first two, and
-:mod:`.gains` computes the same update in numpy over a stack of models.
+per-run filters under faults, the engine's nominal path uses the first two and
+:func:`predict_mean`, and :mod:`.gains` computes the same update in numpy over a
+stack of models (the gain sequence the nominal path reads).
 
 Examples
 --------
@@ -34,7 +36,7 @@ One run of a 2-state filter measuring its first state, as plain Python:
 >>> import numpy as np
 >>> G = np.array([[[[0.5, 0.0, 0.5], [0.1, 1.0, 0.2]]]])  # [I − K C, K] of step 0, model 0
 >>> XP, Y, XH = np.zeros((1, 2, 1)), np.ones((1, 1, 1)), np.zeros((1, 2, 1))
->>> gain_update(G, 0, 0, XP, Y, XH, 0, 0)
+>>> gain_update(G, 0, 0, XP, Y, XH, 0, 0, 2, 1)
 >>> XH[0, :, 0].tolist()
 [0.5, 0.2]
 >>> scratch_size(4, 3)
@@ -83,7 +85,7 @@ def scratch_size(n: int, m: int) -> int:
 @compiled_helper
 def gain_update(
     G: np.ndarray, k: int, mi: int, XP: np.ndarray, Y: np.ndarray, XH: np.ndarray, j: int,
-    b: int,
+    b: int, n: int, m: int,
 ) -> None:  # fmt: skip
     """Run ``b``'s update with a given gain: ``x̂ = (I − K C) x̂⁻ + K y``.
 
@@ -96,11 +98,10 @@ def gain_update(
     >>> import numpy as np
     >>> G = np.concatenate([np.eye(2)[None, None], np.zeros((1, 1, 2, 1))], axis=3)
     >>> XH = np.zeros((1, 2, 1))
-    >>> gain_update(G, 0, 0, np.full((1, 2, 1), 3.0), np.ones((1, 1, 1)), XH, 0, 0)
+    >>> gain_update(G, 0, 0, np.full((1, 2, 1), 3.0), np.ones((1, 1, 1)), XH, 0, 0, 2, 1)
     >>> XH[0, :, 0].tolist()  # no gain: the prior
     [3.0, 3.0]
     """
-    n, m = XH.shape[1], Y.shape[1]
     for i in range(n):
         a = G[k, mi, i, 0] * XP[j, 0, b]
         for t in range(1, n):
@@ -112,7 +113,7 @@ def gain_update(
 
 @compiled_helper
 def innovation_nis(
-    SI: np.ndarray, k: int, mi: int, Y: np.ndarray, XP: np.ndarray, j: int, b: int
+    SI: np.ndarray, k: int, mi: int, Y: np.ndarray, XP: np.ndarray, j: int, b: int, m: int
 ) -> float:
     """Run ``b``'s NIS ``rᵀ S⁻¹ r`` with ``S⁻¹ = SI[k, mi]`` (m, m) and the innovation
     ``r = Y[j, :, b] − XP[j, :m, b]``, as ``Σᵢ rᵢ (Σₜ S⁻¹ᵢₜ rₜ)``.
@@ -121,10 +122,9 @@ def innovation_nis(
     --------
     >>> import numpy as np
     >>> SI = np.diag([1.0, 0.25])[None, None]
-    >>> float(innovation_nis(SI, 0, 0, np.array([[[1.0], [2.0]]]), np.zeros((1, 3, 1)), 0, 0))
+    >>> float(innovation_nis(SI, 0, 0, np.array([[[1.0], [2.0]]]), np.zeros((1, 3, 1)), 0, 0, 2))
     2.0
     """
-    m = Y.shape[1]
     nis = 0.0
     for i in range(m):
         s = SI[k, mi, i, 0] * (Y[j, 0, b] - XP[j, 0, b])
@@ -138,7 +138,7 @@ def innovation_nis(
 @compiled_helper
 def innovation_inverse(
     P: np.ndarray, r: np.ndarray, Y: np.ndarray, XP: np.ndarray, j: int, b: int,
-    W: np.ndarray,
+    W: np.ndarray, n: int, m: int,
 ) -> float:  # fmt: skip
     """Run ``b``'s innovation and ``S = C P Cᵀ + R`` inverted, into its scratch row ``W[b]``.
 
@@ -155,12 +155,11 @@ def innovation_inverse(
     >>> P = np.diag([1.0, 3.0])[:, :, None]
     >>> W = np.zeros((1, scratch_size(2, 1)))
     >>> float(innovation_inverse(P, np.ones((1, 1)), np.full((1, 1, 1), 4.0),
-    ...                          np.zeros((1, 2, 1)), 0, 0, W))
+    ...                          np.zeros((1, 2, 1)), 0, 0, W, 2, 1))
     1.0
     >>> W[0, :2].tolist()  # S⁻¹ = 1 / (1 + 1), the innovation 4
     [0.5, 4.0]
     """
-    m = r.shape[0]
     for i in range(m):
         W[b, m * m + i] = Y[j, i, b] - XP[j, i, b]
     if m == 3:
@@ -171,7 +170,6 @@ def innovation_inverse(
         W[b, 3], W[b, 4], W[b, 5] = f * g - d * i_, a * i_ - c * g, c * d - a * f
         W[b, 6], W[b, 7], W[b, 8] = d * h - e * g, bb * g - a * h, a * e - bb * d
         return a * W[b, 0] + bb * W[b, 3] + c * W[b, 6]
-    n = P.shape[0]
     o = scratch_size(n, m) - m * m  # the copy of S, reduced to I as W[b, :m²] becomes S⁻¹
     for i in range(m):
         for t in range(m):
@@ -248,7 +246,7 @@ def nis_gate(
 
 @compiled_helper
 def gain_from_inverse(
-    P: np.ndarray, W: np.ndarray, b: int, m: int, det: float, used: bool
+    P: np.ndarray, W: np.ndarray, b: int, n: int, m: int, det: float, used: bool
 ) -> None:
     """Run ``b``'s gain ``K = P Cᵀ S⁻¹`` into its scratch row (``W[b, m² + m …]``, n × m
     row-major) after :func:`innovation_inverse`; zero when the reading is not ``used``.
@@ -257,11 +255,10 @@ def gain_from_inverse(
     --------
     >>> import numpy as np
     >>> W = np.array([[1.0, 0.0, 0.0]])  # S⁻¹ det S = 1, r = 0, K
-    >>> gain_from_inverse(np.array([[[1.0]]]), W, 0, 1, 2.0, True)
+    >>> gain_from_inverse(np.array([[[1.0]]]), W, 0, 1, 1, 2.0, True)
     >>> float(W[0, 2])
     0.5
     """
-    n = P.shape[0]
     o = m * m + m
     for p in range(n):
         for q in range(m):
@@ -276,7 +273,7 @@ def gain_from_inverse(
 
 @compiled_helper
 def mean_update(
-    XP: np.ndarray, XH: np.ndarray, W: np.ndarray, j: int, b: int, m: int, used: bool
+    XP: np.ndarray, XH: np.ndarray, W: np.ndarray, j: int, b: int, n: int, m: int, used: bool
 ) -> None:
     """Run ``b``'s posterior ``x̂ = x̂⁻ + K r`` (``XP[j, :, b]`` to ``XH[j, :, b]``) with ``K``
     and ``r`` from its scratch row (:func:`gain_from_inverse`); the prior itself when the
@@ -286,11 +283,10 @@ def mean_update(
     --------
     >>> import numpy as np
     >>> XH = np.zeros((1, 1, 1))
-    >>> mean_update(np.ones((1, 1, 1)), XH, np.array([[0.0, 4.0, 0.5]]), 0, 0, 1, True)
+    >>> mean_update(np.ones((1, 1, 1)), XH, np.array([[0.0, 4.0, 0.5]]), 0, 0, 1, 1, True)
     >>> float(XH[0, 0, 0])
     3.0
     """
-    n = XH.shape[1]
     o = m * m + m
     for p in range(n):
         corr = 0.0
@@ -303,8 +299,9 @@ def mean_update(
 
 @compiled_helper
 def joseph_update_c(
-    P: np.ndarray, r: np.ndarray, W: np.ndarray, PP: np.ndarray, j: int, b: int
-) -> None:
+    P: np.ndarray, r: np.ndarray, W: np.ndarray, PP: np.ndarray, j: int, b: int, n: int,
+    m: int,
+) -> None:  # fmt: skip
     """Run ``b``'s posterior covariance in Joseph form, ``(I − K C) P (I − K C)ᵀ + K R Kᵀ``
     with ``C = [I 0]``, ``R = diag(r[:, b])`` and ``K`` from its scratch row
     (:func:`gain_from_inverse`): from ``P[:, :, b]`` into ``PP[j, :, :, b]``. A zero gain
@@ -314,11 +311,10 @@ def joseph_update_c(
     --------
     >>> import numpy as np
     >>> W, PP = np.array([[1.0, 0.0, 0.5, 0.0, 0.0]]), np.zeros((1, 1, 1, 1))
-    >>> joseph_update_c(np.array([[[1.0]]]), np.ones((1, 1)), W, PP, 0, 0)
+    >>> joseph_update_c(np.array([[[1.0]]]), np.ones((1, 1)), W, PP, 0, 0, 1, 1)
     >>> float(PP[0, 0, 0, 0])  # (1 − ½)² · 1 + ½ · 1 · ½
     0.5
     """
-    n, m = P.shape[0], r.shape[0]
     ok = m * m + m
     oi = ok + n * m
     ot = oi + n * n
@@ -344,7 +340,7 @@ def joseph_update_c(
 
 @compiled_helper
 def predict_mean(
-    FB: np.ndarray, mi: int, XH: np.ndarray, j: int, d: float, xp: np.ndarray, b: int
+    FB: np.ndarray, mi: int, XH: np.ndarray, j: int, d: float, xp: np.ndarray, b: int, n: int
 ) -> None:
     """Run ``b``'s prior for the next step, ``x̂⁻ = F x̂ + B_f δ`` with ``FB[mi] = [F B_f]``
     (n, n + 1), from ``XH[j, :, b]`` into ``xp[:, b]``.
@@ -354,11 +350,10 @@ def predict_mean(
     >>> import numpy as np
     >>> xp = np.zeros((2, 1))
     >>> predict_mean(np.array([[[1.0, 0.1, 0.0], [0.0, 1.0, 2.0]]]), 0,
-    ...              np.array([[[1.0], [1.0]]]), 0, 0.5, xp, 0)
+    ...              np.array([[[1.0], [1.0]]]), 0, 0.5, xp, 0, 2)
     >>> xp[:, 0].tolist()
     [1.1, 2.0]
     """
-    n = XH.shape[1]
     for i in range(n):
         a = FB[mi, i, 0] * XH[j, 0, b]
         for t in range(1, n):
@@ -369,7 +364,7 @@ def predict_mean(
 @compiled_helper
 def predict_covariance(
     F: np.ndarray, q: np.ndarray, PP: np.ndarray, j: int, b: int, P: np.ndarray,
-    W: np.ndarray,
+    W: np.ndarray, n: int,
 ) -> None:  # fmt: skip
     """Run ``b``'s prior covariance for the next step, ``P⁻ = F P⁺ Fᵀ + Q`` (filterpy's
     predict, ``Q = diag(q[:, b])``), from ``PP[j, :, :, b]`` into ``P[:, :, b]``; ``F``
@@ -380,11 +375,10 @@ def predict_covariance(
     >>> import numpy as np
     >>> P = np.zeros((1, 1, 1))
     >>> predict_covariance(np.full((1, 1, 1), 2.0), np.ones((1, 1)), np.ones((1, 1, 1, 1)),
-    ...                    0, 0, P, np.zeros((1, 1)))
+    ...                    0, 0, P, np.zeros((1, 1)), 1)
     >>> float(P[0, 0, 0])
     5.0
     """
-    n = P.shape[0]
     for p in range(n):
         for s in range(n):
             acc = 0.0

@@ -287,9 +287,13 @@ def _simulate_group(
     signals = spec.models.signals
     H = measurement_matrix()
     ny, nx = H.shape  # the filter's outputs and states
-    if not np.array_equal(H, np.eye(ny, nx)):
+    if not np.array_equal(H, np.eye(ny, nx)) or (nx, ny) != (
+        kernel.FILTER_STATES,
+        kernel.FILTER_OUTPUTS,
+    ):
         raise ConfigError(
-            f"the batch engine's measurement matrix must be C = [I 0] (eq. 6); got {H.tolist()}"
+            f"the batch engine's measurement matrix must be C = [I 0] (eq. 6) of shape "
+            f"({kernel.FILTER_OUTPUTS}, {kernel.FILTER_STATES}); got {H.tolist()}"
         )
     feedback = kernel.FEEDBACK_CODES[cfg.controller.feedback]
 

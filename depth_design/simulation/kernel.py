@@ -19,8 +19,9 @@ loop's order —
    (:func:`~depth_design.estimation.filter_step.predict_mean`; and, under faults,
    ``P⁻ = F P Fᵀ + Q``);
 
-The filter's sizes, its states and outputs, are those of the step's scratch
-(:class:`StepScratch`), made from the filter model's; the filter's arithmetic is
+The filter's sizes, its states and outputs, are the design model's
+(:data:`FILTER_STATES`, :data:`FILTER_OUTPUTS`, of its measurement matrix), which the
+loop is compiled with as constants; the filter's arithmetic is
 :mod:`depth_design.estimation.filter_step`'s.
 
 Between 3 and 4 come the step's NIS and NEES and its part of every streamed
@@ -73,11 +74,14 @@ from ..estimation.fault_filter import fault_predict, fault_update
 from ..estimation.filter_step import gain_update, innovation_nis, predict_mean, scratch_size
 from ..estimation.runaxis import nees_cholesky
 from ..model.faults import MISSING, UPDATED
+from ..model.vehicle import measurement_matrix
 from .streamed import accumulate_step
 
 __all__ = [
     "CHUNK_RUNS",
     "FEEDBACK_CODES",
+    "FILTER_OUTPUTS",
+    "FILTER_STATES",
     "StepScratch",
     "Trajectories",
     "cache_dir",
@@ -95,6 +99,12 @@ FEEDBACK_CODES = {"estimate": 0, "measurement": 1, "truth": 2}
 #: Runs per chunk of the parallel loop. Fixed, so that the per-step sums over the runs
 #: (summed chunk by chunk) do not depend on the number of threads.
 CHUNK_RUNS = 16
+
+
+#: The filter's states and outputs, those of the design model's measurement matrix
+#: (:func:`~depth_design.model.vehicle.measurement_matrix`): numba compiles them into the
+#: loop as constants, so that the filter's loops are unrolled as if written out.
+FILTER_OUTPUTS, FILTER_STATES = measurement_matrix().shape
 
 
 class StepScratch(NamedTuple):
@@ -186,7 +196,8 @@ def run_block(
         The distinct filter models' ``[I − K H, K]`` ``(T, M, nx, nx + ny)``, ``S⁻¹``
         ``(T, M, ny, ny)``, ``P⁺⁻¹`` ``(T, M, nx, nx)`` and ``diag P⁺`` ``(T, M, nx)`` at
         each step (unused under faults); ``midx`` (B,) each run's model. The filter's
-        states ``nx`` and outputs ``ny`` are those of ``sc``.
+        states ``nx`` and outputs ``ny`` are :data:`FILTER_STATES` and
+        :data:`FILTER_OUTPUTS`.
     FB : ndarray, shape (n_models, nx, nx + 1)
         The filter models ``[F B_f]``.
     feedback : int
@@ -220,7 +231,7 @@ def run_block(
     aF, aI, parts, wtot, wcnt, sf, si = (
         acc.F, acc.I, acc.parts, acc.win_total, acc.win_counts, acc.step_f, acc.step_i,
     )  # fmt: skip
-    nx, ny = XP.shape[1], Y.shape[1]  # the filter's states and outputs
+    nx, ny = FILTER_STATES, FILTER_OUTPUTS  # constants of the compiled loop
     work = np.empty((B if faulty else 0, scratch_size(nx, ny)))  # the fault filter's, per run
     tx, ty, txh, tpd, tin = traj.x, traj.y, traj.x_hat, traj.P_diag, traj.innovation
     tnis, tnees, td, tu, tsat = traj.nis, traj.nees, traj.delta_cmd, traj.u_unsat, traj.saturated
@@ -241,14 +252,14 @@ def run_block(
                 if faulty:
                     fault_update(
                         fs, rej, reacq, fstatus, nonfin, last, has_last, held, Pf, k, 0, b,
-                        Y, XP, XH, NIS, PP, YF, work,
+                        Y, XP, XH, NIS, PP, YF, work, nx, ny,
                     )  # fmt: skip
                     status = fstatus[k, b]
                     nis = NIS[0, b]
                 else:
-                    gain_update(UK, j, mi, XP, Y, XH, 0, b)
+                    gain_update(UK, j, mi, XP, Y, XH, 0, b, nx, ny)
                     status = UPDATED
-                    nis = innovation_nis(SI, j, mi, Y, XP, 0, b)
+                    nis = innovation_nis(SI, j, mi, Y, XP, 0, b, ny)
                 h0, h1, h2, h3 = XH[0, 0, b], XH[0, 1, b], XH[0, 2, b], XH[0, 3, b]
                 # 3. the law on the fed-back signals
                 if feedback == 0:
@@ -314,8 +325,8 @@ def run_block(
                 x[0, b], x[1, b], x[2, b], x[3, b] = n0, n1, n2, n3
                 # 5. filter predict
                 if faulty:
-                    fault_predict(fs, Pf, 0, b, PP, work)
-                predict_mean(FB, mi, XH, 0, d, xp, b)
+                    fault_predict(fs, Pf, 0, b, PP, work, nx)
+                predict_mean(FB, mi, XH, 0, d, xp, b, nx)
 
 
 def _sources() -> list[Path]:
@@ -334,6 +345,7 @@ def cache_key() -> str:
     for f in _sources():
         h.update(f.name.encode())
         h.update(f.read_bytes())
+    h.update(f"filter {FILTER_STATES} x {FILTER_OUTPUTS}".encode())  # compiled as constants
     return h.hexdigest()[:16]
 
 
