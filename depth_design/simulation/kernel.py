@@ -5,8 +5,9 @@ compiled with numba: for each run, each step of the block, in the reference
 loop's order —
 
 1. measure: ``y = C x + v`` (``C = [I 0]``, eq. 6);
-2. filter update: ``x̂ = (I − K H) x̂⁻ + K y`` with the shared gain sequence, or,
-   under sensor faults, the run's own plan and covariance
+2. filter update: ``x̂ = (I − K H) x̂⁻ + K y`` with the shared gain sequence
+   (:func:`~depth_design.estimation.filter_step.gain_update`), or, under sensor
+   faults, the run's own plan and covariance
    (:func:`~depth_design.estimation.fault_filter.fault_update`);
 3. the structure's law on the fed-back signals, with its saturation and
    anti-windup: the law's step as its
@@ -16,9 +17,16 @@ loop's order —
 4. plant: the truth plant's sample step (:func:`~depth_design.core.compiled.plant_step`:
    for the linear model ``x⁺ = A_d x + B_d δ_cmd + G_d w_z (+ w)``), which returns its
    state in the design model's states;
-5. filter predict: ``x̂⁻ = F x̂ + B_f δ_cmd`` (and, under faults, ``P⁻ = F P Fᵀ + Q``);
+5. filter predict: ``x̂⁻ = F x̂ + B_f δ_cmd``
+   (:func:`~depth_design.estimation.filter_step.predict_mean`; and, under faults,
+   ``P⁻ = F P Fᵀ + Q``);
 
-and, between 3 and 4, the step's NIS and NEES and its part of every streamed
+The filter's sizes, its states and outputs, are the design model's
+(:data:`FILTER_STATES`, :data:`FILTER_OUTPUTS`, of its measurement matrix), which the
+loop is compiled with as constants; the filter's arithmetic is
+:mod:`depth_design.estimation.filter_step`'s.
+
+Between 3 and 4 come the step's NIS and NEES and its part of every streamed
 metric (:func:`~depth_design.simulation.streamed.accumulate_step`: the error
 statistics, saturation, the windowed NIS test, the step figures), and the
 trajectories when they are kept. Nothing of a step is stored unless asked.
@@ -82,13 +90,17 @@ from ..control.base import (
 from ..control.registry import STRUCTURES
 from ..core.compiled import COMPILED_HELPERS, PLANT_STEPS, plant_step
 from ..estimation.fault_filter import fault_predict, fault_update
+from ..estimation.filter_step import gain_update, innovation_nis, predict_mean, scratch_size
 from ..estimation.runaxis import nees_cholesky
 from ..model.faults import MISSING, UPDATED
+from ..model.vehicle import measurement_matrix
 from .streamed import accumulate_step
 
 __all__ = [
     "CHUNK_RUNS",
     "FEEDBACK_CODES",
+    "FILTER_OUTPUTS",
+    "FILTER_STATES",
     "StepScratch",
     "Trajectories",
     "cache_dir",
@@ -109,11 +121,18 @@ FEEDBACK_CODES = {"estimate": 0, "measurement": 1, "truth": 2}
 CHUNK_RUNS = 16
 
 
+#: The filter's states and outputs, those of the design model's measurement matrix
+#: (:func:`~depth_design.model.vehicle.measurement_matrix`): numba compiles them into the
+#: loop as constants, so that the filter's loops are unrolled as if written out.
+FILTER_OUTPUTS, FILTER_STATES = measurement_matrix().shape
+
+
 class StepScratch(NamedTuple):
-    """What one step of a run hands from one stage to the next under faults (runs last):
-    the measurement ``Y`` (1, 3, B), prior ``XP`` and posterior ``XH`` (1, 4, B), NIS
-    (1, B), posterior covariance ``PP`` (1, 4, 4, B) and fed-back measurement ``YF``
-    (1, 3, B)."""
+    """What one step of a run hands from one stage to the next (runs last), for a filter
+    of ``n`` states and ``m`` outputs: the measurement ``Y`` (1, m, B), prior ``XP`` and
+    posterior ``XH`` (1, n, B), NIS (1, B), posterior covariance under faults ``PP``
+    (1, n, n, B) and fed-back measurement ``YF`` (1, m, B); the filter's sizes are
+    those of these arrays."""
 
     Y: np.ndarray
     XP: np.ndarray
@@ -123,10 +142,10 @@ class StepScratch(NamedTuple):
     YF: np.ndarray
 
     @classmethod
-    def empty(cls, B: int) -> StepScratch:
+    def empty(cls, B: int, n: int = 4, m: int = 3) -> StepScratch:
         return cls(
-            Y=np.zeros((1, 3, B)), XP=np.zeros((1, 4, B)), XH=np.zeros((1, 4, B)),
-            NIS=np.zeros((1, B)), PP=np.zeros((1, 4, 4, B)), YF=np.zeros((1, 3, B)),
+            Y=np.zeros((1, m, B)), XP=np.zeros((1, n, B)), XH=np.zeros((1, n, B)),
+            NIS=np.zeros((1, B)), PP=np.zeros((1, n, n, B)), YF=np.zeros((1, m, B)),
         )  # fmt: skip
 
 
@@ -149,10 +168,12 @@ class Trajectories(NamedTuple):
     saturated: np.ndarray
 
     @classmethod
-    def empty(cls, B: int, n: int) -> Trajectories:
+    def empty(cls, B: int, n: int, nx: int = 4, ny: int = 3) -> Trajectories:
+        """Room for ``n`` steps of ``B`` runs, the filter's ``nx`` states and ``ny`` outputs
+        (the true state ``x`` has the design model's 4)."""
         return cls(
-            x=np.empty((B, n, 4)), y=np.empty((B, n, 3)), x_hat=np.empty((B, n, 4)),
-            P_diag=np.empty((B, n, 4)), innovation=np.empty((B, n, 3)),
+            x=np.empty((B, n, 4)), y=np.empty((B, n, ny)), x_hat=np.empty((B, n, nx)),
+            P_diag=np.empty((B, n, nx)), innovation=np.empty((B, n, ny)),
             nis=np.empty((B, n)), nees=np.empty((B, n)), delta_cmd=np.empty((B, n)),
             u_unsat=np.empty((B, n)), saturated=np.empty((B, n), dtype=np.bool_),
         )  # fmt: skip
@@ -176,7 +197,7 @@ def run_block(
         The laws' parameters (:class:`~depth_design.control.base.BatchLaw`).
     S : ndarray, shape (n_state, B)
         The laws' state, advanced in place.
-    x, xp : ndarray, shape (4, B)
+    x, xp : ndarray, shape (4, B) and (nx, B)
         True state and filter prior at ``k0``; left at ``k0 + T``.
     V, vs, W, ws : ndarray
         Measurement normals ``(B, T, 3)`` and their scale ``(3, B)``, process normals
@@ -192,10 +213,12 @@ def run_block(
         The truth plants' own states, advanced in place (for the linear plant, ``x``
         itself).
     UK, SI, Pinv, Pdiag : ndarray
-        The distinct filter models' ``[I − K H, K]`` ``(T, M, 4, 7)``, ``S⁻¹``
-        ``(T, M, 3, 3)``, ``P⁺⁻¹`` ``(T, M, 4, 4)`` and ``diag P⁺`` ``(T, M, 4)`` at each
-        step (unused under faults); ``midx`` (B,) each run's model.
-    FB : ndarray, shape (n_models, 4, 5)
+        The distinct filter models' ``[I − K H, K]`` ``(T, M, nx, nx + ny)``, ``S⁻¹``
+        ``(T, M, ny, ny)``, ``P⁺⁻¹`` ``(T, M, nx, nx)`` and ``diag P⁺`` ``(T, M, nx)`` at
+        each step (unused under faults); ``midx`` (B,) each run's model. The filter's
+        states ``nx`` and outputs ``ny`` are :data:`FILTER_STATES` and
+        :data:`FILTER_OUTPUTS`.
+    FB : ndarray, shape (n_models, nx, nx + 1)
         The filter models ``[F B_f]``.
     feedback : int
         :data:`FEEDBACK_CODES` of ``[controller] feedback``.
@@ -228,7 +251,8 @@ def run_block(
     aF, aI, parts, wtot, wcnt, sf, si = (
         acc.F, acc.I, acc.parts, acc.win_total, acc.win_counts, acc.step_f, acc.step_i,
     )  # fmt: skip
-    work = np.empty((B if faulty else 0, 56))  # the fault filter's scratch, a row per run
+    nx, ny = FILTER_STATES, FILTER_OUTPUTS  # constants of the compiled loop
+    work = np.empty((B if faulty else 0, scratch_size(nx, ny)))  # the fault filter's, per run
     tx, ty, txh, tpd, tin = traj.x, traj.y, traj.x_hat, traj.P_diag, traj.innovation
     tnis, tnees, td, tu, tsat = traj.nis, traj.nees, traj.delta_cmd, traj.u_unsat, traj.saturated
     for c in prange(nchunks):
@@ -239,39 +263,23 @@ def run_block(
             for j in range(T):
                 k = k0 + j
                 x0, x1, x2, x3 = x[0, b], x[1, b], x[2, b], x[3, b]
-                for i in range(4):
+                for i in range(nx):
                     XP[0, i, b] = xp[i, b]
                 # 1. measure
-                Y[0, 0, b] = x0 + V[b, j, 0] * vs[0, b]
-                Y[0, 1, b] = x1 + V[b, j, 1] * vs[1, b]
-                Y[0, 2, b] = x2 + V[b, j, 2] * vs[2, b]
+                for i in range(ny):
+                    Y[0, i, b] = x[i, b] + V[b, j, i] * vs[i, b]
                 # 2. filter update
                 if faulty:
                     fault_update(
                         fs, rej, reacq, fstatus, nonfin, last, has_last, held, Pf, k, 0, b,
-                        Y, XP, XH, NIS, PP, YF, work,
+                        Y, XP, XH, NIS, PP, YF, work, nx, ny,
                     )  # fmt: skip
                     status = fstatus[k, b]
                     nis = NIS[0, b]
                 else:
-                    for i in range(4):
-                        a = 0.0
-                        for m in range(4):
-                            a += UK[j, mi, i, m] * XP[0, m, b]
-                        for m in range(3):
-                            a += UK[j, mi, i, 4 + m] * Y[0, m, b]
-                        XH[0, i, b] = a
+                    gain_update(UK, j, mi, XP, Y, XH, 0, b, nx, ny)
                     status = UPDATED
-                    r0 = Y[0, 0, b] - XP[0, 0, b]
-                    r1 = Y[0, 1, b] - XP[0, 1, b]
-                    r2 = Y[0, 2, b] - XP[0, 2, b]
-                    nis = (
-                        r0 * (SI[j, mi, 0, 0] * r0 + SI[j, mi, 0, 1] * r1 + SI[j, mi, 0, 2] * r2)
-                        + r1 * (SI[j, mi, 1, 0] * r0 + SI[j, mi, 1, 1] * r1
-                                + SI[j, mi, 1, 2] * r2)
-                        + r2 * (SI[j, mi, 2, 0] * r0 + SI[j, mi, 2, 1] * r1
-                                + SI[j, mi, 2, 2] * r2)
-                    )  # fmt: skip
+                    nis = innovation_nis(SI, j, mi, Y, XP, 0, b, ny)
                 h0, h1, h2, h3 = XH[0, 0, b], XH[0, 1, b], XH[0, 2, b], XH[0, 3, b]
                 # 3. the law on the fed-back signals
                 if feedback == 0:
@@ -310,12 +318,13 @@ def run_block(
                 if keep:
                     for i in range(4):
                         tx[b, k, i] = x[i, b]
+                    for i in range(nx):
                         txh[b, k, i] = XH[0, i, b]
                         if faulty:
                             tpd[b, k, i] = PP[0, i, i, b]
                         else:
                             tpd[b, k, i] = Pdiag[j, mi, i]
-                    for i in range(3):
+                    for i in range(ny):
                         ty[b, k, i] = Y[0, i, b]
                         if faulty and status == MISSING:
                             tin[b, k, i] = np.nan
@@ -336,12 +345,8 @@ def run_block(
                 x[0, b], x[1, b], x[2, b], x[3, b] = n0, n1, n2, n3
                 # 5. filter predict
                 if faulty:
-                    fault_predict(fs, Pf, 0, b, PP, work)
-                for i in range(4):
-                    xp[i, b] = (
-                        FB[mi, i, 0] * h0 + FB[mi, i, 1] * h1 + FB[mi, i, 2] * h2
-                        + FB[mi, i, 3] * h3 + FB[mi, i, 4] * d
-                    )  # fmt: skip
+                    fault_predict(fs, Pf, 0, b, PP, work, nx)
+                predict_mean(FB, mi, XH, 0, d, xp, b, nx)
 
 
 def _sources() -> list[Path]:
@@ -365,6 +370,7 @@ def cache_key() -> str:
     for f in _sources():
         h.update(f.name.encode())
         h.update(f.read_bytes())
+    h.update(f"filter {FILTER_STATES} x {FILTER_OUTPUTS}".encode())  # compiled as constants
     return h.hexdigest()[:16]
 
 
