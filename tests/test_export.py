@@ -25,6 +25,7 @@ from depth_design.cli import main
 from depth_design.config.toml import load_config
 from depth_design.control.base import ControlLaw
 from depth_design.control.pid import PidLaw
+from depth_design.control.program import C_DOUBLE, PYTHON, LawProgram
 from depth_design.core.errors import ConfigError
 from depth_design.estimation.kalman import steady_state_kalman_gain
 from depth_design.export import C_FLAGS, export_files, write_export
@@ -37,7 +38,6 @@ from depth_design.export.check import (
     replay,
     tolerance,
 )
-from depth_design.export.program import C_DOUBLE, PYTHON, LawProgram
 from depth_design.model.faults import Faults
 from depth_design.simulation.loop import simulate
 from depth_design.system import build_models

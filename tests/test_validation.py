@@ -100,7 +100,10 @@ def _public_functions() -> list[tuple[str, Callable[..., Any]]]:
 
 PUBLIC = _public_functions()
 #: Public functions that take any keyword by design, and why.
-ANY_KEYWORD = {"depth_design.core.validation.checked": "takes the constraints by argument name"}
+ANY_KEYWORD = {
+    "depth_design.core.validation.checked": "takes the constraints by argument name",
+    "depth_design.core.drawable.plot_drawable": "hands matplotlib's line properties to Axes.plot",
+}
 WALKED = [(q, f) for q, f in PUBLIC if q not in ANY_KEYWORD]
 
 

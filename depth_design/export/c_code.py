@@ -20,9 +20,9 @@ True
 
 from __future__ import annotations
 
+from ..control.program import Constant, walk
 from .code import CEmitter
 from .controller import ControllerExport
-from .program import Constant, walk
 from .step import state_fields, write_init, write_step
 
 __all__ = ["C_FLAGS", "c_files"]

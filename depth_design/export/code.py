@@ -31,7 +31,7 @@ from abc import ABC, abstractmethod
 from collections.abc import Iterator
 from typing import ClassVar
 
-from .program import C_DOUBLE, C_FLOAT, PYTHON, Dialect
+from ..control.program import C_DOUBLE, C_FLOAT, PYTHON, Dialect
 
 __all__ = ["CEmitter", "Emitter", "PythonEmitter"]
 

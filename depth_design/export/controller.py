@@ -37,12 +37,12 @@ from typing import Any
 import numpy as np
 
 from ..control.base import LawSignals
+from ..control.program import Constant, Expr, LawProgram
 from ..core.errors import ConfigError
 from ..core.validation import Flag, InstanceOf, Optional, PathLike, checked
 from ..core.version import __version__
 from ..estimation.kalman import steady_state_kalman_gain
 from ..system.models import LoopModels
-from .program import Constant, Expr, LawProgram
 
 __all__ = ["ControllerExport", "exported_controller"]
 

@@ -23,8 +23,8 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from ..control.program import PYTHON, Constant
 from .controller import FED_BACK, ControllerExport
-from .program import PYTHON, Constant
 
 __all__ = ["FORMAT", "json_document"]
 

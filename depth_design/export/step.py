@@ -26,10 +26,10 @@ from __future__ import annotations
 
 import contextlib
 
+from ..control.program import used_names
 from ..core.errors import ConfigError
 from .code import Emitter
 from .controller import FED_BACK, ControllerExport
-from .program import used_names
 
 __all__ = ["filter_sizes", "state_fields", "write_init", "write_step"]
 
