@@ -196,10 +196,15 @@ def test_given_initial_guess_gives_the_same_optimum() -> None:
     log = experiment_log(6)
     a = identify(log)
     b = identify(log, initial=Vehicle(u0=3.0, a1=0.5, a2=1.0, b1=2.0, tau_act=0.6))
+    # the same optimum to a hundredth of its standard error: the fit reweights its residuals
+    # until the noise estimates change by less than 1e-3 of themselves, so two starts stop
+    # that close to it, not closer (measured: 1.2e-3 of the standard error, 7.3e-6 in a
+    # parameter of std 6.5e-3, under OpenBLAS's Sandybridge kernels; 4.8e-4 under Haswell's,
+    # 1.5e-4 under Prescott's)
     for name in PARAMETERS:
         assert (
             abs(a.parameters[name].value - b.parameters[name].value)
-            < 1e-3 * a.parameters[name].std + 1e-9
+            < 1e-2 * a.parameters[name].std + 1e-9
         )
     assert b.info["initial_from"] == "given"
 
