@@ -364,14 +364,23 @@ def _sources() -> list[Path]:
     return sorted(f for f in files if f.is_file())
 
 
+#: :func:`cache_key` of each set of source files, hashed once a process (the code a process
+#: runs is the code it imported; only a structure registered since adds files).
+_KEYS: dict[tuple[Path, ...], str] = {}
+
+
 def cache_key() -> str:
     """A hash of the source files of the compiled loop and of every function it calls."""
-    h = hashlib.sha256()
-    for f in _sources():
-        h.update(f.name.encode())
-        h.update(f.read_bytes())
-    h.update(f"filter {FILTER_STATES} x {FILTER_OUTPUTS}".encode())  # compiled as constants
-    return h.hexdigest()[:16]
+    files = tuple(_sources())
+    key = _KEYS.get(files)
+    if key is None:
+        h = hashlib.sha256()
+        for f in files:
+            h.update(f.name.encode())
+            h.update(f.read_bytes())
+        h.update(f"filter {FILTER_STATES} x {FILTER_OUTPUTS}".encode())  # compiled as constants
+        key = _KEYS[files] = h.hexdigest()[:16]
+    return key
 
 
 def cache_dir() -> Path:
