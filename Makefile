@@ -36,9 +36,11 @@ demo: setup
 	@echo $(DEMO_OUT)/report/report.html
 
 # the suite on every core (pytest-xdist); the notebooks and the docs site, which executes
-# them, on one worker, so each notebook runs once
+# them, on one worker, so each notebook runs once. The batch loop of each structure is
+# compiled first, once, a process per core (tests/compile_kernels.py), not by every worker.
 TEST_WORKERS ?= auto
 test: setup
+	$(BIN)/python tests/compile_kernels.py
 	$(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadgroup
 
 docs: setup

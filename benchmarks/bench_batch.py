@@ -238,6 +238,13 @@ def main(argv: list[str] | None = None) -> int:
             f"{mem['before_kb'] / 1024:.0f} MB); simulation {mem['elapsed_s']:.2f} s, "
             f"campaign {mem['wall_s']:.2f} s (targets: 100000 runs <= 60 s, the peak flat in N)"
         )
+    if quick:
+        # an empty cache compiles for a minute or more, which the suite already spends on a
+        # structure of its own (tests/test_plugin_structure.py): the short version times the
+        # command on the cache it finds
+        warm = [m["wall_s"] for m in cli_montecarlo(20, 1)]
+        print(f"compile: not measured with --quick; the command on this cache {spread(warm)}")
+        return 0
     with tempfile.TemporaryDirectory() as cache:
         cold = cli_montecarlo(20, 1, {"NUMBA_CACHE_DIR": cache})[0]["wall_s"]
         warm = [m["wall_s"] for m in cli_montecarlo(20, 1 if quick else 3,
