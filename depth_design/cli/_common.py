@@ -3,14 +3,57 @@
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, TypeVar
 
 from ..config.config import Config
 from ..config.toml import load_config
 from ..system.models import LoopModels, build_models
 from ..system.warnings import design_warnings
 
-__all__ = ["add_config_argument", "config_from_args", "models_from_args"]
+if TYPE_CHECKING:
+    from ..analysis.gate import GateThresholds
+
+__all__ = [
+    "add_config_argument",
+    "add_output_arguments",
+    "add_threshold_arguments",
+    "checked_number",
+    "command_parser",
+    "config_from_args",
+    "models_from_args",
+    "thresholds_from_args",
+]
+
+_N = TypeVar("_N", int, float)
+
+
+def command_parser(
+    sub: Any,
+    name: str,
+    run: Callable[[argparse.Namespace], int],
+    *,
+    help: str,
+    description: str,
+    config: bool = False,
+) -> argparse.ArgumentParser:
+    """The parser of the subcommand ``name``, registered on ``sub``; parsing it selects ``run``.
+
+    With ``config``, its first option is :func:`add_config_argument`'s ``--config``.
+
+    Examples
+    --------
+    >>> sub = argparse.ArgumentParser(prog="depth-design").add_subparsers(dest="command")
+    >>> p = command_parser(sub, "hello", lambda args: 0, help="say hello", description="Hello.")
+    >>> p.prog, p.parse_args([]).run(None)
+    ('depth-design hello', 0)
+    """
+    parser: argparse.ArgumentParser = sub.add_parser(name, help=help, description=description)
+    parser.set_defaults(run=run)
+    if config:
+        add_config_argument(parser)
+    return parser
 
 
 def add_config_argument(parser: argparse.ArgumentParser) -> None:
@@ -20,6 +63,74 @@ def add_config_argument(parser: argparse.ArgumentParser) -> None:
         metavar="FILE",
         help="TOML configuration (default: the paper's values)",
     )
+
+
+def add_output_arguments(
+    parser: argparse.ArgumentParser, *, help: str = "output folder", required: bool = True
+) -> None:
+    """``--out DIR`` (the folder a command writes) and ``--force`` (replace it when not empty)."""
+    parser.add_argument("--out", type=Path, required=required, metavar="DIR", help=help)
+    parser.add_argument("--force", action="store_true", help="replace a non-empty output folder")
+
+
+def add_threshold_arguments(parser: argparse.ArgumentParser, helps: tuple[str, str, str]) -> None:
+    """``--min-gm-db X``, ``--min-pm-deg Y`` and ``--min-disk-margin Z``, the margin
+    thresholds with :class:`~depth_design.analysis.gate.GateThresholds`' defaults (no disk
+    margin), each with its help in ``helps``."""
+    from ..analysis.gate import GateThresholds
+
+    defaults = GateThresholds()
+    flags = (
+        ("--min-gm-db", defaults.min_gm_db, "X"),
+        ("--min-pm-deg", defaults.min_pm_deg, "Y"),
+        ("--min-disk-margin", None, "Z"),
+    )
+    for (flag, default, metavar), text in zip(flags, helps, strict=True):
+        parser.add_argument(flag, type=float, default=default, metavar=metavar, help=text)
+
+
+def thresholds_from_args(args: argparse.Namespace) -> GateThresholds:
+    """The thresholds of :func:`add_threshold_arguments`' options."""
+    from ..analysis.gate import GateThresholds
+
+    return GateThresholds(
+        min_gm_db=args.min_gm_db, min_pm_deg=args.min_pm_deg, min_disk_margin=args.min_disk_margin
+    )
+
+
+def checked_number(
+    kind: Callable[[str], _N], ok: Callable[[_N], bool], requirement: str
+) -> Callable[[str], _N]:
+    """An argparse ``type``: the text read as ``kind`` (``int`` or ``float``), refused unless
+    ``ok``, with a message that says what was required and what was given.
+
+    Examples
+    --------
+    >>> fraction = checked_number(float, lambda v: 0.0 < v <= 1.0, "in (0, 1]")
+    >>> fraction("0.5")
+    0.5
+    >>> fraction("1.5")
+    Traceback (most recent call last):
+    ...
+    argparse.ArgumentTypeError: must be in (0, 1]; got 1.5
+    >>> checked_number(int, lambda v: v >= 1, "≥ 1")("x")
+    Traceback (most recent call last):
+    ...
+    argparse.ArgumentTypeError: must be an integer; got 'x'
+    """
+    noun = "an integer" if kind is int else "a number"
+
+    def parse(text: str) -> _N:
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be {noun}; got {text!r}") from None
+        if not ok(value):
+            shown = f"{value:g}" if isinstance(value, float) else str(value)
+            raise argparse.ArgumentTypeError(f"must be {requirement}; got {shown}")
+        return value
+
+    return parse
 
 
 def config_from_args(args: argparse.Namespace) -> Config:

@@ -12,29 +12,29 @@ from pathlib import Path
 from typing import Any
 
 from ..core.errors import ConfigError, OutputExistsError
-from ._common import add_config_argument, config_from_args
+from ._common import command_parser, config_from_args
+
+HELP = (
+    "fly the identification experiment (open loop, or closed loop for a vehicle "
+    "unstable in pitch) and write the trial log"
+)
+DESCRIPTION = """
+Fly the configuration's truth plant from its trim and write the log (CSV: t,
+delta_cmd, z, theta, q; SI units, marine convention) that 'depth-design
+identify --data' reads. Open loop the fin is commanded a PRBS (clock
+1.2/sqrt(a2) s of [vehicle] by default) or repeated doublets about the trim
+(--amplitude DEG). Closed loop the vehicle is flown by the configuration's own
+controller and the depth reference is a PRBS of levels +-M metres about the
+initial depth (--reference-amplitude M, clock 3/bandwidth of the closed loop);
+the log holds the command the controller sent. By default the experiment is
+closed loop when the truth plant is unstable open loop (the REMUS 100's
+linearisation, or the linear plant's [vehicle]). Sampled at [scenario] ts with
+the [sensor] noise; the same config and seed give the same file.
+"""
 
 
 def add_parser(sub: Any) -> None:
-    p = sub.add_parser(
-        "experiment",
-        help="fly the identification experiment (open loop, or closed loop for a vehicle "
-        "unstable in pitch) and write the trial log",
-        description=(
-            "Fly the configuration's truth plant from its trim and write the log (CSV: t, "
-            "delta_cmd, z, theta, q; SI units, marine convention) that 'depth-design "
-            "identify --data' reads. Open loop the fin is commanded a PRBS (clock "
-            "1.2/sqrt(a2) s of [vehicle] by default) or repeated doublets about the trim "
-            "(--amplitude DEG). Closed loop the vehicle is flown by the configuration's own "
-            "controller and the depth reference is a PRBS of levels +-M metres about the "
-            "initial depth (--reference-amplitude M, clock 3/bandwidth of the closed loop); "
-            "the log holds the command the controller sent. By default the experiment is "
-            "closed loop when the truth plant is unstable open loop (the REMUS 100's "
-            "linearisation, or the linear plant's [vehicle]). Sampled at [scenario] ts with "
-            "the [sensor] noise; the same config and seed give the same file."
-        ),
-    )
-    add_config_argument(p)
+    p = command_parser(sub, "experiment", run, help=HELP, description=DESCRIPTION, config=True)
     p.add_argument("--out", type=Path, required=True, metavar="LOG.csv", help="the log to write")
     loop = p.add_mutually_exclusive_group()
     loop.add_argument("--closed-loop", dest="closed_loop", action="store_const", const=True,
@@ -59,7 +59,6 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--seed", type=int, default=None, metavar="N",
                    help="seed of the noise (default [sensor] seed)")  # fmt: skip
     p.add_argument("--force", action="store_true", help="replace an existing log")
-    p.set_defaults(run=run)
 
 
 def _check(args: argparse.Namespace) -> None:

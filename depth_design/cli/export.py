@@ -16,21 +16,19 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from ._common import add_config_argument, models_from_args
+from ._common import command_parser, models_from_args
+
+HELP = "export the design's controller (filter, law, saturation) as C, Python or JSON"
+DESCRIPTION = """
+Write the design's controller — the Kalman update, the control law of its
+structure with its anti-windup and shaped reference, the saturation and the
+prediction, in simulate's order — as C99 (depth_controller.h/.c), a Python
+module or JSON.
+"""
 
 
 def add_parser(sub: Any) -> None:
-    p = sub.add_parser(
-        "export",
-        help="export the design's controller (filter, law, saturation) as C, Python or JSON",
-        description=(
-            "Write the design's controller — the Kalman update, the control law of its "
-            "structure with its anti-windup and shaped reference, the saturation and the "
-            "prediction, in simulate's order — as C99 (depth_controller.h/.c), a Python "
-            "module or JSON."
-        ),
-    )
-    add_config_argument(p)
+    p = command_parser(sub, "export", run, help=HELP, description=DESCRIPTION, config=True)
     p.add_argument("--format", required=True, choices=("c", "python", "json"),
                    help="what to write")  # fmt: skip
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
@@ -45,7 +43,6 @@ def add_parser(sub: Any) -> None:
                         "it first; exit 1, nothing written, if it differs beyond the "
                         "tolerance")  # fmt: skip
     p.add_argument("--force", action="store_true", help="replace a non-empty output folder")
-    p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -9,20 +9,13 @@ from typing import TYPE_CHECKING, Any
 
 from ..core.errors import ConfigError
 from ..core.files import check_output_dir, staged_output_dir, write_bytes_atomic, write_text_atomic
-from ._common import add_config_argument, config_from_args
+from ._common import add_config_argument, checked_number, command_parser, config_from_args
 
 if TYPE_CHECKING:
     from ..identification.result import Identification
 
 
-def _fraction(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number; got {text!r}") from None
-    if not 0.0 < value <= 1.0:
-        raise argparse.ArgumentTypeError(f"must be in (0, 1]; got {value:g}")
-    return value
+_fraction = checked_number(float, lambda v: 0.0 < v <= 1.0, "in (0, 1]")
 
 
 def _segment(text: str) -> float | None:
@@ -43,22 +36,21 @@ def _segment(text: str) -> float | None:
     return value
 
 
+HELP = "identify the design model (u0, a1, a2, b1, tau_act) and the sensor noise from a trial log"
+DESCRIPTION = """
+Fit the 4-state design model to a trial log (CSV with columns t, delta_cmd, z,
+theta, q in SI units and the marine convention; empty cells are missing
+samples) by output error, with each output weighted by its noise estimated
+from the residuals; a model unstable in pitch is fitted by multiple shooting
+(segments of --segment seconds, each from its own state). Writes
+identified.toml (a complete configuration for 'depth-design tune --config'),
+identification.json (estimates with 95 %% intervals, NRMSE fits, whiteness
+tests) and the figures.
+"""
+
+
 def add_parser(sub: Any) -> None:
-    p = sub.add_parser(
-        "identify",
-        help="identify the design model (u0, a1, a2, b1, tau_act) and the sensor noise from "
-        "a trial log",
-        description=(
-            "Fit the 4-state design model to a trial log (CSV with columns t, delta_cmd, z, "
-            "theta, q in SI units and the marine convention; empty cells are missing "
-            "samples) by output error, with each output weighted by its noise estimated "
-            "from the residuals; a model unstable in pitch is fitted by multiple shooting "
-            "(segments of --segment seconds, each from its own state). Writes "
-            "identified.toml (a complete configuration for 'depth-design tune --config'), "
-            "identification.json (estimates with 95 %% intervals, NRMSE fits, whiteness "
-            "tests) and the figures."
-        ),
-    )
+    p = command_parser(sub, "identify", run, help=HELP, description=DESCRIPTION)
     p.add_argument("--data", type=Path, required=True, metavar="LOG.csv", help="the trial log")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
     p.add_argument("--estimation-fraction", type=_fraction, default=0.7, metavar="F",
@@ -72,7 +64,6 @@ def add_parser(sub: Any) -> None:
                         "grow more than tenfold over the estimation segment")  # fmt: skip
     add_config_argument(p)
     p.add_argument("--force", action="store_true", help="replace a non-empty output folder")
-    p.set_defaults(run=run)
 
 
 def _header(ident: Identification, data: Path) -> str:

@@ -21,19 +21,18 @@ from pathlib import Path
 from typing import Any
 
 from ..core.errors import ConfigError, OutputExistsError
-from ._common import config_from_args
+from ._common import command_parser, config_from_args
+
+HELP = "trim and linearise the nonlinear vehicle; write its 4-state design model"
+DESCRIPTION = """
+Trim the vehicle of --config at --speed, linearise it (control.linearize) and
+reduce the linearisation to the 4-state design model; write the design's
+config, a figure of both models and their numbers.
+"""
 
 
 def add_parser(sub: Any) -> None:
-    p = sub.add_parser(
-        "linearize",
-        help="trim and linearise the nonlinear vehicle; write its 4-state design model",
-        description=(
-            "Trim the vehicle of --config at --speed, linearise it (control.linearize) and "
-            "reduce the linearisation to the 4-state design model; write the design's "
-            "config, a figure of both models and their numbers."
-        ),
-    )
+    p = command_parser(sub, "linearize", run, help=HELP, description=DESCRIPTION)
     p.add_argument("--config", type=Path, required=True, metavar="VEHICLE.toml",
                    help="configuration whose [plant] is a nonlinear vehicle")  # fmt: skip
     p.add_argument("--speed", type=float, default=None, metavar="U",
@@ -41,7 +40,6 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--out", type=Path, required=True, metavar="DESIGN.toml",
                    help="the design's configuration (figure and numbers beside it)")  # fmt: skip
     p.add_argument("--force", action="store_true", help="replace existing outputs")
-    p.set_defaults(run=run)
 
 
 def _outputs(out: Path) -> tuple[Path, Path, Path]:

@@ -14,52 +14,41 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from ..analysis.gate import GateResult, GateThresholds, junit_error_xml
+from ..analysis.gate import GateResult, junit_error_xml
 from ..config.toml import config_to_toml
 from ..core.errors import ConfigError
 from ..core.files import check_output_dir, staged_output_dir, write_bytes_atomic, write_text_atomic
-from ._common import add_config_argument, models_from_args
+from ._common import (
+    add_threshold_arguments,
+    command_parser,
+    models_from_args,
+    thresholds_from_args,
+)
+
+HELP = "stability margins of every loop, limit cycle, discretisation; --check gates CI"
+DESCRIPTION = """
+Margins of the continuous loop, the discrete loop and the loop with the Kalman
+filter in it; the describing-function limit cycle against the simulation; Euler,
+ZOH and Tustin side by side. --check exits 1 when a loop is unstable or short of
+a threshold.
+"""
 
 
 def add_parser(sub: Any) -> None:
-    defaults = GateThresholds()
-    p = sub.add_parser(
-        "margins",
-        help="stability margins of every loop, limit cycle, discretisation; --check gates CI",
-        description=(
-            "Margins of the continuous loop, the discrete loop and the loop with the Kalman "
-            "filter in it; the describing-function limit cycle against the simulation; Euler, "
-            "ZOH and Tustin side by side. --check exits 1 when a loop is unstable or short of "
-            "a threshold."
-        ),
-    )
-    add_config_argument(p)
+    p = command_parser(sub, "margins", run, help=HELP, description=DESCRIPTION, config=True)
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p.add_argument(
         "--check",
         action="store_true",
         help="exit 1 unless every loop is stable and meets every threshold",
     )
-    p.add_argument(
-        "--min-gm-db",
-        type=float,
-        default=defaults.min_gm_db,
-        metavar="X",
-        help=f"smallest gain margin [dB] (default {defaults.min_gm_db:g})",
-    )
-    p.add_argument(
-        "--min-pm-deg",
-        type=float,
-        default=defaults.min_pm_deg,
-        metavar="Y",
-        help=f"smallest phase margin [deg] (default {defaults.min_pm_deg:g})",
-    )
-    p.add_argument(
-        "--min-disk-margin",
-        type=float,
-        default=None,
-        metavar="Z",
-        help="smallest disk margin α (default: not checked)",
+    add_threshold_arguments(
+        p,
+        (
+            "smallest gain margin [dB] (default %(default)g)",
+            "smallest phase margin [deg] (default %(default)g)",
+            "smallest disk margin α (default: not checked)",
+        ),
     )
     p.add_argument(
         "--junit",
@@ -97,7 +86,6 @@ def add_parser(sub: Any) -> None:
         action="store_true",
         help="skip the simulation that measures the oscillation",
     )
-    p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -114,11 +102,7 @@ def run(args: argparse.Namespace) -> int:
                 raise ConfigError(f"--samples must be an integer ≥ 0; got {args.samples}")
             if args.seed < 0:
                 raise ConfigError(f"--seed must be an integer ≥ 0; got {args.seed}")
-        thresholds = GateThresholds(
-            min_gm_db=args.min_gm_db,
-            min_pm_deg=args.min_pm_deg,
-            min_disk_margin=args.min_disk_margin,
-        )
+        thresholds = thresholds_from_args(args)
     except ConfigError as exc:  # CI still gets a report, with the reason
         if args.junit is not None:
             args.junit.parent.mkdir(parents=True, exist_ok=True)

@@ -14,36 +14,33 @@ from ..campaigns.engines import ENGINES
 from ..config.toml import config_to_toml
 from ..core.errors import ConfigError, OutputExistsError
 from ..core.files import check_output_dir, staged_output_dir, write_bytes_atomic, write_text_atomic
-from ._common import add_config_argument, models_from_args
+from ._common import (
+    add_output_arguments,
+    checked_number,
+    command_parser,
+    models_from_args,
+)
 
 if TYPE_CHECKING:
     from ..campaigns.results import MonteCarloResult
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer; got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be ≥ 1; got {value}")
-    return value
+_positive_int = checked_number(int, lambda v: v >= 1, "≥ 1")
+
+
+HELP = "Monte Carlo campaign: metric statistics, stability, margins, NEES/NIS"
+DESCRIPTION = """
+Run N closed loops with independent noise seeds derived from the config's seed
+and, with --vary, parameters sampled uniformly within ± the given widths (vehicle
+parameters of the true plant; the controller and filter keep the nominal design).
+Reports each metric's mean, std, percentiles and 95 %% CI on the mean, the stable
+fraction, the gain/phase margins over the samples and the filter's NEES/NIS
+consistency.
+"""
 
 
 def add_parser(sub: Any) -> None:
-    p = sub.add_parser(
-        "montecarlo",
-        help="Monte Carlo campaign: metric statistics, stability, margins, NEES/NIS",
-        description=(
-            "Run N closed loops with independent noise seeds derived from the config's seed "
-            "and, with --vary, parameters sampled uniformly within ± the given widths (vehicle "
-            "parameters of the true plant; the controller and filter keep the nominal design). "
-            "Reports each metric's mean, std, percentiles and 95 %% CI on the mean, the stable "
-            "fraction, the gain/phase margins over the samples and the filter's NEES/NIS "
-            "consistency."
-        ),
-    )
-    add_config_argument(p)
+    p = command_parser(sub, "montecarlo", run, help=HELP, description=DESCRIPTION, config=True)
     p.add_argument(
         "-n", "--runs", type=_positive_int, required=True, metavar="N", help="number of runs (≥ 2)"
     )
@@ -96,20 +93,15 @@ def add_parser(sub: Any) -> None:
     )
     bar.add_argument("--no-progress", dest="progress", action="store_false")
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")
-    p.add_argument(
-        "--out",
-        type=Path,
-        metavar="DIR",
-        help="write montecarlo.json, runs.csv, the figures and config.toml",
+    add_output_arguments(
+        p, help="write montecarlo.json, runs.csv, the figures and config.toml", required=False
     )
-    p.add_argument("--force", action="store_true", help="replace a non-empty output folder")
     p.add_argument(
         "--resume",
         action="store_true",
         help="continue the campaign interrupted while writing to --out from its finished "
         "chunks (the same config, --vary, -n, seed, chunk size and engine)",
     )
-    p.set_defaults(run=run)
 
 
 def summary(result: MonteCarloResult) -> str:

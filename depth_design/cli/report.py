@@ -3,53 +3,49 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 from typing import Any
 
-from ..analysis.gate import GateThresholds
 from ..core.files import check_output_dir
-from ._common import add_config_argument, models_from_args
+from ._common import (
+    add_output_arguments,
+    add_threshold_arguments,
+    command_parser,
+    models_from_args,
+    thresholds_from_args,
+)
+
+HELP = "write the self-contained HTML loop-shaping report of a design"
+DESCRIPTION = """
+Write DIR/report.html (one file, figures embedded): the configuration, a pass/fail
+summary against the margin thresholds, margins of every loop, Bode, Nyquist, root
+locus, gang of four, the closed-loop time response and metrics, the filter's
+consistency and, when the loop is unstable, the limit-cycle prediction; and
+DIR/config.toml, the resolved configuration.
+"""
 
 
 def add_parser(sub: Any) -> None:
-    p = sub.add_parser(
-        "report",
-        help="write the self-contained HTML loop-shaping report of a design",
-        description=(
-            "Write DIR/report.html (one file, figures embedded): the configuration, a pass/fail "
-            "summary against the margin thresholds, margins of every loop, Bode, Nyquist, root "
-            "locus, gang of four, the closed-loop time response and metrics, the filter's "
-            "consistency and, when the loop is unstable, the limit-cycle prediction; and "
-            "DIR/config.toml, the resolved configuration."
+    p = command_parser(sub, "report", run, help=HELP, description=DESCRIPTION, config=True)
+    add_output_arguments(p)
+    add_threshold_arguments(
+        p,
+        (
+            "gain-margin threshold of the summary [dB] (default %(default)s)",
+            "phase-margin threshold of the summary [deg] (default %(default)s)",
+            "disk-margin threshold α of the summary (default: not checked)",
         ),
     )
-    add_config_argument(p)
-    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
-    p.add_argument("--force", action="store_true", help="replace a non-empty output folder")
-    defaults = GateThresholds()
-    for flag, default, metavar, what in (
-        ("--min-gm-db", defaults.min_gm_db, "X", "gain-margin threshold of the summary [dB]"),
-        ("--min-pm-deg", defaults.min_pm_deg, "Y", "phase-margin threshold of the summary [deg]"),
-        ("--min-disk-margin", None, "Z", "disk-margin threshold α of the summary"),
-    ):
-        shown = ": not checked" if default is None else " %(default)s"
-        p.add_argument(
-            flag, type=float, default=default, metavar=metavar, help=f"{what} (default{shown})"
-        )
     p.add_argument(
         "--uncertain",
         metavar="SPEC",
         help="a box of true-plant and filter parameters ('a2=±20%%,b1=±20%%'): adds the "
         "section on the worst-case margins over it",
     )
-    p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
     models = models_from_args(args)
-    thresholds = GateThresholds(
-        min_gm_db=args.min_gm_db, min_pm_deg=args.min_pm_deg, min_disk_margin=args.min_disk_margin
-    )
+    thresholds = thresholds_from_args(args)
     if args.uncertain is not None:  # a bad box fails before the analysis
         from ..analysis.uncertainty import UncertainBox
 

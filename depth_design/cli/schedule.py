@@ -16,11 +16,10 @@ import json
 import math
 import sys
 import time
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from ..analysis.requirements import DEFAULT_MIN_GM_DB, DEFAULT_MIN_PM_DEG
-from ._common import add_config_argument, config_from_args
+from ._common import add_output_arguments, command_parser, config_from_args
 
 if TYPE_CHECKING:
     pass
@@ -28,17 +27,16 @@ if TYPE_CHECKING:
 __all__ = ["add_parser", "run"]
 
 
+HELP = "design at several forward speeds, interpolate the gains, check and fly a ramp"
+DESCRIPTION = """
+Design the structure at each speed of --speeds on the design model at that speed,
+tabulate the gains as a [schedule], check the frozen-speed margins between the
+design points against the fixed-gain design, fly a speed ramp, and write it all.
+"""
+
+
 def add_parser(sub: Any) -> None:
-    p = sub.add_parser(
-        "schedule",
-        help="design at several forward speeds, interpolate the gains, check and fly a ramp",
-        description=(
-            "Design the structure at each speed of --speeds on the design model at that speed, "
-            "tabulate the gains as a [schedule], check the frozen-speed margins between the "
-            "design points against the fixed-gain design, fly a speed ramp, and write it all."
-        ),
-    )
-    add_config_argument(p)
+    p = command_parser(sub, "schedule", run, help=HELP, description=DESCRIPTION, config=True)
     p.add_argument(
         "--speeds",
         required=True,
@@ -118,10 +116,8 @@ def add_parser(sub: Any) -> None:
         help="the ramp's length [s] (default: the scenario's duration)",
     )
     p.add_argument("--no-ramp", action="store_true", help="do not fly the ramp")
-    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
-    p.add_argument("--force", action="store_true", help="replace a non-empty output folder")
+    add_output_arguments(p)
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
-    p.set_defaults(run=run)
 
 
 def _ramp_speeds(text: str | None) -> tuple[float, float] | None:

@@ -3,23 +3,18 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 from typing import Any
 
 from ..core.files import check_output_dir
-from ._common import add_config_argument, models_from_args
+from ._common import add_output_arguments, command_parser, models_from_args
+
+HELP = "simulate the closed loop and write trajectories, metrics, figures and config"
+DESCRIPTION = "Simulate plant, sensors, Kalman filter and PID over the scenario."
 
 
 def add_parser(sub: Any) -> None:
-    p = sub.add_parser(
-        "simulate",
-        help="simulate the closed loop and write trajectories, metrics, figures and config",
-        description="Simulate plant, sensors, Kalman filter and PID over the scenario.",
-    )
-    add_config_argument(p)
-    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
-    p.add_argument("--force", action="store_true", help="replace a non-empty output folder")
-    p.set_defaults(run=run)
+    p = command_parser(sub, "simulate", run, help=HELP, description=DESCRIPTION, config=True)
+    add_output_arguments(p)
 
 
 def summary(metrics: dict[str, Any]) -> str:

@@ -48,12 +48,16 @@ def _axes(nrows: int, height: float = 2.5) -> tuple[Figure, np.ndarray]:
     return fig, axes
 
 
-def _mark_validation(ax: Any, ident: Identification) -> None:
+def _finish_output(ax: Any, ident: Identification, ylabel: str, legend_loc: str) -> None:
+    """An output's axes over the log: the validation segment shaded, labelled, gridded."""
     log = ident.log
     if ident.n_estimation < log.n:
         t0 = log.t[ident.n_estimation]
         ax.axvspan(t0, log.t[-1], color="C2", alpha=0.08, lw=0, label="validation segment")
         ax.axvline(t0, color="C2", lw=0.8, ls="--")
+    ax.set(ylabel=ylabel)
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc=legend_loc, fontsize="small")
 
 
 def _segmented(ident: Identification, y_hat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -86,10 +90,7 @@ def fig_fit(ident: Identification) -> Figure:
             fits += f", validation {fv:.1f} %"
         ax.plot(log.t, y[:, j], color="0.6", lw=0.6, label=f"{label} measured")
         ax.plot(t_hat, y_hat[:, j], color="C0", lw=1.1, label=f"{label} {simulated} ({fits})")
-        _mark_validation(ax, ident)
-        ax.set(ylabel=f"{label} [{unit}]")
-        ax.grid(True, alpha=0.3)
-        ax.legend(loc="best", fontsize="small")
+        _finish_output(ax, ident, f"{label} [{unit}]", "best")
     axes[0].set_title("Identified model: measured and simulated outputs (marine convention)")
     axes[-1].set_xlabel("time [s]")
     return fig
@@ -108,10 +109,7 @@ def fig_residuals(ident: Identification) -> Figure:
         for sign in (1, -1):
             ax.axhline(sign * 2 * sigma, color="k", ls=":", lw=0.8,
                        label=f"±2σ, σ = {sigma:.3g} {unit}" if sign > 0 else None)  # fmt: skip
-        _mark_validation(ax, ident)
-        ax.set(ylabel=f"residual [{unit}]")
-        ax.grid(True, alpha=0.3)
-        ax.legend(loc="upper right", fontsize="small")
+        _finish_output(ax, ident, f"residual [{unit}]", "upper right")
     axes[0].set_title("Residuals of the identified model (marine convention)")
     axes[-1].set_xlabel("time [s]")
     return fig
