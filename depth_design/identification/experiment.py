@@ -203,6 +203,12 @@ class ExperimentLog:
     reference_amplitude: float | None = None
     saturated_fraction: float = 0.0
 
+    def __post_init__(self) -> None:
+        # a log records what was flown: its samples are read-only
+        for a in (self.t, self.delta_cmd, self.y, self.x, self.excitation, self.reference):
+            if a is not None:
+                a.setflags(write=False)
+
     @property
     def n(self) -> int:
         """Number of samples."""
@@ -393,8 +399,6 @@ def _closed(
             stacklevel=3,
         )
     excitation = run.reference - float(config.scenario.x0[0])
-    for a in (run.t, run.delta_cmd, run.x, run.y, excitation, run.reference):
-        a.setflags(write=False)
     return ExperimentLog(
         t=run.t,
         delta_cmd=run.delta_cmd,
@@ -462,8 +466,6 @@ def _run(
             x = plant.perturb(x, w[k])
     y = to_marine(ys + x_op[:3])
     command = command + u_op
-    for a in (t, command, xs, y, excitation):
-        a.setflags(write=False)
     return ExperimentLog(
         t=t,
         delta_cmd=command,

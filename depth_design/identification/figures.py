@@ -42,9 +42,16 @@ _LABELS = {"z": ("z", "m"), "theta": ("θ", "rad"), "q": ("q", "rad/s")}
 _IDENT = HasAttributes(("log", "y_hat", "n_estimation", "whiteness"), "an Identification")
 
 
-def _axes(nrows: int, height: float = 2.5) -> tuple[Figure, np.ndarray]:
+def _axes(
+    nrows: int, xlabel: str, title: str | None = None, height: float = 2.5
+) -> tuple[Figure, np.ndarray]:
+    """A figure of ``nrows`` axes one above the other, sharing the x axis labelled ``xlabel``
+    at the bottom, ``title`` (if any) on the top one."""
     fig = Figure(figsize=(9, height * nrows), layout="constrained")
     axes = np.atleast_1d(fig.subplots(nrows, 1, sharex=True, squeeze=False)[:, 0])
+    if title is not None:
+        axes[0].set_title(title)
+    axes[-1].set_xlabel(xlabel)
     return fig, axes
 
 
@@ -81,7 +88,8 @@ def fig_fit(ident: Identification) -> Figure:
     y, y_hat = to_marine(log.y), to_marine(ident.y_hat)
     t_hat, y_hat = _segmented(ident, y_hat)
     simulated = "predicted per segment" if len(t_hat) > len(log.t) else "simulated"
-    fig, axes = _axes(3)
+    title = "Identified model: measured and simulated outputs (marine convention)"
+    fig, axes = _axes(3, "time [s]", title)
     for j, (ax, name) in enumerate(zip(axes, OUTPUTS, strict=True)):
         label, unit = _LABELS[name]
         fe, fv = ident.fit["estimation_pct"][name], ident.fit["validation_pct"][name]
@@ -91,8 +99,6 @@ def fig_fit(ident: Identification) -> Figure:
         ax.plot(log.t, y[:, j], color="0.6", lw=0.6, label=f"{label} measured")
         ax.plot(t_hat, y_hat[:, j], color="C0", lw=1.1, label=f"{label} {simulated} ({fits})")
         _finish_output(ax, ident, f"{label} [{unit}]", "best")
-    axes[0].set_title("Identified model: measured and simulated outputs (marine convention)")
-    axes[-1].set_xlabel("time [s]")
     return fig
 
 
@@ -101,7 +107,7 @@ def fig_residuals(ident: Identification) -> Figure:
     """The residuals ``y − ŷ`` of each output over the log, with ±2 noise std."""
     log = ident.log
     e = to_marine(ident.residuals)
-    fig, axes = _axes(3)
+    fig, axes = _axes(3, "time [s]", "Residuals of the identified model (marine convention)")
     for j, (ax, name) in enumerate(zip(axes, OUTPUTS, strict=True)):
         label, unit = _LABELS[name]
         sigma = ident.noise_std[j]
@@ -110,15 +116,13 @@ def fig_residuals(ident: Identification) -> Figure:
             ax.axhline(sign * 2 * sigma, color="k", ls=":", lw=0.8,
                        label=f"±2σ, σ = {sigma:.3g} {unit}" if sign > 0 else None)  # fmt: skip
         _finish_output(ax, ident, f"residual [{unit}]", "upper right")
-    axes[0].set_title("Residuals of the identified model (marine convention)")
-    axes[-1].set_xlabel("time [s]")
     return fig
 
 
 @checked(ident=_IDENT)
 def fig_autocorrelation(ident: Identification) -> Figure:
     """The residuals' normalised autocorrelation (estimation segment) with the ±1.96/√N band."""
-    fig, axes = _axes(3, 2.2)
+    fig, axes = _axes(3, "lag k [samples]", height=2.2)
     for ax, name in zip(axes, OUTPUTS, strict=True):
         w = ident.whiteness[name]
         lags = np.arange(1, w.lags + 1)
@@ -132,7 +136,6 @@ def fig_autocorrelation(ident: Identification) -> Figure:
                f"p = {w.p_value:.3g} → {verdict}")  # fmt: skip
         ax.grid(True, alpha=0.3)
         ax.legend(loc="upper right", fontsize="small")
-    axes[-1].set_xlabel("lag k [samples]")
     return fig
 
 
