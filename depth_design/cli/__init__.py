@@ -1,9 +1,10 @@
 """The ``depth-design`` command: a thin shell that parses arguments and delegates.
 
-Each subcommand lives in its own module of this package with ``add_parser`` and
-``run``; errors the user can fix (:class:`~depth_design.core.errors.ConfigError`, an
-existing output folder, a bad argument) print one line on stderr and exit 2;
-``--debug`` shows the traceback instead.
+Each subcommand lives in its own module of this package with ``add_parser`` (its
+options, on the parser :func:`~._common.command_parser` makes, most from the module's
+``HELP`` and ``DESCRIPTION``) and ``run``; errors the user can fix
+(:class:`~depth_design.core.errors.ConfigError`, an existing output folder, a bad
+argument) print one line on stderr and exit 2; ``--debug`` shows the traceback instead.
 """
 
 from __future__ import annotations
