@@ -151,25 +151,17 @@ def plant_outputs(
     (``full_state``: to the whole state, ``delta_act`` included)."""
     sys = m.discrete_plant(method).sys
     if full_state:
-        return ct.ss(
-            sys.A,
-            sys.B[:, :1],
-            np.eye(4),
-            np.zeros((4, 1)),
-            dt=sys.dt,
-            inputs=["delta_cmd"],
-            outputs=STATES,
-            states=STATES,
-            name="plant",
-        )
+        C, D, outputs = np.eye(4), np.zeros((4, 1)), STATES
+    else:
+        C, D, outputs = sys.C, sys.D[:, :1], MEASURED
     return ct.ss(
         sys.A,
         sys.B[:, :1],
-        sys.C,
-        sys.D[:, :1],
+        C,
+        D,
         dt=sys.dt,
         inputs=["delta_cmd"],
-        outputs=MEASURED,
+        outputs=outputs,
         states=STATES,
         name="plant",
     )
