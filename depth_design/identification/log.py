@@ -152,21 +152,11 @@ def check_log(
     if n < MIN_SAMPLES:
         raise ConfigError(f"{who} has {n} samples; identification needs at least {MIN_SAMPLES}")
     for col, values in (("t", t), ("delta_cmd", delta_cmd)):
-        bad = np.flatnonzero(~np.isfinite(values))
-        if bad.size:
-            k = int(bad[0])
-            raise ConfigError(
-                f"{who}, line {k + line_offset}, column {col!r}: {_cell(values[k])} is not "
-                f"allowed; {col} must be a finite number in every row (no missing samples)"
-            )
+        rule = "a finite number in every row (no missing samples)"
+        _refuse_first_cell(who, line_offset, col, values, ~np.isfinite(values), rule)
     for j, col in enumerate(OUTPUTS):
-        bad = np.flatnonzero(np.isinf(y[:, j]))
-        if bad.size:
-            k = int(bad[0])
-            raise ConfigError(
-                f"{who}, line {k + line_offset}, column {col!r}: {_cell(y[k, j])} is not "
-                f"allowed; {col} must be a finite number, or empty for a missing sample"
-            )
+        rule = "a finite number, or empty for a missing sample"
+        _refuse_first_cell(who, line_offset, col, y[:, j], np.isinf(y[:, j]), rule)
     dt = np.diff(t)
     bad = np.flatnonzero(dt <= 0.0)
     if bad.size:
@@ -210,6 +200,19 @@ def check_log(
 
 def _cell(value: float) -> str:
     return "an empty cell" if math.isnan(value) else repr(float(value))
+
+
+def _refuse_first_cell(
+    who: str, line_offset: int, col: str, values: np.ndarray, bad: np.ndarray, rule: str
+) -> None:
+    """A one-line error naming the first cell of column ``col`` where ``bad`` holds."""
+    rows = np.flatnonzero(bad)
+    if rows.size:
+        k = int(rows[0])
+        raise ConfigError(
+            f"{who}, line {k + line_offset}, column {col!r}: {_cell(values[k])} is not "
+            f"allowed; {col} must be {rule}"
+        )
 
 
 def _readonly(a: np.ndarray) -> np.ndarray:
