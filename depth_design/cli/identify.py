@@ -44,7 +44,7 @@ samples) by output error, with each output weighted by its noise estimated
 from the residuals; a model unstable in pitch is fitted by multiple shooting
 (segments of --segment seconds, each from its own state). Writes
 identified.toml (a complete configuration for 'depth-design tune --config'),
-identification.json (estimates with 95 %% intervals, NRMSE fits, whiteness
+identification.json (estimates with 95 % intervals, NRMSE fits, whiteness
 tests) and the figures.
 """
 

@@ -33,7 +33,7 @@ DESCRIPTION = """
 Run N closed loops with independent noise seeds derived from the config's seed
 and, with --vary, parameters sampled uniformly within ± the given widths (vehicle
 parameters of the true plant; the controller and filter keep the nominal design).
-Reports each metric's mean, std, percentiles and 95 %% CI on the mean, the stable
+Reports each metric's mean, std, percentiles and 95 % CI on the mean, the stable
 fraction, the gain/phase margins over the samples and the filter's NEES/NIS
 consistency.
 """
