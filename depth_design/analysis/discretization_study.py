@@ -37,10 +37,10 @@ from scipy.optimize import brentq, linear_sum_assignment
 
 from ..config.config import Config
 from ..core.errors import ConfigError
-from ..core.html import Mark, html_table
 from ..model.discretization import METHODS
 from ..system.loops import continuous_loop, discrete_loop, estimator_loop
 from ..system.models import LoopModels, as_models
+from . import tables
 from .margins import LoopMargins, loop_margins
 from .plots import discretization_figure
 
@@ -174,20 +174,7 @@ class DiscretizationStudy:
         }
 
     def _repr_html_(self) -> str:
-        rows: list[list[Any]] = [
-            [name, c.max_pole_error, c.max_pole_modulus, c.margins.gm_db, c.margins.pm_deg,
-             Mark("yes" if c.margins.stable else "NO", c.margins.stable)]
-            for name, c in self.methods.items()
-        ]  # fmt: skip
-        e = self.euler_stability
-        caption = f"Discretisations at ts = {self.ts:g} s (depth loop)"
-        if e is not None:
-            ts_max = "none" if e.ts_max is None else f"{e.ts_max:.4g} s"
-            caption += f"; largest stable Euler ts: {ts_max}"
-        return html_table(
-            ["method", "max pole error", "max |pole|", "GM dB", "PM °", "stable"], rows,
-            caption=caption,
-        )  # fmt: skip
+        return tables.discretization_html(self)
 
     def plot(self, **kwargs: Any) -> Any:
         """Pole map of the three discretisations (:func:`~.plots.discretization_figure`)."""

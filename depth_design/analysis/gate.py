@@ -42,7 +42,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from ..core.files import write_text_atomic
-from ..core.html import Mark, fmt_number, html_table
+from . import tables
 from .requirements import MarginRequirements, margin_shortfalls
 
 if TYPE_CHECKING:
@@ -175,23 +175,12 @@ class GateResult:
         return tuple(c for c in self.checks if not c.passed)
 
     def _repr_html_(self) -> str:
-        rows = [
-            [c.loop, c.criterion, fmt_number(c.shown), fmt_number(c.threshold),
-             Mark("PASS" if c.passed else "FAIL", c.passed), c.message]
-            for c in self.checks
-        ]  # fmt: skip
-        verdict = "PASSED" if self.passed else f"FAILED ({len(self.failures)} checks)"
-        return html_table(
-            ["loop", "criterion", "value", "threshold", "result", "detail"], rows,
-            caption=f"CI gate: {verdict}",
-        )  # fmt: skip
+        return tables.gate_html(self)
 
     def summary(self) -> str:
-        """``gate: PASSED`` or ``gate: FAILED`` and one line per failed criterion."""
-        head = f"gate: {'PASSED' if self.passed else 'FAILED'} ({len(self.checks)} checks, " + (
-            f"{len(self.failures)} failed)"
-        )
-        return "\n".join([head, *(f"  {c.message}" for c in self.failures)])
+        """``gate: PASSED`` or ``gate: FAILED`` and one line per failed criterion
+        (:func:`~.tables.gate_summary`)."""
+        return tables.gate_summary(self)
 
     def to_dict(self) -> dict[str, Any]:
         """``passed``, the thresholds (``max_ms`` only when it is bounded), every check

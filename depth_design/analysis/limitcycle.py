@@ -50,11 +50,11 @@ from scipy.optimize import brentq
 
 from ..config.config import Config
 from ..core.errors import ConfigError
-from ..core.html import html_table
 from ..simulation.batch import simulate_batch
 from ..simulation.result import SimulationResult
 from ..system.loops import open_controller_ss, plant_outputs
 from ..system.models import LoopModels, as_models
+from . import tables
 from .frequency import frequency_grid, frequency_response
 from .margins import loop_margins
 from .plots import describing_function_figure
@@ -254,20 +254,7 @@ class LimitCycle:
         return out
 
     def _repr_html_(self) -> str:
-        p, m = self.prediction, self.measured
-        harmonic = m.first_harmonic if m is not None and m.periodic else {}
-        rows: list[list[Any]] = [
-            ["frequency [rad/s]", p.frequency_rad_s,
-             m.frequency_rad_s if harmonic and m is not None else None],
-            ["amplitude at the saturation input [rad]", p.amplitude, harmonic.get("u")],
-        ]  # fmt: skip
-        for key, unit in (("z", "m"), ("theta", "rad"), ("q", "rad/s")):
-            rows.append([f"amplitude of {key} [{unit}]", p.amplitudes[key], harmonic.get(key)])
-        verdict = "a limit cycle predicted" if p.predicted else "no limit cycle predicted"
-        return html_table(
-            ["", f"describing function ({p.model})", "simulated (first harmonic)"], rows,
-            caption=verdict,
-        )  # fmt: skip
+        return tables.limit_cycle_html(self)
 
     def plot(self, **kwargs: Any) -> Any:
         """Describing-function plot (:func:`~.plots.describing_function_figure`)."""

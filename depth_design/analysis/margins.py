@@ -57,7 +57,7 @@ import numpy as np
 from scipy.optimize import brentq, minimize_scalar
 
 from ..core.errors import ConfigError
-from ..core.html import Mark, fmt_number, html_table
+from . import tables
 from .frequency import frequency_grid, frequency_response, is_discrete, nyquist_frequency
 from .plots import bode_figure
 
@@ -174,18 +174,7 @@ class LoopMargins:
         return out
 
     def _repr_html_(self) -> str:
-        rows: list[list[Any]] = [
-            ["stable", Mark("yes" if self.stable else "NO", self.stable)],
-            ["gain margin [dB] (critical; upper, lower)",
-             f"{fmt_number(self.gm_db)} ({fmt_number(self.gm_upper_db)}, "
-             f"{fmt_number(self.gm_lower_db)}) at {fmt_number(self.wpc_rad_s)} rad/s"],
-            ["phase margin [°]",
-             f"{fmt_number(self.pm_deg)} at {fmt_number(self.wgc_rad_s)} rad/s"],
-            ["delay margin [s]", self.delay_margin_s],
-            ["disk margin α", self.disk_margin],
-            ["peak sensitivity Ms", self.ms if self.stable else "undefined (unstable)"],
-        ]  # fmt: skip
-        return html_table(["", self.name], rows)
+        return tables.loop_margins_html(self)
 
     def plot(self, **kwargs: Any) -> Any:
         """Bode plot of the loop with these margins marked (:func:`~.plots.bode_figure`)."""

@@ -63,10 +63,10 @@ from scipy.linalg import lapack
 
 from ..config.config import Config
 from ..core.errors import ConfigError
-from ..core.html import html_table
 from ..system.loop_matrices import LoopMatrices, loop_matrices
 from ..system.loops import LOOP_KEYS
 from ..system.models import LoopModels
+from . import tables
 from .batch_margins import _critical, _refine
 from .frequency import POINTS_PER_DECADE, frequency_grids
 
@@ -141,16 +141,7 @@ class StackedMargins:
         return out
 
     def _repr_html_(self) -> str:
-        rows = [
-            [i, "yes" if self.stable[i] else "NO", self.gm_upper_db[i], self.gm_lower_db[i],
-             self.pm_deg[i], self.stability_index[i]]
-            for i in range(min(len(self), 20))
-        ]  # fmt: skip
-        more = f" (the first 20 of {len(self)})" if len(self) > 20 else ""
-        return html_table(
-            ["loop", "stable", "GM up dB", "GM down dB", "PM °", "pole"], rows,
-            caption=f"Margins of {len(self)} loops{more}",
-        )  # fmt: skip
+        return tables.stacked_margins_html(self)
 
 
 def stacked_margins(

@@ -64,9 +64,9 @@ from scipy.stats import qmc
 
 from ..config.config import Config
 from ..core.errors import ConfigError
-from ..core.html import Mark, html_table
 from ..system.loops import LOOP_KEYS
 from ..system.models import LoopModels, as_models
+from . import tables
 from .gate import CriterionResult, GateResult, GateThresholds
 from .requirements import MarginRequirements, worst_shortfalls
 from .stacked_margins import SEARCH_POINTS_PER_DECADE, StackedMargins
@@ -409,66 +409,15 @@ class WorstCaseMargins:
         return out
 
     def table(self) -> str:
-        """A readable table: per loop and criterion, nominal, worst case and where, sampled."""
-        lines = [
-            f"worst case over {self.box.describe()} (search: vertices, Sobol fill, compass; "
-            f"{self.evaluations} plants analysed)",
-            "",
-            f"{'loop':<15}{'criterion':<17}{'nominal':>10}{'worst':>11}{'sampled':>11}"
-            f"{'worse by':>10}  at",
-        ]
-        for loop, crits in self.worst.items():
-            for c in _ALL:
-                w = crits[c]
-                s = None if self.sampled_worst is None else self.sampled_worst[loop][c]
-                where = ", ".join(f"{k}={v:.4g}" for k, v in w.parameters.items())
-                gap = self.gap(loop, c)
-                lines.append(
-                    f"{loop:<15}{c:<17}{self.nominal[loop][c].cell(c):>10}{w.cell(c):>11}"
-                    f"{'' if s is None else s.cell(c):>11}"
-                    f"{'' if gap is None else f'{gap:.3g}':>10}  {where}"
-                )
-        rs = self.robust_stability
-        if rs:
-            lines.append("")
-            for loop, r in rs.items():
-                more = f" (≥: {r.limit_reason} bounds the box)" if r.reached_limit else ""
-                where = ", ".join(f"{k}={v:.4g}" for k, v in r.parameters.items())
-                lines.append(f"robust stability scale {loop}: {r.value:.4g}{more}; at {where}")
-        if self.beaten_by_sample:
-            pairs = ", ".join(f"{a}/{b}" for a, b in self.beaten_by_sample)
-            lines.append(f"the sample found worse plants than the search first did: {pairs}")
-        return "\n".join(lines)
+        """A readable table: per loop and criterion, nominal, worst case and where, sampled
+        (:func:`~.tables.worst_case_table`)."""
+        return tables.worst_case_table(self)
 
     def __str__(self) -> str:
         return self.table()
 
     def _repr_html_(self) -> str:
-        rows = []
-        for loop, crits in self.worst.items():
-            for c in _ALL:
-                w = crits[c]
-                s = None if self.sampled_worst is None else self.sampled_worst[loop][c]
-                gap = self.gap(loop, c)
-                rows.append([
-                    loop, c, self.nominal[loop][c].cell(c),
-                    Mark(w.cell(c), w.stable), "" if s is None else s.cell(c),
-                    "" if gap is None else f"{gap:.3g}",
-                    ", ".join(f"{k} = {v:.4g}" for k, v in w.parameters.items()),
-                ])  # fmt: skip
-        out = html_table(
-            ["loop", "criterion", "nominal", "worst case", "sampled worst", "worse by",
-             "worst plant"],
-            rows, caption=f"Worst case over {self.box.describe()} ({self.n_samples} sampled)",
-        )  # fmt: skip
-        if self.robust_stability:
-            out += html_table(
-                ["loop", "robust stability scale", "destabilising plant"],
-                [[k, ("≥ " if r.reached_limit else "") + f"{r.value:.4g}",
-                  ", ".join(f"{n} = {v:.4g}" for n, v in r.parameters.items())]
-                 for k, r in self.robust_stability.items()],
-            )  # fmt: skip
-        return out
+        return tables.worst_case_html(self)
 
     def sweep(self, loop: str, criterion: str, j: int, points: int = 41) -> tuple[
         np.ndarray, np.ndarray, np.ndarray

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import warnings
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -12,12 +11,11 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from scipy import stats
 
-from ..analysis.batch_margins import MarginsBatch, gain_margin_db, margins_figure
+from ..analysis.batch_margins import MarginsBatch
 from ..config.config import Config
-from ..core.drawable import drawable, off_scale_note, off_scale_reason, with_note
-from ..core.html import Mark, html_table
 from ..estimation.consistency import ConsistencyTest
 from ..model.scenario import ScenarioSignals
+from . import tables
 from .chunks import MARGIN_FIELDS
 from .runs import Columns, RunTable
 from .sampling import VaryItem
@@ -267,26 +265,12 @@ class MonteCarloResult:
         }
 
     def _repr_html_(self) -> str:
-        names = ("tracking.z.rmse", "tracking.z.max_abs", "estimation.z.rmse",
-                 "control.saturated_fraction", "filter.mean_nees", "filter.mean_nis")  # fmt: skip
-        rows: list[list[Any]] = []
-        for name in names:
-            s = self.metrics.get(name)
-            if s is not None:
-                rows.append([name, s.mean, s.std, s.p5, s.p50, s.p95])
-        out = html_table(
-            ["metric", "mean", "std", "p5", "p50", "p95"], rows,
-            caption=f"{self.n} runs ({', '.join(i.describe() for i in self.vary) or 'seeds'})",
-        )  # fmt: skip
-        checks: list[list[Any]] = [
-            ["stable fraction", Mark(f"{self.stable_fraction:.3f}", self.stable_fraction == 1.0)],
-            ["bounded fraction", f"{self.bounded_fraction:.3f}"],
-        ]
-        checks += [
-            [f"{k.upper()} consistency", Mark(t.verdict, t.passed)]
-            for k, t in self.consistency.items()
-        ]
-        return out + html_table(["", "value"], checks)
+        return tables.montecarlo_html(self)
+
+    def summary(self) -> str:
+        """The few lines ``depth-design montecarlo`` prints
+        (:func:`~depth_design.campaigns.tables.montecarlo_summary`)."""
+        return tables.montecarlo_summary(self)
 
     def runs_table(self, start: int = 0, stop: int | None = None) -> tuple[list[str], np.ndarray]:
         """Column names and a (runs, columns) array of runs ``start … stop−1`` (all by
@@ -332,70 +316,8 @@ class MonteCarloResult:
                 fh.write(block)
 
     def plot(self) -> dict[str, Figure]:
-        """The campaign's figures: histograms, the fan of depth responses, margins, NEES/NIS."""
-        figs = {"histograms": self._histograms(), "fan": self._fan()}
-        if self.margin_summary is not None:
-            figs["margins"] = self._margins_figure()
-        for name, test in self.consistency.items():
-            figs[f"consistency_{name}"] = test.plot(self.signals.t)
-        return figs
+        """The campaign's figures: histograms, the fan of depth responses, margins, NEES/NIS
+        (:func:`~depth_design.campaigns.figures.montecarlo_figures`)."""
+        from .figures import montecarlo_figures
 
-    def _margins_figure(self) -> Figure:
-        """:meth:`MarginsBatch.plot` of the runs' loops, from the three columns it draws."""
-        return margins_figure(
-            "continuous", gain_margin_db(self.runs.column("margin:gm")),
-            self.runs.column("margin:pm_deg"), self.runs.column("margin:stable"),
-        )  # fmt: skip
-
-    def _histograms(self) -> Figure:
-        """A histogram of six metrics over the runs; each counts in its label the runs
-        it does not draw (a metric not finite or beyond
-        :data:`~depth_design.core.drawable.DRAW_LIMIT`: a diverged run)."""
-        from matplotlib.figure import Figure
-
-        names = [
-            "tracking.z.rmse", "tracking.z.max_abs", "estimation.z.rmse",
-            "estimation.theta.rmse", "control.saturated_fraction", "filter.mean_nis",
-        ]  # fmt: skip
-        fig = Figure(figsize=(10, 6), layout="constrained")
-        axes = fig.subplots(2, 3).ravel()
-        dropped = False
-        for ax, name in zip(axes, names, strict=True):
-            shown, off = drawable(self.per_run.get(name, np.zeros(0)))
-            v = shown[~off]
-            if v.size:
-                ax.hist(v, bins=min(50, max(5, v.size // 10)), color="C0")
-                ax.axvline(float(np.mean(v)), color="C3", lw=1.0)
-            note = off_scale_note(off, "runs", reason=False)
-            dropped |= bool(note)
-            ax.set(xlabel=with_note(name, note), ylabel="runs")
-            ax.grid(True, alpha=0.3)
-        vary = ", ".join(i.describe() for i in self.vary) or "noise seeds only"
-        why = f"not drawn: {off_scale_reason()}" if dropped else ""
-        fig.suptitle(with_note(f"{self.n} runs ({vary})", why))
-        return fig
-
-    def _fan(self) -> Figure:
-        """Percentiles of the sampled runs' depth; the steps at which a run's depth is not
-        drawable (a diverged run) leave it out of the percentiles, counted in the title."""
-        from matplotlib.figure import Figure
-
-        fig = Figure(figsize=(9, 4), layout="constrained")
-        ax = fig.subplots()
-        t = self.signals.t[self.sample_index]
-        z, off = drawable(self.depth_samples)
-        with warnings.catch_warnings():  # a step at which no run is drawable: a gap
-            warnings.simplefilter("ignore", RuntimeWarning)
-            q = np.nanpercentile(z, [5, 25, 50, 75, 95], axis=0)
-        ax.fill_between(t, q[0], q[4], color="C0", alpha=0.2, label="5–95 %")
-        ax.fill_between(t, q[1], q[3], color="C0", alpha=0.4, label="25–75 %")
-        ax.plot(t, q[2], color="C0", lw=1.0, label="median")
-        ax.plot(self.signals.t, self.signals.z_ref, "k--", lw=1.0, label="z reference")
-        shown = "" if len(z) == self.n else f" (the first {len(z)})"
-        note = off_scale_note(off, "samples of the runs' depth")
-        title = with_note(f"Depth of {self.n} runs{shown}", note)
-        ax.set(xlabel="time [s]", ylabel="z [m]", title=title)
-        ax.invert_yaxis()
-        ax.legend(loc="best", fontsize="small")
-        ax.grid(True, alpha=0.3)
-        return fig
+        return montecarlo_figures(self)

@@ -8,8 +8,6 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
 from ..campaigns.engines import ENGINES
 from ..config.toml import config_to_toml
 from ..core.errors import ConfigError, OutputExistsError
@@ -113,58 +111,8 @@ def add_parser(sub: Any) -> None:
 
 
 def summary(result: MonteCarloResult) -> str:
-    """A few lines a person reads after a campaign."""
-    d = result.to_dict()
-    vary = ", ".join(d["vary"]) or "noise seeds only"
-    lines = [
-        f"{result.n} runs ({vary}), engine {result.engine}"
-        + (f" on Dask ({result.scheduler})" if result.scheduler else "")
-        + (
-            f", {result.recomputed_chunks} chunks recomputed (a lost worker's)"
-            if result.recomputed_chunks
-            else ""
-        )
-        + (f", {result.resumed_runs} runs resumed" if result.resumed_runs else "")
-        + f", {result.elapsed_s:.2f} s of simulation",
-    ]
-    for name in (
-        "tracking.z.rmse", "tracking.z.max_abs", "estimation.z.rmse",
-        "estimation.theta.rmse", "control.saturated_fraction",
-    ):  # fmt: skip
-        s = result.metrics.get(name)
-        if s is not None:
-            lines.append(
-                f"{name:28s} mean {s.mean:.4g} ± {s.std:.3g} (95 % CI {s.ci_low:.4g} … "
-                f"{s.ci_high:.4g}); p5 {s.p5:.4g}, p50 {s.p50:.4g}, p95 {s.p95:.4g}"
-            )
-    st = d["stability"]
-    lines.append(
-        f"stable fraction {st['stable_fraction']:.3f} (linear discrete loop); bounded fraction "
-        f"{st['bounded_fraction']:.3f} ({st['bounded_definition']})"
-    )
-    gm, pm = d["margins"]["gm_db"], d["margins"]["pm_deg"]
-    if gm["count"]:
-        lines.append(
-            f"GM [dB] p5 {gm['percentiles']['p5']:.2f}, p50 {gm['percentiles']['p50']:.2f}, "
-            f"p95 {gm['percentiles']['p95']:.2f}; PM [deg] p5 {pm['percentiles']['p5']:.2f}, "
-            f"p50 {pm['percentiles']['p50']:.2f}, p95 {pm['percentiles']['p95']:.2f}"
-        )
-    for name, t in result.consistency.items():
-        lines.append(f"{name.upper():4s} {t}")
-    runs = result.per_run
-    if "filter.diverging" in runs:
-        diverging = 100 * np.mean(runs["filter.diverging"])
-        lines.append(f"filter    diverging (windowed NIS test) in {diverging:.1f} % of the runs")
-    if result.config.faults.any and "faults.filter.longest_prediction_only_s" in runs:
-        longest = runs["faults.filter.longest_prediction_only_s"]
-        healthy = runs["faults.gate.rejected_healthy"]
-        lines.append(
-            f"faults    prediction only for up to {np.median(longest):.2f} s (median over the "
-            f"runs; longest {np.max(longest):.2f} s); healthy measurements rejected by the gate: "
-            f"mean {np.mean(healthy):.1f} a run; no NIS ensemble test (with faults the run "
-            "average is not χ²(3N)/N)"
-        )
-    return "\n".join(lines)
+    """A few lines a person reads after a campaign (:meth:`MonteCarloResult.summary`)."""
+    return result.summary()
 
 
 def write_outputs(result: MonteCarloResult, out: Path, *, force: bool = False) -> None:

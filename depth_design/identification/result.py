@@ -33,8 +33,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..config.config import Config
-from ..core.html import Mark, fmt_number, html_table
 from ..model.vehicle import Vehicle
+from . import tables
 from .log import OUTPUTS, TrialLog
 from .model import NAMES
 from .statistics import WhitenessTest
@@ -247,30 +247,9 @@ class Identification:
         return rows
 
     def summary(self) -> str:
-        """The tables a person reads: the estimates, then the fit of each output."""
-        log = self.log
-        where = f" of {log.path}" if log.path else ""
-        lines = [
-            f"identification{where}: {log.n} samples at {log.ts:g} s, estimation "
-            f"{self.n_estimation}, validation {log.n - self.n_estimation}; {self._shooting()}",
-            f"{'parameter':<11}{'value':>12}{'std':>11}{'95 % interval':>26}  unit",
-        ]
-        for name, value, std, lo, hi, unit in self._rows():
-            interval = f"[{lo:.5g}, {hi:.5g}]"
-            lines.append(f"{name:<11}{value:>12.5g}{std:>11.3g}{interval:>26}  {unit}")
-        lines.append(
-            f"{'output':<8}{'noise std':>11}{'':7}{'fit est %':>10}{'fit val %':>10}"
-            f"{'Ljung-Box p':>13}  white"
-        )
-        for name, sigma, unit, fe, fv, p, ok in self._output_rows():
-            lines.append(
-                f"{name:<8}{sigma:>11.4g} {unit:<6}{fmt_number(fe, 4):>10}"
-                f"{fmt_number(fv, 4):>10}{p:>13.3g}  {'yes' if ok else 'NO'}"
-            )
-        bounds = self.info.get("at_bounds") or []
-        if bounds:
-            lines.append(f"on a bound of [vehicle] (interval not meaningful): {', '.join(bounds)}")
-        return "\n".join(lines)
+        """The tables a person reads: the estimates, then the fit of each output
+        (:func:`~.tables.identification_summary`)."""
+        return tables.identification_summary(self)
 
     def _shooting(self) -> str:
         if not self.multiple_shooting:
@@ -286,17 +265,4 @@ class Identification:
         return self.summary()
 
     def _repr_html_(self) -> str:
-        params = html_table(
-            ["parameter", "value", "std", "95 % low", "95 % high", "unit"],
-            self._rows(),
-            caption=f"Identified parameters ({self.log.n} samples at {self.log.ts:g} s; "
-            f"{self._shooting()})",
-        )
-        outputs = html_table(
-            ["output", "noise std", "unit", "fit estimation %", "fit validation %",
-             "Ljung–Box p", "white"],
-            [[*row[:-1], Mark("yes" if row[-1] else "NO", bool(row[-1]))]
-             for row in self._output_rows()],
-            caption="Fit of each output (NRMSE) and whiteness of its residuals",
-        )  # fmt: skip
-        return params + outputs
+        return tables.identification_html(self)

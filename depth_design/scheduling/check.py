@@ -36,11 +36,10 @@ from ..analysis.requirements import MarginRequirements, margin_shortfalls
 from ..analysis.stacked_margins import StackedMargins, stacked_design_margins
 from ..config.config import Config
 from ..config.schedule import Schedule
-from ..core.html import html_table
 from ..core.validation import InstanceOf, Interval, IntInterval, Optional, checked
-from ..system.loops import LOOP_KEYS
 from ..system.models import LoopModels, build_models
-from .frozen import fixed_schedule, frozen_config, schedule_speeds
+from . import tables
+from .frozen import DESIGNS, fixed_schedule, frozen_config, schedule_speeds
 from .speed import config_speed
 
 if TYPE_CHECKING:
@@ -49,8 +48,6 @@ if TYPE_CHECKING:
 __all__ = ["ScheduleCheck", "best_fixed_speed", "check_schedule", "frozen_grid"]
 
 _CONFIG = InstanceOf(Config, "a Config")
-#: The two designs a check compares.
-DESIGNS = ("scheduled", "fixed")
 
 
 def frozen_grid(
@@ -186,69 +183,15 @@ class ScheduleCheck:
         }
 
     def _repr_html_(self) -> str:
-        rows = []
-        worst = self.worst()
-        for key in LOOP_KEYS:
-            for d in DESIGNS:
-                w = worst[d][key]
-                rows.append(
-                    [
-                        key,
-                        d,
-                        "yes" if w["stable_everywhere"] else "NO",
-                        *(w[c]["value"] for c in ("gm_upper_db", "gm_lower_db", "pm_deg")),
-                        w["pm_deg"]["speed_m_s"],
-                    ]
-                )
-        return html_table(
-            [
-                "loop",
-                "design",
-                "stable",
-                "worst GM up dB",
-                "worst GM down dB",
-                "worst PM °",
-                "at m/s",
-            ],
-            rows,
-            caption=f"Frozen-speed margins over {self.fine[0]:g}–{self.fine[-1]:g} m/s "
-            f"({self.fine.size} speeds); fixed-gain design: {self.fixed_speed:g} m/s",
-        )
+        return tables.schedule_check_html(self)
 
     def plot(self) -> Figure:
         """GM up, GM down and PM against speed, per loop, scheduled against fixed (the
-        design points marked by vertical lines, unstable speeds by crosses)."""
-        from matplotlib.figure import Figure
+        design points marked by vertical lines, unstable speeds by crosses)
+        (:func:`~.figures.schedule_check_figure`)."""
+        from .figures import schedule_check_figure
 
-        fig = Figure(figsize=(12, 8), layout="constrained")
-        ax = fig.subplots(3, len(LOOP_KEYS), sharex=True, squeeze=False)
-        labels = (
-            ("gm_upper_db", "GM up [dB]"),
-            ("gm_lower_db", "GM down [dB]"),
-            ("pm_deg", "PM [deg]"),
-        )
-        for j, key in enumerate(LOOP_KEYS):
-            for i, (attr, label) in enumerate(labels):
-                a = ax[i, j]
-                for d, style in zip(DESIGNS, ("-", "--"), strict=True):
-                    m = self.margins[d][key]
-                    y = np.where(np.isfinite(getattr(m, attr)), getattr(m, attr), np.nan)
-                    a.plot(self.fine, y, style, label=d)
-                    bad = ~m.stable
-                    if bad.any():
-                        a.plot(self.fine[bad], np.nan_to_num(y[bad]), "x", color="red")
-                for s in self.speeds:
-                    a.axvline(s, color="0.85", lw=0.8, zorder=0)
-                a.set_ylabel(label)
-                if i == 0:
-                    a.set_title(key)
-                if i == 2:
-                    a.set_xlabel("speed [m/s]")
-        ax[0, 0].legend()
-        fig.suptitle(
-            f"Frozen-speed margins: scheduled vs fixed gains (design at {self.fixed_speed:g} m/s)"
-        )
-        return fig
+        return schedule_check_figure(self)
 
 
 @checked(

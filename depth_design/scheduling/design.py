@@ -42,10 +42,10 @@ from ..config.config import Config
 from ..config.schedule import INTERPOLATIONS, SCHEDULE_DESIGNS, Schedule, schedule_columns
 from ..control.registry import structure as structure_of
 from ..core.errors import ConfigError
-from ..core.html import html_table
 from ..core.validation import InstanceOf, Interval, IntInterval, OneOf, Optional, checked
 from ..system.models import build_models
 from ..tuning.requirements import InfeasibleTuningError
+from . import tables
 from .frozen import frozen_config, scheduled_values
 from .speed import at_speed
 
@@ -155,49 +155,15 @@ class ScheduleDesign:
         }
 
     def _repr_html_(self) -> str:
-        rows = [
-            [
-                p.speed,
-                p.status,
-                p.wall_time_s,
-                min((m["pm_deg"] or math.inf) for m in p.margins.values()) if p.margins else "",
-                p.reason,
-            ]
-            for p in self.points
-        ]
-        return html_table(
-            ["speed m/s", "status", "time s", "worst PM °", "reason"],
-            rows,
-            caption=f"{self.structure} designed over speed ({self.design})",
-        )
+        return tables.schedule_design_html(self)
 
     def plot(self) -> Figure:
         """The scheduled parameters against speed, one panel each (the design points
-        marked, the interpolation between them drawn on a fine grid)."""
-        from matplotlib.figure import Figure
+        marked, the interpolation between them drawn on a fine grid)
+        (:func:`~.figures.schedule_design_figure`)."""
+        from .figures import schedule_design_figure
 
-        sched = self.config.schedule
-        columns = schedule_columns(self.structure)
-        s, table = sched.speeds, sched.table()
-        fine = np.linspace(s[0], s[-1], 200) if s.size > 1 else s
-        interp = np.array([list(sched.values(self.structure, u).values()) for u in fine])
-        n = len(columns)
-        cols = min(n, 4)
-        rows = math.ceil(n / cols)
-        fig = Figure(figsize=(3.2 * cols, 2.4 * rows), layout="constrained")
-        axes = np.atleast_1d(fig.subplots(rows, cols)).reshape(-1)
-        for j, name in enumerate(columns):
-            ax = axes[j]
-            ax.plot(fine, interp[:, j], "-", color="C0")
-            ax.plot(s, table[:, j], "o", color="C1")
-            ax.set_title(name, fontsize=9)
-            ax.set_xlabel("speed [m/s]", fontsize=8)
-        for ax in axes[n:]:
-            ax.set_visible(False)
-        fig.suptitle(
-            f"{self.structure} gains against speed ({sched.interpolation} between design points)"
-        )
-        return fig
+        return schedule_design_figure(self)
 
 
 _SPEEDS = InstanceOf((list, tuple, np.ndarray), "a sequence of speeds")

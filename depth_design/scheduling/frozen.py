@@ -44,6 +44,8 @@ __all__ = ["fixed_schedule", "frozen_config", "schedule_speeds", "scheduled_valu
 
 _CONFIG = InstanceOf(Config, "a Config")
 _NAME = re.compile(r"^(\w+)\.(\w+)(?:\[(\d+)\])?$")
+#: The two designs a check or a ramp compares: the schedule, and the fixed gains of one speed.
+DESIGNS = ("scheduled", "fixed")
 
 
 def _split(name: str) -> tuple[str, str, int | None]:

@@ -51,10 +51,10 @@ import numpy as np
 
 from ..config.config import Config
 from ..core.errors import ConfigError, SimulationDivergedError
-from ..core.html import html_table
 from ..core.validation import InstanceOf, Interval, IntInterval, Optional, checked
 from ..estimation.kalman import kalman_filter, update_filter
 from ..system.models import LoopModels
+from . import tables
 from .check import DESIGNS, frozen_grid
 from .frozen import fixed_schedule, schedule_speeds
 from .speed import scale_vehicle
@@ -201,47 +201,14 @@ class RampComparison:
         }
 
     def _repr_html_(self) -> str:
-        keys = (
-            "rmse_m",
-            "hold_rmse_m",
-            "max_overshoot_pct",
-            "fin_rms_deg",
-            "fin_travel_deg",
-            "saturated_fraction",
-        )
-        rows = [[k, *(self.runs[d].metrics[k] for d in DESIGNS)] for k in keys]
-        return html_table(
-            ["", *DESIGNS],
-            rows,
-            caption=(f"Speed ramp {self.speeds[0]:g} → {self.speeds[1]:g} m/s on {self.plant}"),
-        )
+        return tables.ramp_html(self)
 
     def plot(self) -> Figure:
-        """Speed, depth and fin angle against time, both designs."""
-        from matplotlib.figure import Figure
+        """Speed, depth and fin angle against time, both designs
+        (:func:`~.figures.ramp_figure`)."""
+        from .figures import ramp_figure
 
-        fig = Figure(figsize=(11, 8), layout="constrained")
-        ax = fig.subplots(4, 1, sharex=True)
-        s = self.runs["scheduled"]
-        ax[0].plot(s.t, s.speed, color="k")
-        ax[0].set_ylabel("speed [m/s]")
-        ax[1].plot(s.t, s.z_ref, color="0.5", label="reference")
-        for d, style in zip(DESIGNS, ("-", "--"), strict=True):
-            r = self.runs[d]
-            ax[1].plot(r.t, r.z, style, label=d)
-            ax[2].plot(r.t, r.z - r.z_ref, style, label=d)
-            ax[3].plot(r.t, r.fin_deg, style, label=d)
-        ax[1].invert_yaxis()
-        ax[1].set_ylabel("depth [m]")
-        ax[1].legend()
-        ax[2].set_ylabel("depth error [m]")
-        ax[3].set_ylabel("fin [deg]")
-        ax[3].set_xlabel("t [s]")
-        fig.suptitle(
-            f"Speed ramp {self.speeds[0]:g} → {self.speeds[1]:g} m/s on {self.plant}: "
-            f"scheduled vs fixed gains (design at {self.fixed_speed:g} m/s)"
-        )
-        return fig
+        return ramp_figure(self)
 
 
 def _interpolator(grid: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -13,10 +13,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..core.drawable import drawable, off_scale_note, with_note
 from ..core.errors import ConfigError, SimulationDivergedError
-from ..core.html import html_table
 from ..model.scenario import ScenarioSignals
+from . import tables
 from .result import SimulationResult
 from .spec import BatchSpec
 
@@ -156,42 +155,13 @@ class BatchResult:
         }
 
     def _repr_html_(self) -> str:
-        names = ("tracking.z.rmse", "tracking.z.max_abs", "estimation.z.rmse",
-                 "control.saturated_fraction", "filter.mean_nees", "filter.mean_nis")  # fmt: skip
-        rows = []
-        for name in names:
-            v = self.metrics[name]
-            rows.append([name, float(np.nanmean(v)), float(np.nanmin(v)), float(np.nanmax(v))])
-        return html_table(
-            ["metric", "mean", "min", "max"], rows,
-            caption=f"{len(self)} runs ({int(self.diverged.sum())} diverged)",
-        )  # fmt: skip
+        return tables.batch_html(self)
 
     def plot(self) -> Figure:
         """The depth of every run against the reference (needs trajectories or samples); a
         diverged run's curve stops where its depth is no longer drawable, and the title
-        counts the samples not drawn."""
+        counts the samples not drawn
+        (:func:`~depth_design.simulation.figures.batch_depth_figure`)."""
+        from .figures import batch_depth_figure
 
-        from matplotlib.figure import Figure
-
-        fig = Figure(figsize=(9, 3.6), layout="constrained")
-        ax = fig.subplots()
-        t = self.signals.t
-        if self.trajectories is not None:
-            tz, z = t, self.trajectories.x[:, :, 0]
-        elif self.depth_samples is not None:
-            tz, z = t[self.sample_index], self.depth_samples
-        else:
-            raise ConfigError(
-                "plot needs trajectories or depth samples; run with keep= or sample_every="
-            )
-        z, off = drawable(z)
-        for row in z:
-            ax.plot(tz, row, color="C0", lw=0.5, alpha=max(0.05, 1.0 / math.sqrt(len(z))))
-        ax.plot(t, self.signals.z_ref, "k--", lw=1.0, label="z reference")
-        note = off_scale_note(off, "samples of the runs' depth")
-        ax.set(xlabel="time [s]", ylabel="z [m]", title=with_note(f"Depth of {len(z)} runs", note))
-        ax.invert_yaxis()
-        ax.legend(loc="best", fontsize="small")
-        ax.grid(True, alpha=0.3)
-        return fig
+        return batch_depth_figure(self)

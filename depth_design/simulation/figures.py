@@ -21,21 +21,24 @@ Examples
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..core.drawable import off_scale_note, plot_drawable, with_note
+from ..core.drawable import drawable, off_scale_note, plot_drawable, with_note
+from ..core.errors import ConfigError
 from ..core.validation import HasAttributes, checked
 from .metrics import estimation_errors, result_fault_spans, running_stats, tracking_errors
 
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.figure import Figure
 
+    from .batch_result import BatchResult
     from .result import SimulationResult
 
-__all__ = ["PAPER_FIGURES", "paper_figures"]
+__all__ = ["PAPER_FIGURES", "batch_depth_figure", "paper_figures", "run_figure"]
 
 
 def _figure(nrows: int = 1, height: float = 3.6) -> tuple[Figure, np.ndarray]:
@@ -196,3 +199,65 @@ PAPER_FIGURES: dict[str, Callable[[SimulationResult], Figure]] = {
 def paper_figures(result: SimulationResult) -> dict[str, Figure]:
     """All seven figures, by file stem."""
     return {name: make(result) for name, make in PAPER_FIGURES.items()}
+
+
+def run_figure(r: SimulationResult) -> Figure:
+    """Depth against its reference, the command against its limit, and the pitch (the
+    title counts the samples not drawn: beyond
+    :data:`~depth_design.core.drawable.DRAW_LIMIT`; ``SimulationResult.plot``)."""
+    from matplotlib.figure import Figure
+
+    from .tables import run_caption
+
+    fig = Figure(figsize=(9, 7.5), layout="constrained")
+    ax_z, ax_u, ax_th = fig.subplots(3, 1, sharex=True)
+    t = r.t
+    ax_z.plot(t, r.z_ref, "k--", lw=1, label="z_ref")
+    off = [
+        plot_drawable(ax_z, t, r.x[:, 0], label="z"),
+        plot_drawable(ax_z, t, r.x_hat[:, 0], lw=0.8, label="ẑ"),
+    ]
+    lim = r.config.controller.u_limit
+    off.append(plot_drawable(ax_u, t, r.delta_cmd, label="δ_cmd"))
+    for s in (-lim, lim):
+        ax_u.axhline(s, color="C3", ls=":", lw=1)
+    ax_u.set(ylabel="command [rad]")
+    off.append(plot_drawable(ax_th, t, r.x[:, 1], label="θ"))
+    off.append(plot_drawable(ax_th, t, r.x_hat[:, 1], lw=0.8, label="θ̂"))
+    ax_th.set(xlabel="time [s]", ylabel="pitch [rad]")
+    note = off_scale_note(np.concatenate(off), "samples")
+    ax_z.set(ylabel="depth [m]", title=with_note(run_caption(r), note))
+    ax_z.invert_yaxis()
+    for ax in (ax_z, ax_u, ax_th):
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="best", fontsize="small")
+    return fig
+
+
+def batch_depth_figure(b: BatchResult) -> Figure:
+    """The depth of every run of a batch against the reference (needs trajectories or
+    samples); a diverged run's curve stops where its depth is no longer drawable, and
+    the title counts the samples not drawn (``BatchResult.plot``)."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(9, 3.6), layout="constrained")
+    ax = fig.subplots()
+    t = b.signals.t
+    if b.trajectories is not None:
+        tz, z = t, b.trajectories.x[:, :, 0]
+    elif b.depth_samples is not None:
+        tz, z = t[b.sample_index], b.depth_samples
+    else:
+        raise ConfigError(
+            "plot needs trajectories or depth samples; run with keep= or sample_every="
+        )
+    z, off = drawable(z)
+    for row in z:
+        ax.plot(tz, row, color="C0", lw=0.5, alpha=max(0.05, 1.0 / math.sqrt(len(z))))
+    ax.plot(t, b.signals.z_ref, "k--", lw=1.0, label="z reference")
+    note = off_scale_note(off, "samples of the runs' depth")
+    ax.set(xlabel="time [s]", ylabel="z [m]", title=with_note(f"Depth of {len(z)} runs", note))
+    ax.invert_yaxis()
+    ax.legend(loc="best", fontsize="small")
+    ax.grid(True, alpha=0.3)
+    return fig

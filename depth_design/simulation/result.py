@@ -14,11 +14,10 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..config.config import Config
-from ..core.drawable import off_scale_note, plot_drawable, with_note
-from ..core.html import Mark, html_table
 from ..model.faults import FaultLog
 from ..model.scenario import ScenarioSignals
 from ..system.models import LoopModels
+from . import tables
 from .metrics import metrics_dict
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -116,68 +115,13 @@ class SimulationResult:
         return metrics_dict(self)
 
     def _repr_html_(self) -> str:
-        m = self.metrics()
-        tr, es, co = m["tracking"], m["estimation"], m["control"]
-        units = {"z": "m", "theta": "rad", "q": "rad/s"}
-        rows: list[list[Any]] = [
-            [f"tracking {k} [{units[k]}]", s["mae"], s["rmse"], s["max_abs"]]
-            for k, s in tr.items()
-        ]
-        rows += [
-            [f"estimation {k} [{units[k]}]", s["mae"], s["rmse"], s["max_abs"]]
-            for k, s in es.items()
-        ]
-        table = html_table(["error", "MAE", "RMSE", "max |e|"], rows, caption=self._caption())
-        steps = [
-            [f"{s['t_step']:g} s", s["size"], s["rise_time"], s["settling_time"],
-             s["overshoot_pct"]]
-            for s in m["steps"]
-        ]  # fmt: skip
-        step_table = html_table(
-            ["step at", "size [m]", "rise 10–90 % [s]", "settling [s]", "overshoot [%]"], steps
-        )
-        sat = Mark(
-            f"command saturated {100 * co['saturated_fraction']:.1f} % of the run (longest "
-            f"{co['longest_saturation_s']:.2f} s)",
-            co["saturated_fraction"] < 0.05,
-        )
-        return table + (step_table if steps else "") + html_table(["control"], [[sat]])
-
-    def _caption(self) -> str:
-        sc = self.config.scenario
-        law = self.models.law.summary() if self.models is not None else ""
-        return (
-            f"Closed-loop run: {self.config.controller.structure} ({law}), {sc.duration:g} s at "
-            f"ts = {sc.ts:g} s ({sc.discretization}), seed {self.config.sensor.seed}"
-        )
+        return tables.run_html(self)
 
     def plot(self) -> Figure:
         """Depth against its reference, the command against its limit, and the pitch (the
         title counts the samples not drawn: beyond
-        :data:`~depth_design.core.drawable.DRAW_LIMIT`)."""
+        :data:`~depth_design.core.drawable.DRAW_LIMIT`;
+        :func:`~depth_design.simulation.figures.run_figure`)."""
+        from .figures import run_figure
 
-        from matplotlib.figure import Figure
-
-        fig = Figure(figsize=(9, 7.5), layout="constrained")
-        ax_z, ax_u, ax_th = fig.subplots(3, 1, sharex=True)
-        t = self.t
-        ax_z.plot(t, self.z_ref, "k--", lw=1, label="z_ref")
-        off = [
-            plot_drawable(ax_z, t, self.x[:, 0], label="z"),
-            plot_drawable(ax_z, t, self.x_hat[:, 0], lw=0.8, label="ẑ"),
-        ]
-        lim = self.config.controller.u_limit
-        off.append(plot_drawable(ax_u, t, self.delta_cmd, label="δ_cmd"))
-        for s in (-lim, lim):
-            ax_u.axhline(s, color="C3", ls=":", lw=1)
-        ax_u.set(ylabel="command [rad]")
-        off.append(plot_drawable(ax_th, t, self.x[:, 1], label="θ"))
-        off.append(plot_drawable(ax_th, t, self.x_hat[:, 1], lw=0.8, label="θ̂"))
-        ax_th.set(xlabel="time [s]", ylabel="pitch [rad]")
-        note = off_scale_note(np.concatenate(off), "samples")
-        ax_z.set(ylabel="depth [m]", title=with_note(self._caption(), note))
-        ax_z.invert_yaxis()
-        for ax in (ax_z, ax_u, ax_th):
-            ax.grid(True, alpha=0.3)
-            ax.legend(loc="best", fontsize="small")
-        return fig
+        return run_figure(self)
