@@ -282,6 +282,8 @@ def test_montecarlo_summary_unchanged(name: str) -> None:
 
     mc = run_montecarlo(rg.CASES[name], 24, vary=rg.CAMPAIGNS[name], progress=False)
     got = rg._jsonable(rg._without_timings(mc.to_dict()))
+    # counted since the recording: no run of these campaigns leaves the floating-point range
+    assert got.pop("diverged")["runs"] == 0
     want = dict(GOLDEN["montecarlo"][name])
     if name in NOT_PID:
         for key in FIXED:

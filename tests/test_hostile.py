@@ -6,7 +6,9 @@ thousand times noisier: the runs diverge, the loops are unstable and the margins
 infinite. ``montecarlo --out``, ``simulate --out``, ``margins --plots``, ``report``
 and ``compare --out`` must each end with status 0 and their figures written, or with
 status 2 and one line ``depth-design <command>: error: …`` (a value the command
-refuses, a run that left the floating-point range); an exception escaping
+refuses; for ``simulate``, its one run left the floating-point range); a campaign's runs
+that leave it are counted as diverged, and ``montecarlo`` ends with status 0, its files
+written, whatever the ranges. An exception escaping
 :func:`depth_design.cli.main` — a traceback on the console — fails the test. The
 scenarios last 3 s so that each command takes about a second; hypothesis draws few
 examples, derandomized (the cases are the same on every run), besides the chosen ones
@@ -81,8 +83,13 @@ def _design(folder: Path, name: str, **vehicle: float) -> Path:
 
 def _run(capsys: pytest.CaptureFixture[str], *args: str) -> int:
     """``main(args)``; its status is 0, or 2 with one error line naming the command."""
+    return _run_text(capsys, *args)[0]
+
+
+def _run_text(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, str, str]:
+    """:func:`_run`, with what the command printed on stdout and stderr."""
     status = main(list(args))
-    err = capsys.readouterr().err
+    out, err = capsys.readouterr()
     assert "Traceback" not in err, err
     lines = [line for line in err.splitlines() if f"depth-design {args[0]}: warning:" not in line]
     assert status in (0, 2), (status, err)
@@ -90,11 +97,11 @@ def _run(capsys: pytest.CaptureFixture[str], *args: str) -> int:
         assert len(lines) == 1 and lines[0].startswith(f"depth-design {args[0]}: error: "), err
     else:
         assert lines == [], err
-    return status
+    return status, out, err
 
 
 vary = st.lists(
-    st.tuples(st.sampled_from(PARAMETERS), st.sampled_from((0, 50, 200, 2000, 5000))),
+    st.tuples(st.sampled_from(PARAMETERS), st.sampled_from((0, 50, 200, 2000, 5000, 100_000))),
     min_size=1, max_size=3, unique_by=lambda item: item[0],
 )  # fmt: skip
 
@@ -104,6 +111,7 @@ vary = st.lists(
 @example(items=[("a2", 2000)], design="deep")
 @example(items=[("b1", 5000)], design="paper")  # the rudder reversed in about half the runs
 @example(items=[("a2", 5000), ("tau_act", 50)], design="flipped")
+@example(items=[("a2", 100_000), ("b1", 5000)], design="paper")  # states past 1e308: inf
 def test_montecarlo_over_hostile_ranges_writes_its_figures(
     items: list[tuple[str, int]], design: str, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -111,10 +119,74 @@ def test_montecarlo_over_hostile_ranges_writes_its_figures(
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         out = folder / "mc"
-        status = _run(capsys, "montecarlo", "--config", str(_design(folder, design)), "-n", "4",
-                      "--vary", spec, "--no-progress", "--out", str(out))  # fmt: skip
-        if status == 0:
+        status, _, err = _run_text(
+            capsys, "montecarlo", "--config", str(_design(folder, design)), "-n", "4",
+            "--vary", spec, "--no-progress", "--out", str(out),
+        )  # fmt: skip
+        assert "diverged" not in err  # diverged runs are counted, not an error
+        if status == 0:  # else a range the command refuses (a width of 0 %)
             assert {p.name for p in out.iterdir()} == MONTECARLO_FILES
+            _assert_strict_json(out / "montecarlo.json")
+
+
+def _assert_strict_json(path: Path) -> dict[str, object]:
+    """The file is JSON without NaN or Infinity (``allow_nan=False``: non-finite as null)."""
+
+    def refuse(name: str) -> None:
+        raise AssertionError(f"{path.name} holds {name}")
+
+    return json.loads(path.read_text(), parse_constant=refuse)  # type: ignore[no-any-return]
+
+
+@settings(FEW, max_examples=1)
+@given(items=vary, engine=st.sampled_from(("batch", "reference")))
+@example(items=[("a2", 100_000), ("b1", 500)], engine="batch")
+@example(items=[("a2", 100_000), ("b1", 500)], engine="reference")
+def test_a_campaign_counts_its_diverged_runs_in_its_json_and_text(
+    items: list[tuple[str, int]], engine: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Whatever the ranges and the engine: status 0, the JSON strict, its ``diverged``
+    count that of the runs whose metrics the divergence made undefined, and the printed
+    summary saying how many diverged."""
+    spec = ",".join(f"{name}=±{width}%" for name, width in items)
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        args = ["montecarlo", "--config", str(_design(folder, "paper")), "-n", "4",
+                "--vary", spec, "--no-progress", "--engine", engine]  # fmt: skip
+        status, out, err = _run_text(capsys, *args, "--out", str(folder / "mc"))
+        assert "diverged" not in err  # diverged runs are counted, not an error
+        if status != 0:  # a range the command refuses (a width of 0 %)
+            return
+        d = _assert_strict_json(folder / "mc" / "montecarlo.json")
+        diverged = d["diverged"]
+        assert isinstance(diverged, dict) and 0 <= diverged["runs"] <= 4
+        metrics = d["metrics"]
+        assert isinstance(metrics, dict)
+        assert metrics["tracking.z.rmse"]["undefined"] >= diverged["runs"]
+        assert ("diverged  " in out) == (diverged["runs"] > 0), out
+
+
+@settings(FEW, max_examples=1)
+@given(items=vary, design=st.sampled_from(sorted(DESIGNS)))
+@example(items=[("a2", 100_000)], design="paper")
+@example(items=[("b1", 5000)], design="flipped")
+def test_worst_case_margins_over_a_hostile_box(
+    items: list[tuple[str, int]], design: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``margins --uncertain`` over boxes that flip signs and reach far past stability:
+    status 0, or 2 with one line (a box the parameters refuse); its JSON strict."""
+    spec = ",".join(f"{name}=±{width}%" for name, width in items)
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        args = ["margins", "--config", str(_design(folder, design)), "--uncertain", spec,
+                "--samples", "200", "--no-simulate"]  # fmt: skip
+        status, text, _ = _run_text(capsys, *args, "--json")
+        if status == 0:
+
+            def refuse(name: str) -> None:
+                raise AssertionError(f"margins --json holds {name}")
+
+            json.loads(text, parse_constant=refuse)
 
 
 def test_the_diverging_campaign_of_the_issue_draws_its_consistency(

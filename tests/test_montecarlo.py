@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import math
+import warnings
 from dataclasses import replace
 
 import numpy as np
@@ -27,7 +28,6 @@ from depth_design.campaigns import (
     run_seeds,
     sample_parameters,
 )
-from depth_design.core.errors import SimulationDivergedError
 from depth_design.estimation.consistency import chi2_bounds, ensemble_test
 from depth_design.simulation.metrics import metrics_dict
 from depth_design.simulation.streamed import flatten_metrics
@@ -227,10 +227,21 @@ def test_to_dict_is_the_documented_json() -> None:
     assert set(figs) == {"histograms", "fan", "margins", "consistency_nees", "consistency_nis"}
 
 
-def test_a_diverging_campaign_says_so() -> None:
+@pytest.mark.parametrize("engine", ["batch", "reference"])
+def test_a_diverging_campaign_reports_its_diverged_runs(engine: str) -> None:
+    """Run 2 leaves the floating-point range: the campaign ends, the run counted as
+    diverged, its metrics not finite (null in the JSON, left out of the statistics)."""
     cfg = short_config(40.0, steps=((0.5, 5.0),), disturbance=())
-    with pytest.raises(SimulationDivergedError, match=r"diverged .* in 1 runs, the first run 2"):
-        run_montecarlo(cfg, 4, vary="a2=±3000", progress=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # overflow in the diverged run's own arithmetic
+        mc = run_montecarlo(cfg, 4, vary="a2=±3000", progress=False, engine=engine)
+    assert mc.diverged_runs == 1 and mc.diverged.tolist() == [False, False, True, False]
+    assert not math.isfinite(mc.per_run["tracking.z.rmse"][2])
+    assert mc.metrics["tracking.z.rmse"].count == 3
+    d = json.loads(json.dumps(mc.to_dict(), allow_nan=False))
+    assert d["diverged"]["runs"] == 1 and d["diverged"]["fraction"] == 0.25
+    assert "diverged  1 of 4 runs" in mc.summary()
+    assert "diverged runs" in mc._repr_html_()
 
 
 def test_progress_bar_on_request(capsys: pytest.CaptureFixture[str]) -> None:

@@ -65,8 +65,8 @@ __all__ = ["FORMAT", "Checkpoint", "StoredChunk", "campaign_key", "checkpoint_di
 _KEY_FILE = "campaign.json"
 
 #: The layout of the chunk files (in the campaign key: a checkpoint of another layout is
-#: not resumed).
-FORMAT = 2
+#: not resumed). 3: each chunk keeps its runs' ``diverged`` column.
+FORMAT = 3
 
 
 def checkpoint_dir(out: Path) -> Path:

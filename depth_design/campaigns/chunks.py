@@ -117,6 +117,11 @@ class ChunkResult:
         The continuous loop's ``gm, pm_deg, wpc, wgc, stable, pole_max`` of each run
         (:class:`~depth_design.analysis.batch_margins.MarginsBatch`'s fields), for the
         PID; empty for another structure.
+    diverged : ndarray of bool or None
+        Each run's simulated state left the floating-point range (inf or NaN): the run
+        is kept, its metrics as the engine left them (not finite where the divergence
+        reached them; all NaN from the reference loop, which stops there). None: no
+        run diverged.
     """
 
     start: int
@@ -131,6 +136,7 @@ class ChunkResult:
     samples: dict[str, np.ndarray]
     stable: np.ndarray
     margins: dict[str, np.ndarray]
+    diverged: np.ndarray | None = None
 
     @property
     def size(self) -> int:
@@ -142,6 +148,8 @@ class ChunkResult:
         (:mod:`.runs`): the fields, ``metric:<name>``, ``sample:<name>`` and
         ``margin:<name>``."""
         out = {f: getattr(self, f) for f in CHUNK_ARRAYS}
+        if self.diverged is None:
+            out["diverged"] = np.zeros(self.size, dtype=bool)
         out.update({f"metric:{k}": v for k, v in self.metrics.items()})
         out.update({f"sample:{k}": v for k, v in self.samples.items()})
         out.update({f"margin:{k}": v for k, v in self.margins.items()})
@@ -159,7 +167,7 @@ class ChunkResult:
 
 #: The array fields of a :class:`ChunkResult` (beside its metrics, samples and margins).
 CHUNK_ARRAYS = ("seeds", "tail_max_error", "stable", "nees_step_sum", "nis_step_sum",
-                "depth_samples")  # fmt: skip
+                "depth_samples", "diverged")  # fmt: skip
 
 #: The fields of :class:`~depth_design.analysis.batch_margins.MarginsBatch` a chunk keeps.
 MARGIN_FIELDS = ("gm", "pm_deg", "wpc", "wgc", "stable", "pole_max")
@@ -206,13 +214,6 @@ def _batch_chunk(task: ChunkTask) -> ChunkResult:
     )
     r = simulate_batch(spec, sample_every=task.sample_every)
     assert r.depth_samples is not None
-    if r.diverged.any():
-        bad = task.start + np.flatnonzero(r.diverged)
-        seed = int(task.seeds[bad[0] - task.start])
-        raise SimulationDivergedError(
-            f"the closed loop diverged (non-finite state) in {bad.size} runs, the first run "
-            f"{int(bad[0])} (seed {seed}); narrow the sampled ranges"
-        )
     return ChunkResult(
         start=task.start,
         metrics=r.metrics,
@@ -222,6 +223,7 @@ def _batch_chunk(task: ChunkTask) -> ChunkResult:
         tail_max_error=r.tail_max_error,
         depth_samples=r.depth_samples[: _fan_rows(task)].copy(),
         filter_settled_step=r.filter_settled_step,
+        diverged=r.diverged.copy(),
         **_run_columns(task),
     )
 
@@ -262,6 +264,7 @@ def _reference_chunk(task: ChunkTask) -> ChunkResult:
     tail = np.zeros(m)
     idx = np.arange(0, n, task.sample_every)
     depth = np.empty((m, idx.size))
+    diverged = np.zeros(m, dtype=bool)
     k_tail = math.floor(0.75 * (n - 1))
     for i in range(m):
         run = nominal.with_config(_run_config(task, i))
@@ -271,7 +274,13 @@ def _reference_chunk(task: ChunkTask) -> ChunkResult:
         )
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # the design warnings are the same for every run
-            result = simulate(run, plant=truth)
+            try:
+                result = simulate(run, plant=truth)
+            except SimulationDivergedError:  # the run stops there: reported as diverged
+                diverged[i] = True
+                tail[i], depth[i] = math.inf, math.nan
+                nees_sum[:] = nis_sum[:] = math.inf
+                continue
             flat = flatten_metrics(metrics_dict(result))
         for name in names:
             if name in flat:
@@ -295,5 +304,6 @@ def _reference_chunk(task: ChunkTask) -> ChunkResult:
         tail_max_error=tail,
         depth_samples=depth[: _fan_rows(task)].copy(),
         filter_settled_step=0,
+        diverged=diverged,
         **_run_columns(task),
     )

@@ -286,6 +286,7 @@ def _merge(
         runs=table,
         metrics=metrics,
         stable_fraction=float(np.mean(table.column("stable"))),
+        diverged_runs=int(np.sum(table.column("diverged"))),
         bounded_fraction=float(np.mean(table.column("tail_max_error") <= tail_bound_m)),
         tail_bound_m=tail_bound_m,
         margin_summary=margins,

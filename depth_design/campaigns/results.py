@@ -145,6 +145,11 @@ class MonteCarloResult:
     recomputed_chunks : int or None
         On Dask, chunks run more than once because their worker was lost (None without
         Dask, or when the scheduler could not count them).
+    diverged_runs : int
+        Runs whose simulated state left the floating-point range (inf or NaN): kept and
+        counted, their metrics not finite where the divergence reached them (``null`` in
+        the JSON, empty in ``runs.csv``, counted in each metric's ``undefined``), their
+        depth not drawn (counted in the figures' titles).
     """
 
     config: Config
@@ -167,6 +172,7 @@ class MonteCarloResult:
     resumed_chunks: int = 0
     resumed_runs: int = 0
     recomputed_chunks: int | None = None
+    diverged_runs: int = 0
 
     @property
     def per_run(self) -> Columns:
@@ -183,6 +189,11 @@ class MonteCarloResult:
     def seeds(self) -> np.ndarray:
         """Each run's ``sensor.seed`` (int64, shape (n,))."""
         return self.runs.column("seeds")
+
+    @property
+    def diverged(self) -> np.ndarray:
+        """Each run's simulated state left the floating-point range (bool, shape (n,))."""
+        return self.runs.column("diverged")
 
     @property
     def stable(self) -> np.ndarray:
@@ -262,6 +273,12 @@ class MonteCarloResult:
             },
             "margins": margins,
             "consistency": {k: t.to_dict() for k, t in self.consistency.items()},
+            "diverged": {
+                "runs": self.diverged_runs,
+                "fraction": self.diverged_runs / self.n,
+                "definition": "the simulated state left the floating-point range (inf or "
+                "NaN); the run is kept, its metrics null where the divergence reached them",
+            },
         }
 
     def _repr_html_(self) -> str:

@@ -26,7 +26,7 @@ from ..core.html import Mark, html_table
 if TYPE_CHECKING:  # pragma: no cover
     from .results import MetricSummary, MonteCarloResult
 
-__all__ = ["metric_line", "montecarlo_html", "montecarlo_summary"]
+__all__ = ["diverged_line", "metric_line", "montecarlo_html", "montecarlo_summary"]
 
 #: The metrics of the printed summary, in its order.
 SUMMARY_METRICS = (
@@ -46,6 +46,15 @@ def metric_line(name: str, s: MetricSummary) -> str:
     return (
         f"{name:28s} mean {s.mean:.4g} ± {s.std:.3g} (95 % CI {s.ci_low:.4g} … "
         f"{s.ci_high:.4g}); p5 {s.p5:.4g}, p50 {s.p50:.4g}, p95 {s.p95:.4g}"
+    )
+
+
+def diverged_line(result: MonteCarloResult) -> str:
+    """The summary's line on the runs that diverged (only when some did)."""
+    return (
+        f"diverged  {result.diverged_runs} of {result.n} runs (the simulated state left the "
+        "floating-point range): kept, their metrics not finite where the divergence reached "
+        "them and left out of the statistics above"
     )
 
 
@@ -73,6 +82,8 @@ def montecarlo_summary(result: MonteCarloResult) -> str:
         f"stable fraction {st['stable_fraction']:.3f} (linear discrete loop); bounded fraction "
         f"{st['bounded_fraction']:.3f} ({st['bounded_definition']})"
     )
+    if result.diverged_runs:
+        lines.append(diverged_line(result))
     gm, pm = d["margins"]["gm_db"], d["margins"]["pm_deg"]
     if gm["count"]:
         lines.append(
@@ -84,8 +95,13 @@ def montecarlo_summary(result: MonteCarloResult) -> str:
         lines.append(f"{name.upper():4s} {t}")
     runs = result.per_run
     if "filter.diverging" in runs:
-        diverging = 100 * np.mean(runs["filter.diverging"])
-        lines.append(f"filter    diverging (windowed NIS test) in {diverging:.1f} % of the runs")
+        flags = runs["filter.diverging"]
+        defined = np.isfinite(flags)  # not where the reference loop stopped a diverged run
+        diverging = 100 * np.mean(flags[defined]) if defined.any() else np.nan
+        of = "" if defined.all() else f" that define it ({int(defined.sum())})"
+        lines.append(
+            f"filter    diverging (windowed NIS test) in {diverging:.1f} % of the runs{of}"
+        )
     if result.config.faults.any and "faults.filter.longest_prediction_only_s" in runs:
         longest = runs["faults.filter.longest_prediction_only_s"]
         healthy = runs["faults.gate.rejected_healthy"]
@@ -114,6 +130,8 @@ def montecarlo_html(result: MonteCarloResult) -> str:
         ["stable fraction", Mark(f"{result.stable_fraction:.3f}", result.stable_fraction == 1.0)],
         ["bounded fraction", f"{result.bounded_fraction:.3f}"],
     ]
+    if result.diverged_runs:
+        checks.append(["diverged runs", Mark(f"{result.diverged_runs}", False)])
     checks += [
         [f"{k.upper()} consistency", Mark(t.verdict, t.passed)]
         for k, t in result.consistency.items()
