@@ -1,8 +1,10 @@
 """The computing packages import no matplotlib of their own; figures import it when drawn.
 
 A fresh interpreter imports :mod:`depth_design.analysis`, :mod:`depth_design.tuning`,
-:mod:`depth_design.campaigns` and every submodule of them (:func:`pkgutil.walk_packages`),
-with :func:`builtins.__import__` wrapped to record every import of matplotlib that a
+:mod:`depth_design.campaigns`, the packages whose results draw themselves
+(:mod:`~depth_design.simulation`, :mod:`~depth_design.scheduling`) and every submodule
+of them (:func:`pkgutil.walk_packages`, checked against the modules' files so that none
+is left out), with :func:`builtins.__import__` wrapped to record every import of matplotlib that a
 module of ``depth_design`` makes: there must be none. The modules that draw import
 :class:`matplotlib.figure.Figure` inside the functions that draw, and name it for type
 checkers under ``if TYPE_CHECKING:``.
@@ -46,18 +48,45 @@ first = sys.argv[1]
 importlib.import_module(first)
 alone = "matplotlib" in sys.modules
 imported = []
-for package in ("depth_design.analysis", "depth_design.tuning", "depth_design.campaigns"):
+for package in json.loads(sys.argv[2]):
     pkg = importlib.import_module(package)
-    for info in pkgutil.walk_packages(pkg.__path__, package + "."):
+    imported.append(package)
+
+
+    def refuse(name):
+        raise ImportError(f"{name} does not import")
+
+
+    for info in pkgutil.walk_packages(pkg.__path__, package + ".", onerror=refuse):
         importlib.import_module(info.name)
         imported.append(info.name)
 print(json.dumps({"made": sorted(made), "imported": imported, "alone": alone}))
 """
 
 
+#: The packages whose every module must import without matplotlib: the computing ones,
+#: and those whose results draw themselves (their figures modules import it when drawing).
+PACKAGES = ("analysis", "tuning", "campaigns", "simulation", "scheduling")
+
+
+def _modules_on_disk(package: str) -> set[str]:
+    """Every module of ``depth_design.<package>`` by its file (a package by its ``__init__``)."""
+    base = ROOT / "depth_design"
+    out = set()
+    for path in (base / package).rglob("*.py"):
+        if not (path.parent / "__init__.py").exists():  # generated code in __pycache__
+            continue
+        parts = list(path.relative_to(base.parent).with_suffix("").parts)
+        if parts[-1] == "__init__":
+            parts.pop()
+        out.add(".".join(parts))
+    return out
+
+
 def _run(first: str) -> dict[str, object]:
+    packages = json.dumps([f"depth_design.{p}" for p in PACKAGES])
     proc = subprocess.run(
-        [sys.executable, "-c", SCRIPT, first],
+        [sys.executable, "-c", SCRIPT, first, packages],
         env=dict(os.environ, PYTHONPATH=str(ROOT)),
         capture_output=True, text=True, cwd=ROOT, timeout=300,
     )  # fmt: skip
@@ -70,9 +99,12 @@ def test_analysis_tuning_and_campaigns_import_no_matplotlib_of_their_own() -> No
     out = _run("depth_design.campaigns.runs")
     imported = out["imported"]
     assert isinstance(imported, list)
-    # every drawing module of the three packages was among those imported
-    assert {"depth_design.analysis.plots", "depth_design.analysis.worst_case",
-            "depth_design.tuning.compare", "depth_design.tuning.evaluation",
-            "depth_design.campaigns.results"} <= set(imported)  # fmt: skip
+    # every module of the packages was imported: none left out of the walk
+    on_disk = set().union(*(_modules_on_disk(p) for p in PACKAGES))
+    assert set(imported) == on_disk, sorted(on_disk ^ set(imported))
+    assert {"depth_design.analysis.plots", "depth_design.analysis.worst_case_figure",
+            "depth_design.tuning.figures", "depth_design.campaigns.figures",
+            "depth_design.simulation.figures",
+            "depth_design.scheduling.figures"} <= set(imported)  # fmt: skip
     assert out["made"] == [], out["made"]
     assert out["alone"] is False
