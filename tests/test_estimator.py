@@ -222,3 +222,32 @@ def test_batch_gain_update_filters_a_five_state_model_as_filterpy(engine: str) -
         np.testing.assert_allclose(nis, res @ np.linalg.solve(S, res), rtol=1e-10)
         kf.predict(u=np.array([[u]]))
         np.testing.assert_allclose(xp[:, 0], kf.x[:, 0], rtol=0, atol=1e-10)
+
+
+@pytest.mark.parametrize("method", ["euler", "zoh"])
+def test_steady_state_gain_is_the_fixed_point_of_the_engines_step(method: str) -> None:
+    # The steady-state variant (control.dlqe's DARE solution, the gain of the export's
+    # --steady-state-gain and of the loop analysis) is where the engine's own step
+    # (riccati_step, the batch's gain sequence) arrives: its update gain and prior
+    # covariance at the sequence's floating-point fixed point. The two are computed apart
+    # (a Schur solution against 10³ steps of the recursion), so they agree to the DARE
+    # solver's accuracy, not to the last bit: measured 3e-13 of the largest entry.
+    from depth_design.estimation.gains import FilterGains, riccati_step
+    from depth_design.estimation.kalman import steady_state_kalman_gain
+    from depth_design.model.stacked import vehicle_params
+
+    cfg = Config()
+    k = cfg.kalman
+    cfg = replace(cfg, scenario=replace(cfg.scenario, discretization=method))
+    n = cfg.n_steps
+    g = FilterGains(
+        vehicle_params(cfg.vehicle, a2=cfg.a2_est)[None, :],
+        np.array([[*k.q_diag, *k.r_diag, *k.p0_diag]]), cfg.scenario.ts, method, n,
+    )  # fmt: skip
+    assert g.fixed_step is not None and g.fixed_step < n
+    M, P_prior = steady_state_kalman_gain(k, filter_model(cfg))
+    K_fixed = g.block(n - 1, n).UK[0, :, 4:, 0]
+    np.testing.assert_allclose(K_fixed, M, rtol=0, atol=1e-9 * np.abs(M).max())
+    # and one step of the engine's update from the DARE's prior gives its gain
+    K, _, _, _ = riccati_step(P_prior[None], g.F, g.H, g.Q, g.R)
+    np.testing.assert_allclose(K[0], M, rtol=0, atol=1e-12 * np.abs(M).max())

@@ -11,7 +11,8 @@ compiles as constants: the loops unrolled as if written out), for ``C = [I 0]``
 
 * :func:`gain_update` — the update with a given gain, ``x̂ = (I − K C) x̂⁻ + K y``
   (the shared gain sequence of :mod:`.gains`);
-* :func:`innovation_nis` — the NIS ``rᵀ S⁻¹ r`` of a given ``S⁻¹``;
+* :func:`innovation_nis` — the NIS ``rᵀ S⁻¹ r`` of a given ``S⁻¹``, and
+  :func:`state_nees` the NEES ``eᵀ P⁻¹ e`` of a given ``P⁻¹``;
 * :func:`innovation_inverse`, :func:`scratch_nis`, :func:`nis_gate`,
   :func:`gain_from_inverse`, :func:`mean_update` and :func:`joseph_update_c` — the
   update of a run's own covariance: ``S = C P Cᵀ + R`` and its inverse (by the
@@ -25,7 +26,7 @@ Each is written in the subset of Python numba compiles and marked with
 :func:`~depth_design.core.compiled.compiled_helper`, so the engine inlines it; a
 call allocates nothing (the update's intermediate products go to a scratch row
 of :func:`scratch_size` doubles). :mod:`.fault_filter` composes them into the
-per-run filters under faults, the engine's nominal path uses the first two and
+per-run filters under faults, the engine's nominal path uses the first three and
 :func:`predict_mean`, and :mod:`.gains` computes the same update in numpy over a
 stack of models (the gain sequence the nominal path reads).
 
@@ -61,6 +62,7 @@ __all__ = [
     "predict_mean",
     "scratch_nis",
     "scratch_size",
+    "state_nees",
 ]
 
 
@@ -133,6 +135,33 @@ def innovation_nis(
         term = (Y[j, i, b] - XP[j, i, b]) * s
         nis = term if i == 0 else nis + term
     return nis
+
+
+@compiled_helper
+def state_nees(
+    PI: np.ndarray, k: int, mi: int, x: np.ndarray, XH: np.ndarray, j: int, b: int, t: int
+) -> float:
+    """Run ``b``'s NEES ``eᵀ P⁻¹ e`` over the first ``t`` states, with ``P⁻¹ = PI[k, mi]``
+    (t, t) (the inverse of those states' block of ``P⁺``, their marginal covariance) and
+    the error ``e = x[:t, b] − XH[j, :t, b]`` (the true state less the posterior), as
+    ``Σᵢ eᵢ (Σₛ P⁻¹ᵢₛ eₛ)``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> PI = np.diag([1.0, 4.0])[None, None]
+    >>> x, XH = np.array([[1.0], [1.0]]), np.zeros((1, 3, 1))
+    >>> float(state_nees(PI, 0, 0, x, XH, 0, 0, 2))
+    5.0
+    """
+    nees = 0.0
+    for i in range(t):
+        s = PI[k, mi, i, 0] * (x[0, b] - XH[j, 0, b])
+        for u in range(1, t):
+            s += PI[k, mi, i, u] * (x[u, b] - XH[j, u, b])
+        term = (x[i, b] - XH[j, i, b]) * s
+        nees = term if i == 0 else nees + term
+    return nees
 
 
 @compiled_helper

@@ -67,6 +67,19 @@ def riccati_step(
     P_post : (M, n, n)
     P_next : (M, n, n)
         Prior covariances at step k + 1.
+
+    Notes
+    -----
+    Written here rather than taken from python-control: :func:`control.dlqe` is not
+    this algorithm. It solves the discrete algebraic Riccati equation for the limit
+    ``P⁻ = F (P⁻ − P⁻ Hᵀ S⁻¹ H P⁻) Fᵀ + Q`` of one model (a Schur method, through
+    scipy or slycot) and returns that steady state only
+    (:func:`~.kalman.steady_state_kalman_gain` uses it so); the engine needs the
+    time-varying sequence from ``P0``, step by step as filterpy's ``update`` (Joseph
+    form) and ``predict`` produce it, so that its runs equal the reference loop's during
+    the filter's start-up too, and for a stack of models at once (one numpy product per
+    step for every distinct model of a campaign or a tuner's candidates, where a call per
+    model and step would cost more than the runs).
     """
     PHT = P @ H.T
     S = H @ PHT + R
@@ -118,17 +131,57 @@ class FilterGains:
     def __init__(
         self, models: np.ndarray, kalman: np.ndarray, ts: float, method: str, n: int
     ) -> None:
-        self.M = models.shape[0]
-        self.n = n
         A, B = vehicle_matrices(models)
         Ad, Bd = discretize_stack(A, B, ts, method)
-        self.F = Ad
-        self.Bf = Bd[:, :, 0]  # (M, n): the command's column
-        self.H = measurement_matrix()
+        H = measurement_matrix()
+        nx, ny = H.shape[1], H.shape[0]
+        self._setup(Ad, Bd[:, :, 0], H, kalman[:, :nx], kalman[:, nx : nx + ny],
+                    kalman[:, nx + ny : 2 * nx + ny], n)  # fmt: skip
+
+    @classmethod
+    def of_matrices(
+        cls, F: np.ndarray, Bf: np.ndarray, H: np.ndarray, q: np.ndarray, r: np.ndarray,
+        p0: np.ndarray, n: int,
+    ) -> FilterGains:  # fmt: skip
+        """The sequence of M discrete filter models of any size given as matrices.
+
+        Parameters
+        ----------
+        F : ndarray, shape (M, nx, nx)
+        Bf : ndarray, shape (M, nx)
+            The command's column of each model's input matrix.
+        H : ndarray, shape (ny, nx)
+        q, r, p0 : ndarray, shapes (M, nx), (M, ny), (M, nx)
+            The diagonals of ``Q``, ``R`` and ``P0``.
+        n : int
+            Number of steps.
+
+        Examples
+        --------
+        >>> F, H = 0.9 * np.eye(5)[None], np.eye(3, 5)
+        >>> g = FilterGains.of_matrices(F, np.ones((1, 5)), H, np.full((1, 5), 1e-3),
+        ...                             np.full((1, 3), 1e-2), np.ones((1, 5)), 50)
+        >>> g.block(0, 50).UK.shape
+        (50, 5, 8, 1)
+        """
+        gains = cls.__new__(cls)
+        gains._setup(np.asarray(F, dtype=float), np.asarray(Bf, dtype=float),
+                     np.asarray(H, dtype=float), q, r, p0, n)  # fmt: skip
+        return gains
+
+    def _setup(
+        self, F: np.ndarray, Bf: np.ndarray, H: np.ndarray, q: np.ndarray, r: np.ndarray,
+        p0: np.ndarray, n: int,
+    ) -> None:  # fmt: skip
+        self.M = F.shape[0]
+        self.n = n
+        self.F = F
+        self.Bf = Bf  # (M, nx): the command's column
+        self.H = H
         nx, ny = self.H.shape[1], self.H.shape[0]
-        self.Q = np.stack([np.diag(r) for r in kalman[:, :nx]])
-        self.R = np.stack([np.diag(r) for r in kalman[:, nx : nx + ny]])
-        self._P = np.stack([np.diag(r) for r in kalman[:, nx + ny : 2 * nx + ny]])
+        self.Q = np.stack([np.diag(d) for d in q])
+        self.R = np.stack([np.diag(d) for d in r])
+        self._P = np.stack([np.diag(d) for d in p0])
         self._k = 0
         L, M = _MAX_PERIOD, self.M
         # the last L steps of every model (by step mod L): priors, and what the engine reads
@@ -217,15 +270,18 @@ class FilterGains:
             raise ConfigError(f"filter blocks must be asked for in order; got k0 = {k0}")
         return self._advance(k1 - k0)
 
-    def kernel_block(self, k0: int, k1: int) -> tuple[np.ndarray, ...]:
+    def kernel_block(self, k0: int, k1: int, nees_states: int = 0) -> tuple[np.ndarray, ...]:
         """Steps ``k0 … k1−1`` as the batch engine's compiled loop reads them, models before
-        the matrices: ``[I − K H, K]`` (T, M, n, n + m), ``S⁻¹`` (T, M, m, m), ``P⁺⁻¹``
-        (T, M, n, n) (for the NEES) and ``diag P⁺`` (T, M, n). Of a kept sequence they are
-        made once, for every call that reads it."""
+        the matrices: ``[I − K H, K]`` (T, M, n, n + m), ``S⁻¹`` (T, M, m, m), the inverse
+        of the first ``nees_states`` states' block of ``P⁺`` (T, M, t, t) (for the NEES
+        over the states the truth has: their marginal covariance; all ``n`` states by
+        default) and ``diag P⁺`` (T, M, n). Of a kept sequence they are made once, for
+        every call that reads it."""
+        t = nees_states or self.H.shape[1]
         if self._full is None:
-            return _kernel_layout(self.block(k0, k1))
-        if self._kernel is None:
-            self._kernel = _kernel_layout(self._full)
+            return _kernel_layout(self.block(k0, k1), t)
+        if self._kernel is None or self._kernel[2].shape[-1] != t:
+            self._kernel = _kernel_layout(self._full, t)
         return tuple(a[k0:k1] for a in self._kernel)
 
     def settled_step(self, rtol: float = 1e-2) -> int:
@@ -240,12 +296,12 @@ class FilterGains:
         return int(idx[-1] + 1) if idx.size else 0
 
 
-def _kernel_layout(g: GainBlock) -> tuple[np.ndarray, ...]:
+def _kernel_layout(g: GainBlock, t: int) -> tuple[np.ndarray, ...]:
     def models_second(a: np.ndarray) -> np.ndarray:
         return np.ascontiguousarray(np.moveaxis(a, -1, 1))
 
     return (models_second(g.UK), models_second(g.SI),
-            np.ascontiguousarray(np.linalg.inv(models_second(g.Ppost))),
+            np.ascontiguousarray(np.linalg.inv(models_second(g.Ppost)[..., :t, :t])),
             models_second(g.Pdiag))  # fmt: skip
 
 

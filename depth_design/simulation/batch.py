@@ -88,7 +88,8 @@ import numpy as np
 from ..config.config import Config
 from ..core.errors import ConfigError
 from ..estimation.fault_filter import FaultyFilters, empty_fault_state
-from ..estimation.gains import filter_gains
+from ..estimation.filter_model import FilterModel
+from ..estimation.gains import FilterGains, filter_gains
 from ..model.faults import FAULT_COUNTS
 from ..model.truth import TRUTH_MODELS
 from ..model.vehicle import measurement_matrix
@@ -157,6 +158,7 @@ def simulate_batch(
     block_steps: int | None = None,
     max_runs: int = 1000,
     threads: bool = True,
+    filter_model: FilterModel | None = None,
 ) -> BatchResult:
     """Run a batch of closed loops.
 
@@ -182,6 +184,11 @@ def simulate_batch(
         Draw the next block's noise while a worker thread runs the compiled loop on
         this one (the numbers are the same either way; the loop itself runs on
         numba's threads, :func:`~depth_design.simulation.kernel.threads`).
+    filter_model : FilterModel, optional
+        Every run's Kalman filter, its model and settings, of any size (a design model
+        of more states than the truth's 4: the compiled loop is compiled for its sizes),
+        instead of the batch's filter models, ``kalman`` rows and ``x0_est``. The law is
+        still that of each run's design.
 
     Returns
     -------
@@ -223,6 +230,7 @@ def simulate_batch(
                 sample_every,
                 block_steps,
                 threads,
+                filter_model,
             )
         )
     if len(parts) == 1:
@@ -277,6 +285,7 @@ def _simulate_group(
     sample_every: int | None,
     block_steps: int | None,
     threads: bool,
+    filter_model: FilterModel | None = None,
 ) -> BatchResult:
     from . import kernel  # numba is imported when a batch first runs
 
@@ -285,11 +294,11 @@ def _simulate_group(
     ts, n, B = sc.ts, cfg.n_steps, len(spec)
     assert spec.models is not None
     signals = spec.models.signals
-    H = measurement_matrix()
+    H = measurement_matrix() if filter_model is None else filter_model.H
     ny, nx = H.shape  # the filter's outputs and states
-    if not np.array_equal(H, np.eye(ny, nx)) or (nx, ny) != (
-        kernel.FILTER_STATES,
-        kernel.FILTER_OUTPUTS,
+    if filter_model is None and (
+        not np.array_equal(H, np.eye(ny, nx))
+        or (nx, ny) != (kernel.FILTER_STATES, kernel.FILTER_OUTPUTS)
     ):
         raise ConfigError(
             f"the batch engine's measurement matrix must be C = [I 0] (eq. 6) of shape "
@@ -308,16 +317,29 @@ def _simulate_group(
     # filter models: gains shared per distinct model
     fkeys = np.hstack([spec.filter_vehicle, spec.kalman])
     fmodels, model_idx = _unique_rows(fkeys)
-    gains_seq = filter_gains(
+    design_gains = filter_gains(
         np.ascontiguousarray(fmodels[:, :5]), np.ascontiguousarray(fmodels[:, 5:]), ts,
         sc.discretization, n,
     )  # fmt: skip
+    # each run's design model: the law's (the shaped reference flies it)
+    law_F = np.ascontiguousarray(np.moveaxis(design_gains.F[model_idx], 0, -1))  # (4, 4, B)
+    law_Bf = np.ascontiguousarray(design_gains.Bf[model_idx].T)  # (4, B)
+    kalman_rows, x0_est = spec.kalman, spec.x0_est
+    if filter_model is None:
+        gains_seq = design_gains
+    else:  # one filter of its own sizes for every run
+        fm = filter_model
+        gains_seq = FilterGains.of_matrices(
+            fm.F[None], fm.B[None], fm.H, fm.q_diag[None], fm.r_diag[None], fm.p0_diag[None], n
+        )  # fmt: skip
+        model_idx = np.zeros(B, dtype=np.int64)
+        kalman_rows = np.tile(fm.kalman_row(), (B, 1))
+        x0_est = np.tile(fm.x0, (B, 1))
     FB = np.ascontiguousarray(
         np.concatenate([gains_seq.F, gains_seq.Bf[:, :, None]], axis=2)
     )  # (M, nx, nx + 1)
     midx = np.ascontiguousarray(model_idx, dtype=np.int64)
     F_run = np.ascontiguousarray(np.moveaxis(gains_seq.F[model_idx], 0, -1))  # (nx, nx, B)
-    Bf_run = np.ascontiguousarray(gains_seq.Bf[model_idx].T)  # (nx, B)
 
     noise_src = BatchNoise(spec, n, noise, process_noise)
     nchunks = -(-B // kernel.CHUNK_RUNS)
@@ -327,25 +349,25 @@ def _simulate_group(
     # sensor faults, or non-finite noise given: per-run covariances (see the module's notes)
     faulty = cfg.faults.any or (noise is not None and not np.all(np.isfinite(noise)))
     ff = (
-        FaultyFilters(cfg.faults, n, ts, spec.seeds, spec.kalman, spec.x0_est, F_run, H)
+        FaultyFilters(cfg.faults, n, ts, spec.seeds, kalman_rows, x0_est, F_run, H)
         if faulty
         else None
     )
     fs = ff.kernel_state() if ff is not None else empty_fault_state()
     # the structure's law, on each run's filter model
-    law = spec.models.structure.batch_law(spec.laws, spec.gains, F_run, Bf_run)
+    law = spec.models.structure.batch_law(spec.laws, spec.gains, law_F, law_Bf)
     params, _ = kernel.law_kernel(law)
     # contiguous, writeable arrays: the compiled loop's signature (one compile per
     # structure) says so; numba types a read-only array apart
     params = type(params)(*(_writeable(f) if isinstance(f, np.ndarray) else f
                             for f in params))  # fmt: skip
     S = np.array(law.state, dtype=float, order="C")
-    run_block = kernel.compiled()
+    run_block = kernel.compiled(nx, ny)
 
     # the true states (the plant's own, and in the design model's states) and the
     # filters' priors, stepped in place (copies: the spec is not)
     X, x = truth.initial(rows, np.asarray(sc.x0, dtype=float))
-    xp = np.array(spec.x0_est.T, dtype=float, order="C")
+    xp = np.array(x0_est.T, dtype=float, order="C")
     zref_all = _writeable(np.asarray(signals.z_ref, dtype=float))
     wz_all = _writeable(np.asarray(signals.w_z, dtype=float))
     scratch = kernel.StepScratch.empty(B, nx, ny)
@@ -364,7 +386,9 @@ def _simulate_group(
 
     def step_block(k0: int, k1: int, noise: tuple[np.ndarray, ...]) -> None:
         kernel.use_threads(B)
-        UK, SI, Pinv, Pdiag = _NO_GAINS if faulty else gains_seq.kernel_block(k0, k1)
+        UK, SI, Pinv, Pdiag = (
+            _NO_GAINS if faulty else gains_seq.kernel_block(k0, k1, kernel.NEES_STATES)
+        )
         run_block(
             k0, k1 - k0, params, S, x, xp, *(_writeable(a) for a in noise), zref_all[k0:k1],
             wz_all[k0:k1],

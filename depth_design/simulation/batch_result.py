@@ -32,7 +32,11 @@ class BatchTrajectories:
 
     Attributes
     ----------
-    x, x_hat, P_diag : ndarray, shape (B, n, 4)
+    x : ndarray, shape (B, n, 4)
+        The true state, in the design model's states.
+    x_hat, P_diag : ndarray, shape (B, n, nx)
+        The filter's posterior and its variances (``nx``: 4, or the states of the
+        batch's :class:`~depth_design.estimation.filter_model.FilterModel`).
     y, innovation : ndarray, shape (B, n, 3)
     nis, nees, delta_cmd, u_unsat : ndarray, shape (B, n)
     saturated : ndarray of bool, shape (B, n)

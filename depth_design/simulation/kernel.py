@@ -70,6 +70,7 @@ import inspect
 import os
 import sys
 import threading
+import types
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -90,7 +91,14 @@ from ..control.base import (
 from ..control.registry import STRUCTURES
 from ..core.compiled import COMPILED_HELPERS, PLANT_STEPS, plant_step
 from ..estimation.fault_filter import fault_predict, fault_update
-from ..estimation.filter_step import gain_update, innovation_nis, predict_mean, scratch_size
+from ..estimation.filter_model import DESIGN_STATES
+from ..estimation.filter_step import (
+    gain_update,
+    innovation_nis,
+    predict_mean,
+    scratch_size,
+    state_nees,
+)
 from ..estimation.runaxis import nees_cholesky
 from ..model.faults import MISSING, UPDATED
 from ..model.vehicle import measurement_matrix
@@ -101,6 +109,7 @@ __all__ = [
     "FEEDBACK_CODES",
     "FILTER_OUTPUTS",
     "FILTER_STATES",
+    "NEES_STATES",
     "StepScratch",
     "Trajectories",
     "cache_dir",
@@ -125,6 +134,11 @@ CHUNK_RUNS = 16
 #: (:func:`~depth_design.model.vehicle.measurement_matrix`): numba compiles them into the
 #: loop as constants, so that the filter's loops are unrolled as if written out.
 FILTER_OUTPUTS, FILTER_STATES = measurement_matrix().shape
+
+#: The states a run's NEES compares: the design model's, those the truth plant's step
+#: returns, which are a filter's first states (its others are the filter's own; the NEES
+#: is over the marginal covariance of these).
+NEES_STATES = DESIGN_STATES
 
 
 class StepScratch(NamedTuple):
@@ -214,10 +228,11 @@ def run_block(
         itself).
     UK, SI, Pinv, Pdiag : ndarray
         The distinct filter models' ``[I − K H, K]`` ``(T, M, nx, nx + ny)``, ``S⁻¹``
-        ``(T, M, ny, ny)``, ``P⁺⁻¹`` ``(T, M, nx, nx)`` and ``diag P⁺`` ``(T, M, nx)`` at
-        each step (unused under faults); ``midx`` (B,) each run's model. The filter's
-        states ``nx`` and outputs ``ny`` are :data:`FILTER_STATES` and
-        :data:`FILTER_OUTPUTS`.
+        ``(T, M, ny, ny)``, the inverse of the :data:`NEES_STATES` states' block of
+        ``P⁺`` ``(T, M, 4, 4)`` and ``diag P⁺`` ``(T, M, nx)`` at each step (unused
+        under faults); ``midx`` (B,) each run's model. The filter's states ``nx`` and
+        outputs ``ny`` are :data:`FILTER_STATES` and :data:`FILTER_OUTPUTS`, or the
+        sizes the loop was compiled for (:func:`compiled`).
     FB : ndarray, shape (n_models, nx, nx + 1)
         The filter models ``[F B_f]``.
     feedback : int
@@ -294,20 +309,10 @@ def run_block(
                 f3 = x3 if feedback == 2 else h3
                 u, d, sat = law_step(law, S, b, zref[j], f0, f1, f2, f3)
                 # the step's NEES and metrics
-                e0, e1, e2, e3 = x0 - h0, x1 - h1, x2 - h2, x3 - h3
-                if faulty:
-                    nees = nees_cholesky(PP, 0, b, e0, e1, e2, e3)
+                if faulty:  # over the first 4 states' block of the run's P⁺
+                    nees = nees_cholesky(PP, 0, b, x0 - h0, x1 - h1, x2 - h2, x3 - h3)
                 else:
-                    nees = (
-                        e0 * (Pinv[j, mi, 0, 0] * e0 + Pinv[j, mi, 0, 1] * e1
-                              + Pinv[j, mi, 0, 2] * e2 + Pinv[j, mi, 0, 3] * e3)
-                        + e1 * (Pinv[j, mi, 1, 0] * e0 + Pinv[j, mi, 1, 1] * e1
-                                + Pinv[j, mi, 1, 2] * e2 + Pinv[j, mi, 1, 3] * e3)
-                        + e2 * (Pinv[j, mi, 2, 0] * e0 + Pinv[j, mi, 2, 1] * e1
-                                + Pinv[j, mi, 2, 2] * e2 + Pinv[j, mi, 2, 3] * e3)
-                        + e3 * (Pinv[j, mi, 3, 0] * e0 + Pinv[j, mi, 3, 1] * e1
-                                + Pinv[j, mi, 3, 2] * e2 + Pinv[j, mi, 3, 3] * e3)
-                    )  # fmt: skip
+                    nees = state_nees(Pinv, j, mi, x, XH, 0, b, NEES_STATES)
                 accumulate_step(
                     aF, aI, parts, wtot, wcnt, sf, si, acc, k, b, c, zref[j], x0, x1, x2, h0,
                     h1, h2, d, sat, nis, status, nees,
@@ -366,38 +371,41 @@ def _sources() -> list[Path]:
 
 #: :func:`cache_key` of each set of source files, hashed once a process (the code a process
 #: runs is the code it imported; only a structure registered since adds files).
-_KEYS: dict[tuple[Path, ...], str] = {}
+_KEYS: dict[tuple[tuple[Path, ...], int, int], str] = {}
 
 
-def cache_key() -> str:
-    """A hash of the source files of the compiled loop and of every function it calls."""
+def cache_key(nx: int = FILTER_STATES, ny: int = FILTER_OUTPUTS) -> str:
+    """A hash of the source files of the compiled loop and of every function it calls, and
+    of the filter's sizes it is compiled for."""
     files = tuple(_sources())
-    key = _KEYS.get(files)
+    key = _KEYS.get((files, nx, ny))
     if key is None:
         h = hashlib.sha256()
         for f in files:
             h.update(f.name.encode())
             h.update(f.read_bytes())
-        h.update(f"filter {FILTER_STATES} x {FILTER_OUTPUTS}".encode())  # compiled as constants
-        key = _KEYS[files] = h.hexdigest()[:16]
+        h.update(f"filter {nx} x {ny}".encode())  # compiled as constants
+        key = _KEYS[files, nx, ny] = h.hexdigest()[:16]
     return key
 
 
-def cache_dir() -> Path:
-    """Where the compiled loop is cached (see the module's notes)."""
+def cache_dir(nx: int = FILTER_STATES, ny: int = FILTER_OUTPUTS) -> Path:
+    """Where the compiled loop is cached (see the module's notes); the loop compiled for a
+    filter of other sizes than the design model's, in a folder of its own inside it."""
     key = f"numba-{cache_key()}"
     env = os.environ.get("NUMBA_CACHE_DIR")
+    sized = "" if (nx, ny) == (FILTER_STATES, FILTER_OUTPUTS) else f"filter-{cache_key(nx, ny)}"
     if env:
-        return Path(env) / f"depth_design-{key}"
+        return Path(env) / f"depth_design-{key}" / sized
     here = Path(__file__).resolve().parent / "__pycache__"
     try:
         here.mkdir(exist_ok=True)
         if os.access(here, os.W_OK):
-            return here / key
+            return here / key / sized
     except OSError:
         pass
     base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
-    return base / "depth_design" / key
+    return base / "depth_design" / key / sized
 
 
 _lock = threading.Lock()
@@ -504,25 +512,40 @@ def law_kernel(law: BatchLaw) -> tuple[Any, LawStep]:
         return law.load(cache_dir())
 
 
-def compiled() -> Callable[..., None]:
-    """:func:`run_block` compiled (numba, parallel, cached on disk; built on first use)."""
+def _sized(nx: int, ny: int) -> Callable[..., None]:
+    """:func:`run_block` with the filter's sizes ``nx``, ``ny`` as its constants (its code,
+    reading :data:`FILTER_STATES` and :data:`FILTER_OUTPUTS` from other globals)."""
+    if (nx, ny) == (FILTER_STATES, FILTER_OUTPUTS):
+        return run_block
+    scope = {**run_block.__globals__, "FILTER_STATES": nx, "FILTER_OUTPUTS": ny}
+    fn = types.FunctionType(run_block.__code__, scope, run_block.__name__)
+    fn.__qualname__, fn.__doc__ = run_block.__qualname__, run_block.__doc__
+    return fn
+
+
+def compiled(nx: int = FILTER_STATES, ny: int = FILTER_OUTPUTS) -> Callable[..., None]:
+    """:func:`run_block` compiled (numba, parallel, cached on disk; built on first use) for
+    a filter of ``nx`` states and ``ny`` outputs (default: the design model's, of its
+    measurement matrix), which numba compiles in as constants: each size is a loop of its
+    own, cached in :func:`cache_dir` of those sizes."""
     with _lock:
         if not any(isinstance(f, _StepModules) for f in sys.meta_path):
             sys.meta_path.append(_StepModules())
         _register()  # a structure registered since is typed too
-        fn = _compiled.get("run_block")
+        name = f"run_block {nx} x {ny}"
+        fn = _compiled.get(name)
         if fn is not None:
             return fn
-        path = cache_dir()
+        path = cache_dir(nx, ny)
         path.mkdir(parents=True, exist_ok=True)
         config: Any = numba.config
         saved = config.CACHE_DIR
         config.CACHE_DIR = str(path)  # read once, when the dispatcher is made
         try:
-            fn = numba.njit(cache=True, parallel=True, nogil=True)(run_block)
+            fn = numba.njit(cache=True, parallel=True, nogil=True)(_sized(nx, ny))
         finally:
             config.CACHE_DIR = saved
-        _compiled["run_block"] = fn
+        _compiled[name] = fn
         return fn
 
 
