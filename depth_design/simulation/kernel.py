@@ -23,8 +23,11 @@ loop's order —
 
 The filter's sizes, its states and outputs, are the design model's
 (:data:`FILTER_STATES`, :data:`FILTER_OUTPUTS`, of its measurement matrix), which the
-loop is compiled with as constants; the filter's arithmetic is
-:mod:`depth_design.estimation.filter_step`'s.
+loop is compiled with as constants; a filter of other sizes (a
+:class:`~depth_design.estimation.filter_model.FilterModel` of more states) has the loop
+compiled with its own (:func:`compiled`), cached apart. The filter's arithmetic is
+:mod:`depth_design.estimation.filter_step`'s; a run's NEES is over the
+:data:`NEES_STATES` states the truth plant's step returns, the filter's first.
 
 Between 3 and 4 come the step's NIS and NEES and its part of every streamed
 metric (:func:`~depth_design.simulation.streamed.accumulate_step`: the error
@@ -384,7 +387,7 @@ def cache_key(nx: int = FILTER_STATES, ny: int = FILTER_OUTPUTS) -> str:
         for f in files:
             h.update(f.name.encode())
             h.update(f.read_bytes())
-        h.update(f"filter {nx} x {ny}".encode())  # compiled as constants
+        h.update(f"filter {nx} x {ny}, NEES {NEES_STATES}".encode())  # compiled as constants
         key = _KEYS[files, nx, ny] = h.hexdigest()[:16]
     return key
 
