@@ -154,3 +154,11 @@ def test_filter_model_is_checked() -> None:
         FilterModel(**{**good, "q_diag": np.ones(4)})
     with pytest.raises(ConfigError, match="r_diag must be > 0"):
         FilterModel(**{**good, "r_diag": np.zeros(3)})
+
+
+def test_the_batch_takes_a_filter_of_its_three_measurements() -> None:
+    spec, fm, _ = _case(Faults())
+    two = FilterModel(F=fm.F, B=fm.B, H=np.eye(2, 5), q_diag=fm.q_diag,
+                      r_diag=fm.r_diag[:2], p0_diag=fm.p0_diag, x0=fm.x0)  # fmt: skip
+    with pytest.raises(ConfigError, match="must take the batch's 3 measurements"):
+        simulate_batch(spec, filter_model=two)

@@ -304,6 +304,11 @@ def _simulate_group(
             f"the batch engine's measurement matrix must be C = [I 0] (eq. 6) of shape "
             f"({kernel.FILTER_OUTPUTS}, {kernel.FILTER_STATES}); got {H.tolist()}"
         )
+    if filter_model is not None and ny != kernel.FILTER_OUTPUTS:
+        raise ConfigError(
+            f"filter_model must take the batch's {kernel.FILTER_OUTPUTS} measurements "
+            f"(z, theta, q: its first states); got {ny} outputs"
+        )
     feedback = kernel.FEEDBACK_CODES[cfg.controller.feedback]
 
     # true plants: the compiled step's parameters per distinct plant (model.truth)
