@@ -228,10 +228,11 @@ def test_batch_gain_update_filters_a_five_state_model_as_filterpy(engine: str) -
 def test_steady_state_gain_is_the_fixed_point_of_the_engines_step(method: str) -> None:
     # The steady-state variant (control.dlqe's DARE solution, the gain of the export's
     # --steady-state-gain and of the loop analysis) is where the engine's own step
-    # (riccati_step, the batch's gain sequence) arrives: its update gain and prior
-    # covariance at the sequence's floating-point fixed point. The two are computed apart
-    # (a Schur solution against 10³ steps of the recursion), so they agree to the DARE
-    # solver's accuracy, not to the last bit: measured 3e-13 of the largest entry.
+    # (riccati_step, the batch's gain sequence) arrives: its update gain at the
+    # sequence's floating-point fixed point. The two are computed apart (a Schur
+    # solution against some 440 steps of the recursion), so they agree to the DARE
+    # solver's accuracy, not to the last bit: measured 1.0e-14 (Euler) and 2.6e-14 (ZOH)
+    # of the largest entry; one update from the DARE's prior, to 3e-16.
     from depth_design.estimation.gains import FilterGains, riccati_step
     from depth_design.estimation.kalman import steady_state_kalman_gain
     from depth_design.model.stacked import vehicle_params
