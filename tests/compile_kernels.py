@@ -14,24 +14,37 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 from multiprocessing import get_context
 from pathlib import Path
 
-EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLES = ROOT / "examples"
 # one design of each structure on each kind of plant that the suite and the notebooks fly
-# (the linear plant: PID, cascade, LQI; REMUS 100 as the truth plant: PID and LQI)
-DESIGNS = ("cascade", "lqi", "remus100_lqi", "paper", "remus100")
+# (the linear plant: PID, cascade, LQI; REMUS 100 as the truth plant: PID and LQI), and the
+# loop compiled for tests/test_filter_model.py's five-state filter
+DESIGNS = ("cascade", "lqi", "remus100_lqi", "five_state", "paper", "remus100")
 
 
 def compile_one(name: str) -> tuple[str, float]:
-    """Fly one run of ``examples/NAME.toml`` through the batch engine; the time it took."""
+    """Fly one run of ``examples/NAME.toml`` (or the five-state filter's case) through the
+    batch engine; the time it took."""
     start = time.perf_counter()
     from depth_design.config.toml import load_config
     from depth_design.simulation.batch import simulate_batch
 
-    simulate_batch([load_config(EXAMPLES / f"{name}.toml")], threads=False)
+    if name == "five_state":
+        os.chdir(ROOT)  # the case reads examples/ from the checkout's root, as pytest runs it
+        sys.path.insert(0, str(ROOT))
+        from depth_design.model.faults import Faults
+        from tests.test_filter_model import _case
+
+        spec, model, noise = _case(Faults())
+        simulate_batch(spec, noise=noise, filter_model=model, threads=False)
+    else:
+        simulate_batch([load_config(EXAMPLES / f"{name}.toml")], threads=False)
     return name, time.perf_counter() - start
 
 
@@ -46,7 +59,7 @@ def main(argv: list[str] | None = None) -> int:
     jobs = min(args.jobs, len(DESIGNS))
     with ProcessPoolExecutor(max_workers=jobs, mp_context=get_context("spawn")) as pool:
         for name, seconds in pool.map(compile_one, DESIGNS):
-            print(f"batch loop of examples/{name}.toml ready in {seconds:.1f} s", flush=True)
+            print(f"batch loop of {name} ready in {seconds:.1f} s", flush=True)
     print(f"compiled loops ready in {time.perf_counter() - start:.1f} s ({jobs} processes)")
     return 0
 
