@@ -206,7 +206,7 @@ def test_given_initial_guess_gives_the_same_optimum() -> None:
             abs(a.parameters[name].value - b.parameters[name].value)
             < 1e-2 * a.parameters[name].std + 1e-9
         )
-    assert b.info["initial_from"] == "given"
+    assert b.info.initial_from == "given"
 
 
 def test_rank_deficient_fit_is_one_line_error() -> None:
@@ -235,8 +235,8 @@ def test_an_open_loop_log_of_a_vehicle_unstable_in_pitch_is_identified() -> None
     y = simulate(p, u, 0.05) + np.random.default_rng(0).standard_normal((601, 3)) * 0.01
     log = TrialLog.from_arrays(np.arange(601) * 0.05, u, y * np.array([1.0, -1.0, -1.0]))
     ident = identify(log)
-    assert ident.info["shooting"] == "multiple" and ident.info["segment_s"] == 10.0
-    assert "first guess's unstable mode" in ident.info["shooting_rule"]
+    assert ident.info.shooting == "multiple" and ident.info.segment_s == 10.0
+    assert "first guess's unstable mode" in ident.info.shooting_rule
     for i, name in enumerate(PARAMETERS):
         est = ident.parameters[name]
         assert abs(est.value - p[i]) < 4 * est.std, (name, est)
@@ -599,11 +599,11 @@ def test_multiple_shooting_recovers_an_unstable_vehicle_flown_closed_loop() -> N
     cfg = unstable_config()
     for seed in range(4):
         ident = identify(run_experiment(cfg, seed=seed).to_log())
-        assert ident.info["shooting"] == "multiple" and ident.info["segments"] == 4
+        assert ident.info.shooting == "multiple" and ident.info.segments == 4
         for name in PARAMETERS:
             est, true = ident.parameters[name], getattr(UNSTABLE, name)
             assert abs(est.value - true) < 4 * est.std, (seed, name, est)
-        assert ident.info["validation_segments"] == 2
+        assert ident.info.validation_segments == 2
         for part in ("estimation_pct", "validation_pct"):
             assert all(v is not None and v > 40 for v in ident.fit[part].values())
         np.testing.assert_allclose(ident.noise_std, Config().sensor.noise_std, rtol=0.12)
@@ -615,7 +615,7 @@ def test_single_shooting_of_the_unstable_closed_loop_log_drifts_in_validation() 
     log = run_experiment(unstable_config(), seed=0).to_log()
     single = identify(log, segment_s=math.inf)
     multiple = identify(log)
-    assert single.info["shooting"] == "single" and single.info["segment_s"] is None
+    assert single.info.shooting == "single" and single.info.segment_s is None
     for name in ("z", "theta", "q"):
         s_fit, m_fit = single.fit["validation_pct"][name], multiple.fit["validation_pct"][name]
         assert s_fit is not None and m_fit is not None and s_fit < m_fit - 40.0, name
@@ -630,7 +630,7 @@ def test_multiple_shooting_agrees_with_single_shooting_on_a_stable_open_loop_log
     for seed in range(4):
         log = experiment_log(seed)
         ss, ms = identify(log), identify(log, segment_s=10.0)
-        assert ss.info["shooting"] == "single" and ms.info["segments"] == 3
+        assert ss.info.shooting == "single" and ms.info.segments == 3
         for name in PARAMETERS:
             a, b = ss.parameters[name], ms.parameters[name]
             assert 1.0 <= b.std / a.std < 2.0, (seed, name)
@@ -644,10 +644,10 @@ def test_multiple_shooting_segments_validation_and_json() -> None:
     log = experiment_log(21)
     ident = identify(log, segment_s=7.0)
     info = ident.info
-    assert (info["segment_s"], info["segments"], info["validation_segments"]) == (7.0, 4, 2)
-    assert info["segment_starts_s"] == [0.0, 7.0, 14.0, 21.0]
-    assert info["validation_starts_s"] == [28.0, 35.0]
-    assert info["parameters_fitted"] == 11 + 4 * 3 and ident.covariance.shape == (11, 11)
+    assert (info.segment_s, info.segments, info.validation_segments) == (7.0, 4, 2)
+    assert info.segment_starts_s == [0.0, 7.0, 14.0, 21.0]
+    assert info.validation_starts_s == [28.0, 35.0]
+    assert info.parameters_fitted == 11 + 4 * 3 and ident.covariance.shape == (11, 11)
     method = ident.to_dict()["method"]
     assert method["shooting"] == "multiple" and method["segment_s"] == 7.0
     assert "prediction up to one segment ahead" in method["validation"]
@@ -666,7 +666,7 @@ def test_multiple_shooting_segments_validation_and_json() -> None:
         identify(log, segment_s=0.5)
     with pytest.raises(ConfigError, match="segment_s must be None"):
         identify(log, segment_s=-1.0)
-    assert identify(log, segment_s=1e6).info["shooting"] == "single"
+    assert identify(log, segment_s=1e6).info.shooting == "single"
 
 
 REMUS_VEHICLE = Vehicle(u0=1.4151719818824975, a1=-0.8028602614032201,
@@ -691,7 +691,7 @@ def test_remus100_identified_from_a_closed_loop_experiment() -> None:
     print(f"\n{run.summary()}\n{ident.summary()}\nexperiment {t1 - t0:.1f} s, identify "
           f"{t2 - t1:.1f} s")  # fmt: skip
     assert run.closed_loop and run.saturated_fraction == 0.0 and run.max_pitch_deg < 10.0
-    assert ident.info["shooting"] == "multiple" and ident.info["segment_s"] == 10.0
+    assert ident.info.shooting == "multiple" and ident.info.segment_s == 10.0
     # the log holds the fin's command and the pitch as read: the trim is found
     assert ident.nuisance["delta0"].value == pytest.approx(math.radians(-9.13), abs=2e-3)
     assert ident.nuisance["theta_trim"].value == pytest.approx(math.radians(2.60), abs=2e-3)

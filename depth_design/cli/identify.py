@@ -80,7 +80,7 @@ def _header(ident: Identification, data: Path) -> str:
     fit = ident.fit["validation_pct"]
     shown = ", ".join(f"{k} {x:.1f} %" for k, x in fit.items() if x is not None) or "none"
     if ident.multiple_shooting:
-        shown += f" (multiple shooting, {ident.info['segment_s']:g} s segments)"
+        shown += f" (multiple shooting, {ident.info.segment_s:g} s segments)"
     return (
         f"# written by depth-design identify --data {data}\n"
         f"# [vehicle] identified: u0 {v['u0'].value:.5g}, a1 {v['a1'].value:.5g}, a2 "

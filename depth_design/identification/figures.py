@@ -59,9 +59,11 @@ def _mark_validation(ax: Any, ident: Identification) -> None:
 def _segmented(ident: Identification, y_hat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``t`` and ``y_hat`` with a gap before each multiple-shooting segment's start."""
     t = ident.log.t
-    info = getattr(ident, "info", {})
-    starts = [*info.get("segment_starts_s", [])[1:], *info.get("validation_starts_s", [])]
-    if info.get("shooting") != "multiple" or not starts:
+    info = getattr(ident, "info", None)  # an object with the figures' attributes may lack it
+    if info is None or info.shooting != "multiple":
+        return t, y_hat
+    starts = [*info.segment_starts_s[1:], *info.validation_starts_s]
+    if not starts:
         return t, y_hat
     index = np.searchsorted(t - t[0], np.asarray(starts) - 1e-9 * ident.log.ts)
     t_gap = np.insert(t.astype(float), index, np.nan)

@@ -92,7 +92,7 @@ Examples
 >>> [round(s / n, 1) for s, n in zip(ident.noise_std, cfg.sensor.noise_std)]
 [1.0, 1.0, 1.0]
 >>> ms = identify(log, segment_s=10.0)  # multiple shooting: three segments of 28 s
->>> ident.info["shooting"], ms.info["shooting"], ms.info["segments"]
+>>> ident.info.shooting, ms.info.shooting, ms.info.segments
 ('single', 'multiple', 3)
 >>> all(abs(ms.parameters[k].value - e.value) < e.std for k, e in ident.parameters.items())
 True
@@ -119,7 +119,7 @@ from .model import (
     simulate_segments,
     unstable_rate,
 )
-from .result import Estimate, Identification
+from .result import Estimate, FitInfo, Identification
 from .statistics import MAX_LAG, nrmse_fit, whiteness_test
 
 __all__ = [
@@ -632,22 +632,22 @@ def _result(
     whiteness = {name: whiteness_test(resid[:, j], lags=lags) for j, name in enumerate(OUTPUTS)}
     at_bounds = [NAMES[i] for i in range(k) if p[i] <= lb[i] * (1 + 1e-9) + 1e-12]
     vehicle = Vehicle(**{name: float(p[i]) for i, name in enumerate(PARAMETERS)})
-    info = {
+    info = FitInfo(
         **shooting,
-        "validation_segments": len(validation_starts),
-        "validation_starts_s": validation_starts,
-        "unstable_rate": unstable_rate(p[:5]),
-        "weight_iterations": fitted["iterations"],
-        "function_evaluations": fitted["nfev"],
-        "cost": 0.5 * float(r @ r),
-        "residuals": m,
-        "parameters_fitted": n_par,
-        "s2": s2,
-        "condition_number": cond,
-        "at_bounds": at_bounds,
-        "initial": {name: float(guess[i]) for i, name in enumerate(PARAMETERS)},
-        "initial_from": "given" if initial is not None else "equation error",
-    }
+        validation_segments=len(validation_starts),
+        validation_starts_s=validation_starts,
+        unstable_rate=unstable_rate(p[:5]),
+        weight_iterations=fitted["iterations"],
+        function_evaluations=fitted["nfev"],
+        cost=0.5 * float(r @ r),
+        residuals=m,
+        parameters_fitted=n_par,
+        s2=s2,
+        condition_number=cond,
+        at_bounds=at_bounds,
+        initial={name: float(guess[i]) for i, name in enumerate(PARAMETERS)},
+        initial_from="given" if initial is not None else "equation error",
+    )
     return Identification(
         parameters={name: estimate(i) for i, name in enumerate(PARAMETERS)},
         nuisance={name: estimate(5 + i) for i, name in enumerate(NUISANCE)},

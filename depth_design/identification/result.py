@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -42,7 +42,7 @@ from .statistics import WhitenessTest
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.figure import Figure
 
-__all__ = ["UNITS", "Estimate", "Identification"]
+__all__ = ["UNITS", "Estimate", "FitInfo", "Identification"]
 
 #: The unit of each parameter and output.
 UNITS = {
@@ -78,6 +78,76 @@ class Estimate:
     def to_dict(self) -> dict[str, Any]:
         """``{"value", "std", "ci95": [lo, hi]}``."""
         return {"value": self.value, "std": self.std, "ci95": [self.ci95[0], self.ci95[1]]}
+
+
+@dataclass(frozen=True)
+class FitInfo:
+    """How a fit went (:attr:`Identification.info`).
+
+    Attributes
+    ----------
+    shooting : {"single", "multiple"}
+        Whether the fit simulated the whole log from one state, or segments each from its
+        own.
+    segment_s : float or None
+        The segments' length [s] (None: single shooting).
+    segments : int
+        Segments of the estimation samples (1: single shooting).
+    shooting_rule : str
+        What chose the shooting.
+    segment_starts_s : list of float
+        Each segment's start, from the log's first sample [s].
+    validation_segments : int
+        Segments of the validation samples (multiple shooting; else 0).
+    validation_starts_s : list of float
+        Their starts [s].
+    unstable_rate : float
+        Growth rate of the identified model's unstable mode [1/s] (0: none).
+    weight_iterations : int
+        Iterations of the per-output weights to their fixed point.
+    function_evaluations : int
+        Of the residuals, by the least-squares solver.
+    cost : float
+        ``½·‖r‖²`` of the weighted residuals at the optimum.
+    residuals : int
+        Residuals fitted.
+    parameters_fitted : int
+        The vehicle's, the nuisance and, with multiple shooting, each further segment's
+        state.
+    s2 : float
+        The residual variance ``‖r‖²/(m − n)``.
+    condition_number : float
+        Of the scaled Jacobian.
+    at_bounds : list of str
+        Parameters on a bound of ``[vehicle]`` (their interval is not meaningful).
+    initial : dict of str to float
+        The first guess of the vehicle's parameters.
+    initial_from : str
+        ``"given"`` or ``"equation error"``.
+    """
+
+    shooting: str
+    segment_s: float | None
+    segments: int
+    shooting_rule: str
+    segment_starts_s: list[float]
+    validation_segments: int
+    validation_starts_s: list[float]
+    unstable_rate: float
+    weight_iterations: int
+    function_evaluations: int
+    cost: float
+    residuals: int
+    parameters_fitted: int
+    s2: float
+    condition_number: float
+    at_bounds: list[str]
+    initial: dict[str, float]
+    initial_from: str
+
+    def to_dict(self) -> dict[str, Any]:
+        """The fields by name (``identification.json``'s ``method`` holds them)."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
 
 
 def _json_number(x: float | None) -> float | None:
@@ -117,10 +187,9 @@ class Identification:
         Of the parameters, in the order of :data:`~.model.NAMES` (with multiple
         shooting the block of these of the whole covariance: the further segments'
         states left out).
-    info : dict
-        How the fit went: the shooting (``"shooting"``: ``"single"`` or
-        ``"multiple"``, ``"segment_s"``, ``"segments"``, ``"validation_segments"``, the
-        rule that chose it, the segments' start times), weight iterations, function
+    info : FitInfo
+        How the fit went: the shooting (single or multiple, the segments' length, count
+        and start times, the rule that chose it), weight iterations, function
         evaluations, cost, condition number of the scaled Jacobian, parameters on a
         bound, the first guess, the growth rate of the model's unstable mode.
     """
@@ -135,7 +204,7 @@ class Identification:
     n_estimation: int
     y_hat: np.ndarray = field(repr=False)
     covariance: np.ndarray = field(repr=False)
-    info: dict[str, Any] = field(default_factory=dict, repr=False)
+    info: FitInfo = field(repr=False)
 
     @property
     def residuals(self) -> np.ndarray:
@@ -181,7 +250,7 @@ class Identification:
                 "fit_pct": "100·(1 − ‖y − ŷ‖/‖y − mean(y)‖)",
                 "validation": self._validation_method(),
                 "convention": "parameters and states in the design convention (pitch nose down)",
-                **{k: v for k, v in self.info.items()},
+                **self.info.to_dict(),
                 "correlation": {
                     "names": list(NAMES),
                     "matrix": [[float(x) for x in row] for row in self.correlation],
@@ -192,13 +261,13 @@ class Identification:
     @property
     def multiple_shooting(self) -> bool:
         """Whether the fit simulated segments, each from its own state."""
-        return self.info.get("shooting") == "multiple"
+        return self.info.shooting == "multiple"
 
     def _validation_method(self) -> str:
         if not self.multiple_shooting:
             return "simulated from the estimated state at the first sample"
         return (
-            f"segments of {self.info['segment_s']:g} s, each simulated from the state fitted "
+            f"segments of {self.info.segment_s:g} s, each simulated from the state fitted "
             "to it with the vehicle held (a prediction up to one segment ahead)"
         )
 
@@ -267,7 +336,7 @@ class Identification:
                 f"{name:<8}{sigma:>11.4g} {unit:<6}{fmt_number(fe, 4):>10}"
                 f"{fmt_number(fv, 4):>10}{p:>13.3g}  {'yes' if ok else 'NO'}"
             )
-        bounds = self.info.get("at_bounds") or []
+        bounds = self.info.at_bounds
         if bounds:
             lines.append(f"on a bound of [vehicle] (interval not meaningful): {', '.join(bounds)}")
         return "\n".join(lines)
@@ -277,9 +346,9 @@ class Identification:
             return "single shooting"
         info = self.info
         return (
-            f"multiple shooting, segments of {info['segment_s']:g} s ({info['segments']} "
-            f"fitted, {info['validation_segments']} validated: the validation fit is a "
-            f"prediction up to {info['segment_s']:g} s ahead)"
+            f"multiple shooting, segments of {info.segment_s:g} s ({info.segments} "
+            f"fitted, {info.validation_segments} validated: the validation fit is a "
+            f"prediction up to {info.segment_s:g} s ahead)"
         )
 
     def __repr__(self) -> str:
