@@ -122,7 +122,7 @@ print(f"Closed-form PID for W = 0.3 rad/s, PM 60°: kp {analytic.gains()['kp']:.
 print(
     f"Differential evolution with its default options: {searched.n_candidates} candidates "
     f"({searched.n_simulated} simulated) in {searched.wall_time_s:.1f} s, cost "
-    f"{searched.cost:.1f}; the hold run ends {searched.hold['end_error_m']:.4f} m off."
+    f"{searched.cost:.1f}; the hold run ends {searched.hold.end_error_m:.4f} m off."
 )
 for name, r in comparison.results.items():
     est, settle = r.margins["estimator_loop"], r.step.settling_time_s
@@ -130,4 +130,4 @@ for name, r in comparison.results.items():
     print(f"{name}: estimator loop {'stable' if est.stable else 'UNSTABLE'}, GM "
           f"{est.gm_db:.2f} dB, PM {est.pm_deg:.1f}°; 10 m step settles in {settle_text} with "
           f"{r.step.overshoot_pct:.1f} % overshoot; rmse_z_30_40 "
-          f"{r.scenario['rmse_z_30_40']:.4f} m.")  # fmt: skip
+          f"{r.scenario.rmse_z_30_40:.4f} m.")  # fmt: skip

@@ -33,6 +33,7 @@ from depth_design.tuning.checkpoint import SearchCheckpoint
 from depth_design.tuning.requirements import StepRequirements
 from depth_design.tuning.resumable import SearchState, evolve
 from depth_design.tuning.search import tune
+from depth_design.tuning.settings import SearchSettings
 
 BOUNDS = [(0.0, 2.0)] * 3
 
@@ -116,10 +117,10 @@ def test_a_search_stopped_after_a_generation_resumes_to_the_same_design(
     assert cp.exists()
     res = tune(cfg, seed=2, progress=False, time_domain=NO_TD, checkpoint=cp, resume=True,
                **options)  # fmt: skip
-    assert res.settings["resumed_generations"] == stop_after
-    assert ref.settings["resumed_generations"] == 0
-    same = {k: v for k, v in res.settings.items() if k != "resumed_generations"}
-    assert same == {k: v for k, v in ref.settings.items() if k != "resumed_generations"}
+    assert isinstance(res.settings, SearchSettings) and isinstance(ref.settings, SearchSettings)
+    assert res.settings.resumed_generations == stop_after
+    assert ref.settings.resumed_generations == 0
+    assert replace(res.settings, resumed_generations=0) == ref.settings
     assert config_to_toml(res.config) == config_to_toml(ref.config)
     assert (res.cost, res.cost_fast, res.n_candidates, res.n_simulated, res.n_generations) == (
         ref.cost, ref.cost_fast, ref.n_candidates, ref.n_simulated, ref.n_generations,

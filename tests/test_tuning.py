@@ -22,6 +22,7 @@ from depth_design.analysis.margins import loop_margins
 from depth_design.config.toml import load_config
 from depth_design.control.registry import STRUCTURES
 from depth_design.model.vehicle import depth_tf
+from depth_design.simulation.metrics import metrics_dict
 from depth_design.system.models import build_models
 from depth_design.tuning import (
     LOOPS,
@@ -44,6 +45,7 @@ from depth_design.tuning.evaluation import (
     step_report,
 )
 from depth_design.tuning.requirements import StepRequirements
+from depth_design.tuning.settings import AnalyticSettings, SearchSettings
 
 from .conftest import short_config
 
@@ -72,9 +74,9 @@ def test_tuner_is_deterministic_for_a_seed(cfg12: Config, tuned) -> None:  # typ
     assert (again.n_candidates, again.n_simulated) == (tuned.n_candidates, tuned.n_simulated)
     assert again.cost == tuned.cost
     assert tuned.n_candidates >= 9  # 3 parameters × popsize 3, then the generations
-    assert tuned.settings["best_x"] == again.settings["best_x"]
+    assert tuned.settings.best_x == again.settings.best_x
     other = tune_pid(cfg12, seed=4, maxiter=2, popsize=3, time_domain=NO_TIME_DOMAIN)
-    assert other.settings["best_x"] != tuned.settings["best_x"]
+    assert other.settings.best_x != tuned.settings.best_x
 
 
 def test_the_structure_tuners_are_tune_with_the_structure_given(cfg12: Config, tuned) -> None:  # type: ignore[no-untyped-def]
@@ -136,6 +138,30 @@ def test_result_serialises_and_plots(tuned) -> None:  # type: ignore[no-untyped-
     assert len(fig.axes) == 2 and fig.axes[0].get_title() == "pid: 10 m step"
 
 
+def test_the_result_reads_by_attribute_what_its_json_prints(tuned) -> None:  # type: ignore[no-untyped-def]
+    """The result's records are named fields; the JSON is derived from them, with the keys
+    of ``metrics.json`` for the scenario (the same values: built from ``metrics_dict``)."""
+    d = tuned.to_dict()
+    run = tuned.scenario_run
+    assert d["scenario"] == {**metrics_dict(run), "rmse_z_30_40": tuned.scenario.rmse_z_30_40}
+    sc = tuned.scenario
+    assert sc.tracking.z.rmse == d["scenario"]["tracking"]["z"]["rmse"] > 0
+    assert sc.control.saturated_fraction == d["scenario"]["control"]["saturated_fraction"]
+    assert sc.filter.diverging is d["scenario"]["filter"]["diverging"] is False
+    assert [s.t_step for s in sc.steps] == [s["t_step"] for s in d["scenario"]["steps"]]
+    assert tuned.hold.to_dict() == d["hold"] and tuned.hold.end_error_m > 0
+    terms = tuned.cost_terms
+    assert terms.J == d["cost"] == d["cost_terms"]["J"]
+    assert terms.step(10.0).itae == d["cost_terms"]["itae_step_10m"]
+    assert terms.hold.term == d["cost_terms"]["term_hold"]
+    assert terms.scenario.saturated_s == d["cost_terms"]["saturated_s_scenario"]
+    assert list(terms.runs) == list(COST_RUNS)
+    s = tuned.settings
+    assert isinstance(s, SearchSettings) and s.robust is None
+    assert (s.maxiter, s.popsize, list(s.best_x)) == (2, 3, d["settings"]["best_x"])
+    assert "uncertain" not in d["settings"] and d["settings"]["optimizer"] == s.optimizer
+
+
 def test_peak_sensitivity_of_one_is_infeasible(cfg12: Config) -> None:
     """Bode's sensitivity integral: a stable loop of relative degree ≥ 2 has
     ∫ ln|S(jω)| dω = 0, so |S| > 1 somewhere and Ms = 1 cannot be met."""
@@ -165,6 +191,9 @@ def test_analytic_pid_places_the_crossover(cfg12: Config, w: float, pm: float) -
     L = (c.kp + c.ki / (1j * w) + c.kd * 1j * w) * complex(depth_tf(Config().vehicle)(1j * w))
     assert abs(L) == pytest.approx(1.0, rel=1e-12)
     assert math.degrees(np.angle(-L)) == pytest.approx(pm, abs=1e-9)
+    assert isinstance(res.settings, AnalyticSettings)
+    assert (res.settings.crossover_rad_s, res.settings.target_pm_deg) == (w, pm)
+    assert res.to_dict()["settings"] == res.settings.to_dict()
 
 
 def test_analytic_pid_refuses_phase_it_cannot_give(cfg12: Config) -> None:
@@ -271,12 +300,12 @@ def test_a_budget_stops_the_search_with_the_best_design_so_far(cfg12: Config) ->
         progress=lines.append,
         time_domain=NO_TIME_DOMAIN,
     )
-    assert res.settings["stopped_by_budget"] is True and res.settings["budget_s"] == 1e-3
+    assert res.settings.stopped_by_budget is True and res.settings.budget_s == 1e-3
     assert res.n_generations == 1 and len(lines) == 1  # checked after each generation
     assert lines[0].startswith("generation 1: best cost ") and "candidates" in lines[0]
     assert MarginRequirements().shortfalls(res.margins) == []
     free = tune_pid(cfg12, seed=3, maxiter=2, popsize=3, time_domain=NO_TIME_DOMAIN)
-    assert free.settings["stopped_by_budget"] is False and free.settings["budget_s"] is None
+    assert free.settings.stopped_by_budget is False and free.settings.budget_s is None
 
 
 def test_a_budget_spent_before_anything_feasible_is_infeasible(cfg12: Config) -> None:
@@ -321,7 +350,7 @@ def test_the_structures_time_domain_requirements_constrain_the_search(cfg12: Con
     # a requirement that a few candidates do meet: the result holds to it
     loose = StepRequirements(max_hold_error_m=5.0)
     res = tune_pid(cfg12, seed=3, maxiter=1, popsize=3, time_domain=loose)
-    assert res.hold["end_error_m"] <= 5.0 and res.step_requirements == loose
+    assert res.hold.end_error_m <= 5.0 and res.step_requirements == loose
 
 
 def test_time_domain_rows_of_the_constraints_are_the_requirements_own() -> None:

@@ -225,7 +225,8 @@ def test_tuner_designs_against_the_worst_case() -> None:
     box = "b1=±30%,u0=±10%"
     res = tune(short, structure="pid", maxiter=4, popsize=5, time_domain=StepRequirements(),
                uncertain=box, progress=False)  # fmt: skip
-    assert res.settings["uncertain"] == box and res.settings["robust_rounds"]
+    robust = res.settings.robust
+    assert robust is not None and robust.uncertain == box and robust.rounds
     # an independent worst case over the box (with its own sample) meets the requirements
     wc = worst_case_margins(res.config, box, n_samples=300, scale=False, seed=1)
     assert wc.gate().passed, wc.gate().summary()  # GM ≥ 6 dB, PM ≥ 45° on every loop

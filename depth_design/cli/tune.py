@@ -125,13 +125,13 @@ def summary(result: TuningResult) -> str:
     )
     sc = result.scenario
     lines.append(
-        f"scenario: rmse_z_30_40 {_f(sc['rmse_z_30_40'], 4)} m, depth RMSE "
-        f"{sc['tracking']['z']['rmse']:.3f} m, saturated "
-        f"{100 * sc['control']['saturated_fraction']:.1f} %"
+        f"scenario: rmse_z_30_40 {_f(sc.rmse_z_30_40, 4)} m, depth RMSE "
+        f"{sc.tracking.z.rmse:.3f} m, saturated "
+        f"{100 * sc.control.saturated_fraction:.1f} %"
     )
     lines.append(
-        f"hold (0.1 m/s offset): largest error {result.hold['max_abs_error_m']:.3f} m, "
-        f"left after {step_duration(result.config):g} s {result.hold['final_error_m']:+.4f} m"
+        f"hold (0.1 m/s offset): largest error {result.hold.max_abs_error_m:.3f} m, "
+        f"left after {step_duration(result.config):g} s {result.hold.final_error_m:+.4f} m"
     )
     lines.append(
         f"cost J {result.cost:.4g} (search {_f(result.cost_fast, 4)}); "
@@ -142,13 +142,14 @@ def summary(result: TuningResult) -> str:
 
 
 def _header(args: argparse.Namespace, result: TuningResult) -> str:
+    from ..tuning.settings import SearchSettings
+
+    s = result.settings
     how = (
-        f"--crossover {args.crossover:g} --target-pm {args.target_pm:g}"
-        if result.method == "analytic"
-        else (
-            f"--seed {args.seed} --maxiter {result.settings['maxiter']} --popsize "
-            f"{result.settings['popsize']} ({result.n_candidates} candidates)"
-        )
+        f"--seed {args.seed} --maxiter {s.maxiter} --popsize {s.popsize} "
+        f"({result.n_candidates} candidates)"
+        if isinstance(s, SearchSettings)
+        else f"--crossover {args.crossover:g} --target-pm {args.target_pm:g}"
     )
     m = result.margins["estimator_loop"]
     td = result.step_requirements
@@ -164,13 +165,17 @@ def _header(args: argparse.Namespace, result: TuningResult) -> str:
 
 def _box_line(result: TuningResult) -> str:
     """The header's line on the box a design was tuned over (none without one)."""
-    if "uncertain" not in result.settings:
+    from ..tuning.settings import SearchSettings
+
+    s = result.settings
+    robust = s.robust if isinstance(s, SearchSettings) else None
+    if robust is None:
         return ""
-    w = result.settings["worst_case"]["estimator_loop"]
+    w = robust.worst_case.estimator_loop
     return (
-        f"# over the box {result.settings['uncertain']}: estimator loop worst GM up "
-        f"{_f(w['gm_db'])} dB, worst PM {_f(w['pm_deg'])}° "
-        f"({len(result.settings['robust_rounds'])} rounds of worst-case search)\n"
+        f"# over the box {robust.uncertain}: estimator loop worst GM up "
+        f"{_f(w.gm_db)} dB, worst PM {_f(w.pm_deg)}° "
+        f"({len(robust.rounds)} rounds of worst-case search)\n"
     )
 
 

@@ -90,6 +90,9 @@ class Design:
                 f"Design: config must be a Config or LoopModels; got {type(config).__name__}"
             )
         self._parent: LoopModels | None = None
+        #: :meth:`margins`, once computed (a derived design computes its own: it is of its
+        #: own configuration, even where it shares the loop's models)
+        self._margins: DesignAnalysis | None = None
 
     # ------------------------------------------------------------------ construction
 
@@ -176,14 +179,13 @@ class Design:
 
     def margins(self) -> DesignAnalysis:
         """The margins of the three loops (no limit cycle, no discretisation study), computed
-        once per design."""
-        cache = self.models.cache
-        if "design:margins" not in cache:
-            cache["design:margins"] = analyse_design(
+        once per design (kept on the design)."""
+        if self._margins is None:
+            self._margins = analyse_design(
                 self.models, simulate_run=False, discretization=False,
                 limit_cycle_prediction=False,
             )  # fmt: skip
-        return cache["design:margins"]
+        return self._margins
 
     def analyse(self, *, simulate_run: bool = True, discretization: bool = True) -> DesignAnalysis:
         """Everything ``depth-design margins`` reports: margins, limit cycle, discretisation."""

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, NamedTuple
+from typing import Any, Literal, NamedTuple, get_args
 
 import numpy as np
 
@@ -26,11 +26,14 @@ from ..model.scenario import ScenarioSignals
 from .metrics import SETTLING_BAND_FRACTION
 
 __all__ = [
+    "SATURATED_FRACTION",
     "Accumulators",
+    "StepFigureName",
     "StreamedMetrics",
     "accumulate_step",
     "flatten_metrics",
     "metric_names",
+    "step_metric",
 ]
 
 _ERROR_NAMES = ("tracking.z", "tracking.theta", "tracking.q")
@@ -40,7 +43,23 @@ _HEALTH_NAMES = (
     "window_s", "confidence", "windows", "above_fraction", "below_fraction", "longest_above_s",
     "diverging",
 )  # fmt: skip
-_STEP_NAMES = ("t_step", "size", "band", "rise_time", "settling_time", "overshoot_pct")
+#: The metric of the fraction of a run's samples at which the command was clipped.
+SATURATED_FRACTION = "control.saturated_fraction"
+#: The figures of each reference step (:class:`~.metrics.StepFigures`' fields), as named in
+#: the step's metrics (:func:`step_metric`).
+StepFigureName = Literal["t_step", "size", "band", "rise_time", "settling_time", "overshoot_pct"]
+_STEP_NAMES: tuple[StepFigureName, ...] = get_args(StepFigureName)
+
+
+def step_metric(index: int, figure: StepFigureName) -> str:
+    """The metric name of reference step ``index``'s ``figure``.
+
+    Examples
+    --------
+    >>> step_metric(0, "settling_time")
+    'steps.0.settling_time'
+    """
+    return f"steps.{index}.{figure}"
 
 
 def metric_names(signals: ScenarioSignals) -> list[str]:
@@ -56,14 +75,14 @@ def metric_names(signals: ScenarioSignals) -> list[str]:
     """
     names = [f"{g}.{s}" for g in (*_ERROR_NAMES, *_ESTIMATE_NAMES) for s in _STAT_NAMES]
     names += [
-        "control.saturated_fraction", "control.longest_saturation_s",
+        SATURATED_FRACTION, "control.longest_saturation_s",
         "control.max_abs_delta_cmd", "control.u_limit",
         "filter.mean_nis", "filter.nis_dof", "filter.mean_nees", "filter.nees_dof",
         *(f"filter.{key}" for key in _HEALTH_NAMES),
         *(f"faults.{key}" for key in FAULT_COUNTS),
     ]  # fmt: skip
     for j in range(len(_step_windows(signals))):
-        names += [f"steps.{j}.{s}" for s in _STEP_NAMES]
+        names += [step_metric(j, s) for s in _STEP_NAMES]
     return names
 
 
@@ -380,7 +399,7 @@ class StreamedMetrics:
             out[f"{group}.std"] = np.sqrt(F[M2 + i] / n)
             out[f"{group}.max_abs"] = F[MAXABS + i].copy()
         B = self.B
-        out["control.saturated_fraction"] = F[SAT_COUNT] / n
+        out[SATURATED_FRACTION] = F[SAT_COUNT] / n
         out["control.longest_saturation_s"] = I[SAT_BEST] * ts
         out["control.max_abs_delta_cmd"] = F[MAX_CMD].copy()
         out["control.u_limit"] = np.array(u_limit, dtype=float)
@@ -407,10 +426,10 @@ class StreamedMetrics:
             )
             with np.errstate(over="ignore"):  # a step of a few ulps: ±inf, as the reference
                 overshoot = np.maximum(0.0, A.step_f[0, j]) / abs(w.size) * 100
-            out[f"steps.{j}.t_step"] = np.full(B, w.t_step)
-            out[f"steps.{j}.size"] = np.full(B, w.size)
-            out[f"steps.{j}.band"] = np.full(B, w.band)
-            out[f"steps.{j}.rise_time"] = rise
-            out[f"steps.{j}.settling_time"] = settling
-            out[f"steps.{j}.overshoot_pct"] = overshoot
+            out[step_metric(j, "t_step")] = np.full(B, w.t_step)
+            out[step_metric(j, "size")] = np.full(B, w.size)
+            out[step_metric(j, "band")] = np.full(B, w.band)
+            out[step_metric(j, "rise_time")] = rise
+            out[step_metric(j, "settling_time")] = settling
+            out[step_metric(j, "overshoot_pct")] = overshoot
         return out

@@ -25,6 +25,7 @@ from ..core.validation import InstanceOf, Interval, OptionalInterval, checked
 from ..model.vehicle import depth_tf
 from .requirements import InfeasibleTuningError, MarginRequirements
 from .result import TuningResult, finish
+from .settings import AnalyticSettings
 
 __all__ = ["INTEGRAL_ZERO_RATIO", "pid_from_crossover"]
 
@@ -93,9 +94,7 @@ def pid_from_crossover(
     c = replace(config.controller, structure="pid", kp=kp, ki=ki, kd=kd)
     design = replace(config, controller=c)
     req = MarginRequirements(min_gm_db, 0.0, max_ms, min_disk_margin)
-    settings = {"crossover_rad_s": crossover_rad_s, "target_pm_deg": target_pm_deg,
-                "plant_phase_deg": phi, "pid_phase_deg": psi,
-                "rule": "ψ ≥ 0: ki = kp·W/10, kd from the phase; ψ < 0: PI (kd = 0)"}  # fmt: skip
+    settings = AnalyticSettings(crossover_rad_s, target_pm_deg, phi, psi)
     result = finish(design, req, "analytic", None, 1, 0, 0, None, t0, settings)
     shortfalls = req.shortfalls(result.margins)
     if shortfalls:

@@ -41,6 +41,7 @@ from ..core.errors import ConfigError
 from ..core.files import write_bytes_atomic
 from ..core.resume import check_same_key, json_array, json_from_array
 from .resumable import SearchState
+from .settings import RobustRound
 
 __all__ = ["KeptSearch", "SearchCheckpoint", "search_key"]
 
@@ -61,8 +62,8 @@ class KeptSearch:
         The round of a robust search (1 without a box).
     plants : ndarray
         The box's plants the round's constraints hold on.
-    rounds : list of dict
-        What the rounds before it found (``settings["robust_rounds"]``).
+    rounds : list of RobustRound
+        What the rounds before it found (``settings.robust.rounds``).
     generations : int
         Generations done over all rounds.
     n_candidates, n_simulated : int
@@ -76,7 +77,7 @@ class KeptSearch:
 
     round: int
     plants: np.ndarray
-    rounds: list[dict[str, Any]]
+    rounds: list[RobustRound]
     generations: int
     n_candidates: int
     n_simulated: int
@@ -102,7 +103,7 @@ class SearchCheckpoint:
             arrays["cache_keys"] = np.array(list(kept.cache), dtype=float)
             arrays["cache_rows"] = np.array(list(kept.cache.values()), dtype=float)
         meta: dict[str, Any] = {
-            "key": key, "round": kept.round, "rounds": kept.rounds,
+            "key": key, "round": kept.round, "rounds": [r.to_dict() for r in kept.rounds],
             "generations": kept.generations, "n_candidates": kept.n_candidates,
             "n_simulated": kept.n_simulated, "state": None,
         }  # fmt: skip
@@ -153,7 +154,8 @@ class SearchCheckpoint:
         if st is not None:
             state = SearchState(int(st["generation"]), arrays, st["rng"], int(st["nfev"]))
         return KeptSearch(
-            round=int(meta["round"]), plants=plants, rounds=list(meta["rounds"]),
+            round=int(meta["round"]), plants=plants,
+            rounds=[RobustRound.from_dict(r) for r in meta["rounds"]],
             generations=int(meta["generations"]), n_candidates=int(meta["n_candidates"]),
             n_simulated=int(meta["n_simulated"]), state=state, cache=cache,
         )  # fmt: skip

@@ -105,8 +105,8 @@ class Comparison:
                 "meets_requirements": not self.requirements.shortfalls(r.margins),
                 "step": r.step.to_dict(),
                 "sweep": None if r.sweep is None else r.sweep.to_dict(),
-                "hold": r.hold,
-                "scenario": r.scenario,
+                "hold": r.hold.to_dict(),
+                "scenario": r.scenario.to_dict(),
                 "cost": r.cost,
             }
         return {"requirements": self.requirements.to_dict(), "designs": designs}
@@ -121,8 +121,8 @@ class Comparison:
             rows.append([
                 name, Mark("yes" if ok else "no", ok), est.gm_db, est.pm_deg,
                 "never" if settle is None else f"{settle:.3g} s", r.step.overshoot_pct,
-                Mark("yes" if sweep_ok else "no", sweep_ok), r.hold["end_error_m"],
-                r.scenario["rmse_z_30_40"],
+                Mark("yes" if sweep_ok else "no", sweep_ok), r.hold.end_error_m,
+                r.scenario.rmse_z_30_40,
             ])  # fmt: skip
         return html_table(
             ["design", "meets margins", "GM dB (estimator loop)", "PM °", "10 m step settles",
@@ -141,11 +141,9 @@ class Comparison:
             lines.append(f"| {size:g} m | " + " | ".join(cells) + " |")
         ends = []
         for r in self.results.values():
-            end = f"{_num(r.hold['end_error_m'], 3)} m"
+            end = f"{_num(r.hold.end_error_m, 3)} m"
             bound = None if r.step_requirements is None else r.step_requirements.max_hold_error_m
-            ends.append(
-                f"**{end}**" if bound is not None and r.hold["end_error_m"] > bound else end
-            )
+            ends.append(f"**{end}**" if bound is not None and r.hold.end_error_m > bound else end)
         lines.append("| hold run: error at its end | " + " | ".join(ends) + " |")
         return "\n".join(lines)
 
@@ -171,8 +169,8 @@ class Comparison:
                 f"| {_label(name, r)} | {gm} | {_num(est.pm_deg, 1)} | "
                 f"{_num(est.disk_margin) if est.stable else '-'} | "
                 f"{'never' if settle is None else f'{settle:.1f} s'} | "
-                f"{r.step.overshoot_pct:.1f} % | {slowest} | {r.hold['end_error_m']:.3f} m | "
-                f"{_num(r.scenario['rmse_z_30_40'], 3)} m |"
+                f"{r.step.overshoot_pct:.1f} % | {slowest} | {r.hold.end_error_m:.3f} m | "
+                f"{_num(r.scenario.rmse_z_30_40, 3)} m |"
             )
         return "\n".join([*lines, "", self.sweep_table()])
 
@@ -205,10 +203,10 @@ class Comparison:
             lines.append(
                 f"| {name} | {ok} | {'never' if settle is None else _num(settle)} | "
                 f"{_num(r.step.overshoot_pct, 1)} | {_num(100 * r.step.saturation_fraction, 1)} | "
-                f"{_num(r.hold['end_error_m'], 4)} | "
-                f"{_num(sc['rmse_z_30_40'], 4)} | {_num(sc['tracking']['z']['rmse'], 3)} | "
-                f"{_num(sc['tracking']['z']['max_abs'], 2)} | "
-                f"{_num(100 * sc['control']['saturated_fraction'], 1)} |"
+                f"{_num(r.hold.end_error_m, 4)} | "
+                f"{_num(sc.rmse_z_30_40, 4)} | {_num(sc.tracking.z.rmse, 3)} | "
+                f"{_num(sc.tracking.z.max_abs, 2)} | "
+                f"{_num(100 * sc.control.saturated_fraction, 1)} |"
             )
         lines += [
             "",

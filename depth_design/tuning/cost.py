@@ -60,6 +60,7 @@ from ..core.errors import ConfigError
 from ..model.faults import Faults
 from ..simulation.batch import simulate_batch
 from ..simulation.result import SimulationResult
+from ..simulation.streamed import SATURATED_FRACTION
 from ..system.models import LoopModels, as_models
 from .evaluation import (
     STEP_SIZE_M,
@@ -78,6 +79,8 @@ __all__ = [
     "COST_RUNS",
     "COST_WEIGHTS",
     "W_SAT",
+    "CostTerms",
+    "RunCost",
     "ScenarioBatch",
     "design_cost",
     "reference_cost",
@@ -164,7 +167,7 @@ def scenario_batch(designs: Sequence[Config | LoopModels]) -> ScenarioBatch:
     b = simulate_batch(runs, sample_every=1)
     assert b.depth_samples is not None
     first = runs[0].config
-    sat_s = b.metrics["control.saturated_fraction"] * first.n_steps * first.scenario.ts
+    sat_s = b.metrics[SATURATED_FRACTION] * first.n_steps * first.scenario.ts
     return ScenarioBatch(b.depth_samples, sat_s, b.diverged)
 
 
@@ -252,11 +255,71 @@ def design_cost(
     return _total(terms)
 
 
-def reference_cost(config: Config, runs: dict[str, SimulationResult]) -> dict[str, float]:
+@dataclass(frozen=True)
+class RunCost:
+    """One run's share of ``J`` (:func:`reference_cost`).
+
+    Attributes
+    ----------
+    itae : float
+        Its ITAE as measured [m·s²].
+    saturated_s : float
+        The time its rudder command spent clipped [s].
+    term : float
+        Its weighted share of ``J`` (:data:`COST_WEIGHTS`).
+    """
+
+    itae: float
+    saturated_s: float
+    term: float
+
+
+@dataclass(frozen=True)
+class CostTerms:
+    """``J`` and its terms, run by run (:func:`reference_cost`).
+
+    Attributes
+    ----------
+    runs : dict of str to RunCost
+        Every run of :data:`COST_RUNS`, by its name (``"step_10m"``, ``"hold"``,
+        ``"scenario"``: :func:`step_run_name`), in that order.
+    J : float
+        Their sum (``inf`` when a run diverged).
+    """
+
+    runs: dict[str, RunCost]
+    J: float
+
+    def step(self, size: float) -> RunCost:
+        """The ``size`` m step run's terms."""
+        return self.runs[step_run_name(size)]
+
+    @property
+    def hold(self) -> RunCost:
+        """The hold run's terms."""
+        return self.runs["hold"]
+
+    @property
+    def scenario(self) -> RunCost:
+        """The scenario run's terms."""
+        return self.runs["scenario"]
+
+    def to_dict(self) -> dict[str, float]:
+        """``itae_<run>``, ``saturated_s_<run>`` and ``term_<run>`` of every run, then
+        ``J`` (``tune --json``'s ``cost_terms``)."""
+        out: dict[str, float] = {}
+        for name, r in self.runs.items():
+            out[f"itae_{name}"], out[f"saturated_s_{name}"] = r.itae, r.saturated_s
+            out[f"term_{name}"] = r.term
+        out["J"] = self.J
+        return out
+
+
+def reference_cost(config: Config, runs: dict[str, SimulationResult]) -> CostTerms:
     """``J`` and its terms from reference-loop runs of every run of :data:`COST_RUNS`.
 
-    Returns ``itae_<run>`` [m·s²] and ``saturated_s_<run>`` [s] as measured,
-    ``term_<run>``, the run's weighted share of ``J`` (:data:`COST_WEIGHTS`), and ``J``.
+    Each run's ITAE [m·s²] and saturated time [s] as measured, and its weighted share of
+    ``J`` (:data:`COST_WEIGHTS`), in the order of ``runs``.
 
     Raises
     ------
@@ -268,13 +331,9 @@ def reference_cost(config: Config, runs: dict[str, SimulationResult]) -> dict[st
         extra = sorted(set(runs) - set(COST_RUNS))
         raise ConfigError(f"runs must hold every run of COST_RUNS; missing {missing}, "
                           f"unknown {extra}")  # fmt: skip
-    out: dict[str, float] = {}
-    terms = []
+    out: dict[str, RunCost] = {}
     for name, r in runs.items():
         itae = float(run_itae(COST_RUNS[name](config), r.x[:, 0], r.z_ref))
         sat = float(np.sum(r.saturated)) * r.config.scenario.ts
-        term = float(_terms(name, np.asarray(itae), np.asarray(sat)))
-        out[f"itae_{name}"], out[f"saturated_s_{name}"], out[f"term_{name}"] = itae, sat, term
-        terms.append(np.asarray(term))
-    out["J"] = float(_total(terms))
-    return out
+        out[name] = RunCost(itae, sat, float(_terms(name, np.asarray(itae), np.asarray(sat))))
+    return CostTerms(out, float(_total([np.asarray(c.term) for c in out.values()])))

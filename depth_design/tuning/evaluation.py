@@ -27,12 +27,9 @@ at 10 m). :func:`hold_batch` is the hold run of many designs, noise-free, with
 its end error (the largest ``|z_ref − z|`` over the last :data:`HOLD_END_S`).
 :func:`run_itae` is the time-weighted error the tuner's cost adds up.
 
-:func:`scenario_report` measures the paper scenario (the design's own
-``[scenario]``) with :func:`~depth_design.simulation.metrics.metrics_dict`, and adds
-``rmse_z_30_40``: the RMSE of the true depth error ``z_ref − z`` over
-``30 s ≤ t < 40 s``, after the first step has settled and the 15–17 s
-disturbance has been rejected, and before the step at 40 s (a window ending
-*at* 40 s would include that step's first sample, a 5 m error).
+:func:`hold_report` and :func:`scenario_report` (the paper scenario's metrics and
+``rmse_z_30_40``) measure one run each, as records with named fields
+(:mod:`.reports`: :class:`HoldReport`, :class:`ScenarioReport`).
 
 :func:`step_response` runs a design's step and keeps both the run and its
 figures (:class:`StepResponse`, which displays itself in a notebook).
@@ -65,16 +62,27 @@ from ..model.faults import Faults
 from ..model.scenario import event_index
 from ..simulation.batch import simulate_batch
 from ..simulation.loop import simulate
-from ..simulation.metrics import SETTLING_BAND_FRACTION, metrics_dict, step_figures
+from ..simulation.metrics import SETTLING_BAND_FRACTION, step_figures
 from ..simulation.result import SimulationResult
+from ..simulation.streamed import SATURATED_FRACTION, step_metric
 from ..system.models import LoopModels, as_models
-from .time_scale import RMSE_WINDOW_S, STEP_DURATION_S, rmse_window_s, step_duration
+from .reports import (
+    HOLD_END_S,
+    HOLD_TAIL_S,
+    HoldReport,
+    ScenarioReport,
+    hold_report,
+    rmse_window,
+    scenario_report,
+)
+from .time_scale import RMSE_WINDOW_S, STEP_DURATION_S, step_duration
 
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.figure import Figure
 
 __all__ = [
     "HOLD_END_S",
+    "HOLD_TAIL_S",
     "HOLD_W_M_S",
     "RMSE_WINDOW_S",
     "STEP_DURATION_S",
@@ -82,6 +90,8 @@ __all__ = [
     "STEP_SIZE_M",
     "STEP_TIME_S",
     "HoldBatch",
+    "HoldReport",
+    "ScenarioReport",
     "StepReport",
     "StepResponse",
     "StepSweep",
@@ -109,10 +119,6 @@ STEP_TIME_S = 2.0
 
 #: The persistent vertical velocity of the hold run [m/s].
 HOLD_W_M_S = 0.1
-#: The final stretch of the hold run over which the remaining error is measured [s].
-HOLD_TAIL_S = 10.0
-#: The final stretch of the hold run whose largest error is its end error [s].
-HOLD_END_S = 1.0
 #: The commanded sizes of the step-size sweep [m]. 0.2, 0.5 and 1 m lie in the linear
 #: regime (no limit reached: every size's response, divided by the size, is the same);
 #: 2 to 8 m every metre, the regime where the shaped reference's pitch command starts to
@@ -181,18 +187,6 @@ def hold_config(config: Config, duration: float | None = None) -> Config:
         disturbance=((STEP_TIME_S, duration, HOLD_W_M_S),),
     )  # fmt: skip
     return replace(config, scenario=scenario, faults=Faults())
-
-
-def hold_report(result: SimulationResult) -> dict[str, float]:
-    """The hold run's depth error [m]: its largest magnitude, its mean over the last
-    :data:`HOLD_TAIL_S` (the offset a loop without integral action keeps) and its end
-    error, the largest magnitude over the last :data:`HOLD_END_S`."""
-    e = result.z_ref - result.x[:, 0]
-    return {
-        "max_abs_error_m": float(np.max(np.abs(e))),
-        "final_error_m": float(np.mean(e[result.t >= result.t[-1] - HOLD_TAIL_S])),
-        "end_error_m": float(np.max(np.abs(e[result.t >= result.t[-1] - HOLD_END_S]))),
-    }
 
 
 def event_times(config: Config) -> np.ndarray:
@@ -288,42 +282,6 @@ def step_report(result: SimulationResult) -> StepReport:
         rise_time_s=fig.rise_time,
         saturation_fraction=float(np.mean(result.saturated[k0:])),
     )
-
-
-def rmse_window(
-    t: np.ndarray, error: np.ndarray, window: tuple[float, float] = RMSE_WINDOW_S
-) -> float:
-    """RMS of ``error`` over the samples with ``window[0] ≤ t < window[1]`` (axis 0).
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> t = np.arange(6) * 10.0  # 0, 10, ..., 50 s
-    >>> rmse_window(t, np.array([9.0, 9.0, 9.0, 3.0, 4.0, 9.0]))  # t = 30 s only
-    3.0
-    """
-    t = np.asarray(t, dtype=float)
-    tol = 1e-9 * (t[1] - t[0] if t.size > 1 else 1.0)
-    mask = (t >= window[0] - tol) & (t < window[1] - tol)
-    e = np.asarray(error, dtype=float)[mask]
-    return float(np.sqrt(np.mean(e**2, axis=0)))
-
-
-def scenario_report(result: SimulationResult) -> dict[str, Any]:
-    """The metrics of a scenario run (:func:`~depth_design.simulation.metrics.metrics_dict`),
-    with ``rmse_z_30_40``.
-
-    ``rmse_z_30_40`` is ``None`` when the run has no sample in the window (30–40 s for the
-    paper's vehicle, stretched for a slower one:
-    :func:`~depth_design.tuning.time_scale.rmse_window_s`).
-    """
-    out = metrics_dict(result)
-    t = result.t
-    window = rmse_window_s(result.config)
-    inside = (t >= window[0]) & (t < window[1])
-    err = result.z_ref - result.x[:, 0]
-    out["rmse_z_30_40"] = rmse_window(t, err, window) if np.any(inside) else None
-    return out
 
 
 @dataclass(frozen=True)
@@ -717,10 +675,10 @@ def sweep_batch(
         runs = [m.with_config(sweep_config(m.config, size)) for m in models]
         for idx, b in _batches(runs):
             cfg = runs[int(idx[0])].config
-            settling[idx, j] = b.metrics["steps.0.settling_time"]
-            overshoot[idx, j] = b.metrics["steps.0.overshoot_pct"]
+            settling[idx, j] = b.metrics[step_metric(0, "settling_time")]
+            overshoot[idx, j] = b.metrics[step_metric(0, "overshoot_pct")]
             itae[idx, j] = run_itae(cfg, b.depth_samples.T, b.signals.z_ref)
-            sat[idx, j] = b.metrics["control.saturated_fraction"] * cfg.n_steps * cfg.scenario.ts
+            sat[idx, j] = b.metrics[SATURATED_FRACTION] * cfg.n_steps * cfg.scenario.ts
     after = max(step_duration(m.config) for m in models) - STEP_TIME_S
     return SweepBatch(sz, settling, overshoot, itae, sat, after)
 
@@ -754,7 +712,7 @@ def hold_batch(designs: Sequence[Config | LoopModels]) -> HoldBatch:
         final[idx] = np.mean(e[:, t >= t[-1] - HOLD_TAIL_S], axis=1)
         peak[idx] = np.max(np.abs(e), axis=1)
         itae[idx] = run_itae(cfg, b.depth_samples.T, b.signals.z_ref)
-        sat[idx] = b.metrics["control.saturated_fraction"] * cfg.n_steps * cfg.scenario.ts
+        sat[idx] = b.metrics[SATURATED_FRACTION] * cfg.n_steps * cfg.scenario.ts
     return HoldBatch(end, final, peak, itae, sat)
 
 

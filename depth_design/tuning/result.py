@@ -31,17 +31,11 @@ from ..simulation.result import SimulationResult
 from ..system.loops import controller_ss
 from ..system.models import LoopModels, as_models, build_models
 from ..system.warnings import DepthDesignWarning
-from .cost import COST_RUNS, reference_cost, step_run_name
-from .evaluation import (
-    STEP_SIZE_M,
-    STEP_SIZES_M,
-    StepReport,
-    StepSweep,
-    hold_report,
-    scenario_report,
-    step_report,
-)
+from .cost import COST_RUNS, CostTerms, reference_cost, step_run_name
+from .evaluation import STEP_SIZE_M, STEP_SIZES_M, StepReport, StepSweep, step_report
+from .reports import HoldReport, ScenarioReport, hold_report, scenario_report
 from .requirements import MarginRequirements, StepRequirements, step_requirements
+from .settings import AnalyticSettings, SearchSettings
 
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.figure import Figure
@@ -74,15 +68,15 @@ class TuningResult:
         Every loop's margins, recomputed on the final design (default grid).
     step : StepReport
         The noise-free 10 m step of the sweep, through the reference loop.
-    scenario : dict
-        :func:`~depth_design.tuning.evaluation.scenario_report` of the design's scenario
+    scenario : ScenarioReport
+        :func:`~depth_design.tuning.reports.scenario_report` of the design's scenario
         through the reference loop.
-    hold : dict
-        :func:`~depth_design.tuning.evaluation.hold_report` of the noise-free hold run (the
+    hold : HoldReport
+        :func:`~depth_design.tuning.reports.hold_report` of the noise-free hold run (the
         persistent offset), its end error ``end_error_m`` included.
     cost : float
         ``J`` of the final design from the reference loop.
-    cost_terms : dict
+    cost_terms : CostTerms
         Its ITAE and saturated-time terms, by run.
     cost_fast : float or None
         ``J`` the search computed with the batch loop (None for the analytic mode).
@@ -96,8 +90,10 @@ class TuningResult:
         Seed of the search.
     wall_time_s : float
         Time the whole tuning took [s].
-    settings : dict
-        The search's bounds and options.
+    settings : SearchSettings, AnalyticSettings or None
+        The search's bounds, options and outcome (:class:`~.settings.SearchSettings`), or
+        the closed form's crossover and phase (:class:`~.settings.AnalyticSettings`);
+        None for a design measured as given (:func:`evaluate_design`).
     sweep : StepSweep or None
         The noise-free step of every size, through the reference loop, marked against
         :attr:`step_requirements`.
@@ -111,17 +107,17 @@ class TuningResult:
     requirements: MarginRequirements
     margins: dict[str, LoopMargins]
     step: StepReport
-    scenario: dict[str, Any]
-    hold: dict[str, float]
+    scenario: ScenarioReport
+    hold: HoldReport
     cost: float
-    cost_terms: dict[str, float]
+    cost_terms: CostTerms
     cost_fast: float | None
     n_candidates: int
     n_simulated: int
     n_generations: int
     seed: int | None
     wall_time_s: float
-    settings: dict[str, Any] = field(default_factory=dict)
+    settings: SearchSettings | AnalyticSettings | None = None
     sweep: StepSweep | None = None
     step_requirements: StepRequirements | None = None
     step_run: SimulationResult | None = field(default=None, compare=False, repr=False)
@@ -162,7 +158,7 @@ class TuningResult:
                 ]
             )
         rows += [
-            ["hold run: error at its end", f"{self.hold['end_error_m']:.3g} m"],
+            ["hold run: error at its end", f"{self.hold.end_error_m:.3g} m"],
             ["cost J (reference loop)", self.cost],
             ["candidates evaluated / simulated", f"{self.n_candidates} / {self.n_simulated}"],
             ["wall time", f"{self.wall_time_s:.1f} s"],
@@ -181,21 +177,21 @@ class TuningResult:
             "requirements": self.requirements.to_dict(),
             "margins": {k: m.to_dict() for k, m in self.margins.items()},
             "step": self.step.to_dict(),
-            "scenario": self.scenario,
-            "hold": self.hold,
+            "scenario": self.scenario.to_dict(),
+            "hold": self.hold.to_dict(),
             "sweep": None if self.sweep is None else self.sweep.to_dict(),
             "step_requirements": (
                 None if self.step_requirements is None else self.step_requirements.to_dict()
             ),
             "cost": self.cost,
-            "cost_terms": self.cost_terms,
+            "cost_terms": self.cost_terms.to_dict(),
             "cost_check": {"fast": self.cost_fast, "reference": self.cost},
             "candidates_evaluated": self.n_candidates,
             "candidates_simulated": self.n_simulated,
             "generations": self.n_generations,
             "seed": self.seed,
             "wall_time_s": self.wall_time_s,
-            "settings": self.settings,
+            "settings": {} if self.settings is None else self.settings.to_dict(),
             "controller_ss": self.controller_ss(),
         }
 
@@ -281,7 +277,7 @@ def evaluate_design(
     """
     t0 = time.perf_counter()
     req = requirements or MarginRequirements()
-    return finish(design, req, method, None, 0, 0, 0, None, t0, {})
+    return finish(design, req, method, None, 0, 0, 0, None, t0, None)
 
 
 #: The cost runs :func:`finish` flies through the reference loop: the 10 m step, the hold
@@ -307,7 +303,8 @@ def _fly(models: LoopModels, reference: bool = True) -> SimulationResult:
 def finish(
     design: Config | LoopModels, req: MarginRequirements, method: str, cost_fast: float | None,
     n_candidates: int, n_simulated: int, n_generations: int, seed: int | None, t0: float,
-    settings: dict[str, Any], step_req: StepRequirements | None = None,
+    settings: SearchSettings | AnalyticSettings | None,
+    step_req: StepRequirements | None = None,
 ) -> TuningResult:  # fmt: skip
     """A :class:`TuningResult` of the design: its margins and its cost runs (the runs of
     :data:`REFERENCE_RUNS` through the reference loop, the other step sizes through the
@@ -341,7 +338,7 @@ def finish(
         step=step_report(step_run),
         scenario=scenario_report(runs["scenario"]),
         hold=hold_report(runs["hold"]),
-        cost=cost["J"],
+        cost=cost.J,
         cost_terms=cost,
         cost_fast=cost_fast,
         n_candidates=n_candidates,

@@ -88,6 +88,7 @@ from .requirements import (
 )
 from .result import TuningResult, finish
 from .resumable import SearchState, evolve
+from .settings import RobustRound, RobustSearch, SearchSettings, WorstCaseSummary, WorstValues
 
 __all__ = [
     "SEARCH_POINTS_PER_DECADE",
@@ -378,7 +379,7 @@ class _Searched:
     generations: int
     resumed: int
     stopped_by_budget: bool
-    rounds: list[dict[str, Any]]
+    rounds: list[RobustRound]
     worst_case: WorstCaseMargins | None
 
 
@@ -458,7 +459,7 @@ class _Generations:
         self.problem, self.options, self.key, self.t0 = problem, options, key, t0
         self.generations = 0 if kept is None else kept.generations
         self.resumed = self.generations
-        self.rounds: list[dict[str, Any]] = [] if kept is None else kept.rounds
+        self.rounds: list[RobustRound] = [] if kept is None else kept.rounds
         self.round = 1
         self.stopped_by_budget = False
         self.shown = SearchProgress(
@@ -535,7 +536,7 @@ def _search(config: Config, problem: _Problem, options: _Options, t0: float) -> 
 
 def _robust_round(
     problem: _Problem, box: UncertainBox, x: np.ndarray, *, seed: int, round_: int,
-    rounds: list[dict[str, Any]],
+    rounds: list[RobustRound],
 ) -> tuple[WorstCaseMargins, bool]:  # fmt: skip
     """End robust round ``round_`` of the search of ``problem`` over ``box`` (the
     problem's), whose design ``x`` meets
@@ -552,10 +553,8 @@ def _robust_round(
     """
     wc = worst_case_margins(problem.models(x), box, n_samples=0, scale=False, seed=seed)
     missed = robust_shortfalls(wc, problem.req)
-    rounds.append({
-        "round": round_, "plants": int(problem.plants.shape[0]),
-        "worst_case_misses": [text for _, text, _ in missed],
-    })  # fmt: skip
+    rounds.append(RobustRound(round_, int(problem.plants.shape[0]),
+                              tuple(text for _, text, _ in missed)))  # fmt: skip
     if not missed:
         return wc, False
     if round_ == ROBUST_ROUNDS:
@@ -571,26 +570,28 @@ def _robust_round(
     return wc, True
 
 
-def _settings(problem: _Problem, searched: _Searched, options: _Options) -> dict[str, Any]:
-    """The search's settings, as ``tune --json`` prints them (``settings``): the
-    optimiser's, the design found, and over a box its rounds, plants and worst case."""
+def _settings(problem: _Problem, searched: _Searched, options: _Options) -> SearchSettings:
+    """The search's settings (``tune --json``'s ``settings``): the optimiser's, the design
+    found, and over a box its rounds, plants and worst case."""
     space, res, box, wc = problem.space, searched.found, problem.box, searched.worst_case
-    settings = {
-        "optimizer": "scipy.optimize.differential_evolution",
-        "maxiter": options.maxiter, "popsize": options.popsize, "tol": 0.01, "polish": False,
-        "parameters": list(space.names), "lower": list(space.lower), "upper": list(space.upper),
-        "best_x": [float(v) for v in res.x], "message": str(res.message),
-        "budget_s": options.budget_s, "stopped_by_budget": searched.stopped_by_budget,
-        "resumed_generations": searched.resumed,
-    }  # fmt: skip
+    robust = None
     if box is not None and wc is not None:
-        settings["uncertain"] = box.describe()
-        settings["robust_rounds"] = searched.rounds
-        settings["robust_plants"] = [box.parameters(u) for u in problem.plants]
-        settings["worst_case"] = {
-            loop: {c: w.value for c, w in crits.items()} for loop, crits in wc.worst.items()
+        worst = {
+            loop: WorstValues(**{c: w.value for c, w in crits.items()})
+            for loop, crits in wc.worst.items()
         }
-    return settings
+        robust = RobustSearch(
+            uncertain=box.describe(), rounds=tuple(searched.rounds),
+            plants=tuple(box.parameters(u) for u in problem.plants),
+            worst_case=WorstCaseSummary(**worst),
+        )  # fmt: skip
+    return SearchSettings(
+        maxiter=options.maxiter, popsize=options.popsize, parameters=tuple(space.names),
+        lower=tuple(space.lower), upper=tuple(space.upper),
+        best_x=tuple(float(v) for v in res.x), message=str(res.message),
+        budget_s=options.budget_s, stopped_by_budget=searched.stopped_by_budget,
+        resumed_generations=searched.resumed, robust=robust,
+    )  # fmt: skip
 
 
 def _infeasible(problem: _Problem, searched: _Searched, options: _Options) -> str:
@@ -708,7 +709,7 @@ def tune(
         stderr is a terminal), or as one line to a callable; ``False``: nothing.
     budget_s : float, optional
         Wall time [s] after which the search stops (checked after each generation) and
-        returns the best feasible design found so far; ``settings["stopped_by_budget"]``
+        returns the best feasible design found so far; ``settings.stopped_by_budget``
         of the result says whether it did. Default: no limit.
     time_domain : StepRequirements, optional
         The time-domain constraints (default the structure's,
@@ -721,7 +722,7 @@ def tune(
         the design's worst case over the box is sought
         (:func:`~depth_design.analysis.worst_case.worst_case_margins`); the worst plants
         of any requirement it misses join the constraints and the search runs again, up
-        to :data:`ROBUST_ROUNDS` rounds (``settings["robust_rounds"]`` says what each
+        to :data:`ROBUST_ROUNDS` rounds (``settings.robust.rounds`` says what each
         found). The time-domain requirements stay on the nominal plant.
     checkpoint : SearchCheckpoint, optional
         Where the search's state is kept after each generation (:mod:`.checkpoint`; not
@@ -729,7 +730,7 @@ def tune(
         once the design is written.
     resume : bool
         Go on from ``checkpoint``, after checking it is the same search: the design is
-        the uninterrupted search's, bit for bit (``settings["resumed_generations"]``
+        the uninterrupted search's, bit for bit (``settings.resumed_generations``
         says how many generations were taken from it).
 
     Returns

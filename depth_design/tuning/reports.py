@@ -1,0 +1,237 @@
+"""One run of a design, measured, as named fields: :class:`HoldReport`, :class:`ScenarioReport`.
+
+:func:`hold_report` measures the hold run (the reference at rest and a persistent
+vertical velocity: :func:`~depth_design.tuning.evaluation.hold_config`): its largest
+depth error, its mean over the last :data:`HOLD_TAIL_S` (the offset a loop without
+integral action keeps) and its end error, the largest over the last :data:`HOLD_END_S`.
+
+:func:`scenario_report` measures the paper scenario (the design's own
+``[scenario]``): the blocks of ``metrics.json``
+(:func:`~depth_design.simulation.metrics.metrics_dict`: tracking, estimation, control,
+filter, faults, steps), each as a record with named fields, and ``rmse_z_30_40``: the
+RMSE of the true depth error ``z_ref − z`` over ``30 s ≤ t < 40 s`` (:func:`rmse_window`),
+after the first step has settled and the 15–17 s disturbance has been rejected, and
+before the step at 40 s (a window ending *at* 40 s would include that step's first
+sample, a 5 m error).
+
+Each record's ``to_dict()`` is the JSON ``depth-design tune --json`` and
+``depth-design compare --json`` print (the keys of ``metrics.json``).
+
+Examples
+--------
+>>> from depth_design.config import Config, Controller
+>>> from depth_design.simulation.loop import simulate
+>>> run = simulate(Config(controller=Controller(kp=0.015, ki=0.001, kd=0.03)))
+>>> rep = scenario_report(run)
+>>> round(rep.tracking.z.rmse, 3), rep.control.saturated_fraction < 0.5, len(rep.steps)
+(2.307, True, 2)
+>>> list(rep.to_dict())
+['tracking', 'estimation', 'control', 'filter', 'faults', 'steps', 'rmse_z_30_40']
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+from ..estimation.nis import FilterHealth
+from ..simulation.metrics import ErrorStats, StepFigures, metrics_dict
+from ..simulation.result import SimulationResult
+from .time_scale import RMSE_WINDOW_S, rmse_window_s
+
+__all__ = [
+    "HOLD_END_S",
+    "HOLD_TAIL_S",
+    "ControlUse",
+    "HoldReport",
+    "ScenarioReport",
+    "SignalErrors",
+    "hold_report",
+    "rmse_window",
+    "scenario_report",
+]
+
+#: The final stretch of the hold run over which the remaining error is measured [s].
+HOLD_TAIL_S = 10.0
+#: The final stretch of the hold run whose largest error is its end error [s].
+HOLD_END_S = 1.0
+
+
+@dataclass(frozen=True)
+class HoldReport:
+    """The hold run's depth error ``z_ref − z`` [m] (:func:`hold_report`).
+
+    Attributes
+    ----------
+    max_abs_error_m : float
+        Its largest magnitude over the run.
+    final_error_m : float
+        Its mean over the last :data:`HOLD_TAIL_S` (the offset a loop without integral
+        action keeps).
+    end_error_m : float
+        Its largest magnitude over the last :data:`HOLD_END_S`.
+    """
+
+    max_abs_error_m: float
+    final_error_m: float
+    end_error_m: float
+
+    def to_dict(self) -> dict[str, float]:
+        return asdict(self)
+
+
+def hold_report(result: SimulationResult) -> HoldReport:
+    """The hold run's depth error [m]: its largest magnitude, its mean over the last
+    :data:`HOLD_TAIL_S` and its end error, the largest magnitude over the last
+    :data:`HOLD_END_S`."""
+    e = result.z_ref - result.x[:, 0]
+    return HoldReport(
+        max_abs_error_m=float(np.max(np.abs(e))),
+        final_error_m=float(np.mean(e[result.t >= result.t[-1] - HOLD_TAIL_S])),
+        end_error_m=float(np.max(np.abs(e[result.t >= result.t[-1] - HOLD_END_S]))),
+    )
+
+
+@dataclass(frozen=True)
+class SignalErrors:
+    """The :class:`~depth_design.simulation.metrics.ErrorStats` of the depth, pitch and
+    pitch-rate errors of a run (``metrics.json``'s ``tracking`` or ``estimation``).
+
+    Attributes
+    ----------
+    z, theta, q : ErrorStats
+        Depth [m], pitch [rad] and pitch rate [rad/s].
+    """
+
+    z: ErrorStats
+    theta: ErrorStats
+    q: ErrorStats
+
+    @classmethod
+    def from_dict(cls, block: Mapping[str, Mapping[str, float]]) -> SignalErrors:
+        """The record of a ``tracking`` or ``estimation`` block of ``metrics.json``."""
+        return cls(**{name: ErrorStats(**block[name]) for name in ("z", "theta", "q")})
+
+    def to_dict(self) -> dict[str, dict[str, float]]:
+        return {"z": asdict(self.z), "theta": asdict(self.theta), "q": asdict(self.q)}
+
+
+@dataclass(frozen=True)
+class ControlUse:
+    """How a run used the rudder (``metrics.json``'s ``control``).
+
+    Attributes
+    ----------
+    saturated_fraction : float
+        Fraction of the samples at which the command was clipped.
+    longest_saturation_s : float
+        Longest stretch of consecutive clipped samples [s].
+    max_abs_delta_cmd : float
+        Largest ``|delta_cmd|`` [rad].
+    u_limit : float
+        The command limit [rad].
+    """
+
+    saturated_fraction: float
+    longest_saturation_s: float
+    max_abs_delta_cmd: float
+    u_limit: float
+
+    def to_dict(self) -> dict[str, float]:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class ScenarioReport:
+    """The metrics of a scenario run (:func:`scenario_report`), block by block.
+
+    Attributes
+    ----------
+    tracking : SignalErrors
+        ``z_ref − z``, ``−theta``, ``−q``.
+    estimation : SignalErrors
+        ``z − ẑ``, ``theta − θ̂``, ``q − q̂``.
+    control : ControlUse
+        The rudder's use.
+    filter : FilterHealth
+        The windowed NIS test of the filter.
+    nis_dof : int
+        Degrees of freedom of the NIS (the measurements).
+    faults : dict
+        The counts and windows of the sensor faults
+        (:func:`~depth_design.simulation.metrics.fault_metrics`; JSON values).
+    steps : tuple of StepFigures
+        Each reference step's rise time, settling time and overshoot.
+    rmse_z_30_40 : float or None
+        RMSE of ``z_ref − z`` over the window of :func:`~.time_scale.rmse_window_s` [m]
+        (30–40 s for the paper's vehicle); None when the run has no sample in it.
+    """
+
+    tracking: SignalErrors
+    estimation: SignalErrors
+    control: ControlUse
+    filter: FilterHealth
+    nis_dof: int
+    faults: dict[str, Any]
+    steps: tuple[StepFigures, ...]
+    rmse_z_30_40: float | None
+
+    def to_dict(self) -> dict[str, Any]:
+        """``metrics.json``'s blocks and ``rmse_z_30_40``, as ``tune --json`` prints them."""
+        return {
+            "tracking": self.tracking.to_dict(),
+            "estimation": self.estimation.to_dict(),
+            "control": self.control.to_dict(),
+            "filter": {"nis_dof": self.nis_dof, **self.filter.to_dict()},
+            "faults": self.faults,
+            "steps": [asdict(s) for s in self.steps],
+            "rmse_z_30_40": self.rmse_z_30_40,
+        }
+
+
+def rmse_window(
+    t: np.ndarray, error: np.ndarray, window: tuple[float, float] = RMSE_WINDOW_S
+) -> float:
+    """RMS of ``error`` over the samples with ``window[0] ≤ t < window[1]`` (axis 0).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> t = np.arange(6) * 10.0  # 0, 10, ..., 50 s
+    >>> rmse_window(t, np.array([9.0, 9.0, 9.0, 3.0, 4.0, 9.0]))  # t = 30 s only
+    3.0
+    """
+    t = np.asarray(t, dtype=float)
+    tol = 1e-9 * (t[1] - t[0] if t.size > 1 else 1.0)
+    mask = (t >= window[0] - tol) & (t < window[1] - tol)
+    e = np.asarray(error, dtype=float)[mask]
+    return float(np.sqrt(np.mean(e**2, axis=0)))
+
+
+def scenario_report(result: SimulationResult) -> ScenarioReport:
+    """The metrics of a scenario run (:func:`~depth_design.simulation.metrics.metrics_dict`,
+    its blocks as records), with ``rmse_z_30_40``.
+
+    ``rmse_z_30_40`` is ``None`` when the run has no sample in the window (30–40 s for the
+    paper's vehicle, stretched for a slower one:
+    :func:`~depth_design.tuning.time_scale.rmse_window_s`).
+    """
+    m = metrics_dict(result)
+    t = result.t
+    window = rmse_window_s(result.config)
+    inside = (t >= window[0]) & (t < window[1])
+    err = result.z_ref - result.x[:, 0]
+    health = {k: v for k, v in m["filter"].items() if k != "nis_dof"}
+    return ScenarioReport(
+        tracking=SignalErrors.from_dict(m["tracking"]),
+        estimation=SignalErrors.from_dict(m["estimation"]),
+        control=ControlUse(**m["control"]),
+        filter=FilterHealth(**health),
+        nis_dof=m["filter"]["nis_dof"],
+        faults=m["faults"],
+        steps=tuple(StepFigures(**s) for s in m["steps"]),
+        rmse_z_30_40=rmse_window(t, err, window) if np.any(inside) else None,
+    )
