@@ -303,7 +303,7 @@ def test_remus_trim_impossible_is_an_error_and_a_short_ramp() -> None:
     ramp = fly_ramp(res.config, refine=1, duration=60.0)
     s = ramp.runs["scheduled"]
     assert s.speed[0] == 1.5 and s.speed[-1] == 2.0 and np.all(np.isfinite(s.z))
-    assert math.isfinite(s.metrics["rmse_m"])
+    assert math.isfinite(s.metrics.rmse_m)
 
 
 def test_best_fixed_gain_design_keeps_the_best_worst_case(lqi_schedule) -> None:

@@ -167,9 +167,9 @@ def summary(design: Any, check: Any, ramp: Any) -> str:
             m = r.metrics
             lines.append(
                 f"ramp {ramp.speeds[0]:g}→{ramp.speeds[1]:g} m/s {d:9s}: depth RMSE "
-                f"{m['rmse_m']:.3f} m (holding {m['hold_rmse_m']:.3f} m), overshoot max "
-                f"{m['max_overshoot_pct']:.1f} %, fin rms {m['fin_rms_deg']:.2f}°, travel "
-                f"{m['fin_travel_deg']:.0f}°, clipped {100 * m['saturated_fraction']:.1f} %"
+                f"{m.rmse_m:.3f} m (holding {m.hold_rmse_m:.3f} m), overshoot max "
+                f"{m.max_overshoot_pct:.1f} %, fin rms {m.fin_rms_deg:.2f}°, travel "
+                f"{m.fin_travel_deg:.0f}°, clipped {100 * m.saturated_fraction:.1f} %"
             )
     return "\n".join(lines)
 

@@ -31,7 +31,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import asdict, dataclass, field, replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -54,20 +54,38 @@ if TYPE_CHECKING:
 
     from ..tuning.requirements import StepRequirements
 
-__all__ = ["DesignPoint", "ScheduleDesign", "design_schedule"]
+__all__ = ["DesignPoint", "PointMargins", "ScheduleDesign", "design_schedule"]
 
 
-def _loop_summary(margins: dict[str, Any]) -> dict[str, dict[str, float | bool | None]]:
+@dataclass(frozen=True)
+class PointMargins:
+    """One loop's margins at a design point (None: no such crossover, an infinite margin).
+
+    Attributes
+    ----------
+    stable : bool
+        Whether the closed loop is stable.
+    gm_upper_db, gm_lower_db : float or None
+        Gain margins up and down [dB].
+    pm_deg : float or None
+        Phase margin [deg].
+    """
+
+    stable: bool
+    gm_upper_db: float | None
+    gm_lower_db: float | None
+    pm_deg: float | None
+
+    def to_dict(self) -> dict[str, float | bool | None]:
+        return asdict(self)
+
+
+def _loop_summary(margins: dict[str, Any]) -> dict[str, PointMargins]:
     def num(x: float) -> float | None:
         return float(x) if math.isfinite(x) else None
 
     return {
-        k: {
-            "stable": bool(m.stable),
-            "gm_upper_db": num(m.gm_upper_db),
-            "gm_lower_db": num(m.gm_lower_db),
-            "pm_deg": num(m.pm_deg),
-        }
+        k: PointMargins(bool(m.stable), num(m.gm_upper_db), num(m.gm_lower_db), num(m.pm_deg))
         for k, m in margins.items()
     }
 
@@ -83,7 +101,7 @@ class DesignPoint:
     status : {"designed", "skipped"}
     values : dict of str to float
         The scheduled parameters designed there (empty when skipped).
-    margins : dict
+    margins : dict of str to PointMargins
         Every loop's stability, gain margins up and down [dB] and phase margin [deg] on the
         design model at this speed (empty when skipped).
     wall_time_s : float
@@ -97,7 +115,7 @@ class DesignPoint:
     speed: float
     status: str
     values: dict[str, float]
-    margins: dict[str, Any]
+    margins: dict[str, PointMargins]
     wall_time_s: float
     reason: str = ""
     vehicle: dict[str, float] = field(default_factory=dict)
@@ -108,7 +126,7 @@ class DesignPoint:
             "speed_m_s": self.speed,
             "status": self.status,
             "values": dict(self.values),
-            "margins": self.margins,
+            "margins": {k: m.to_dict() for k, m in self.margins.items()},
             "wall_time_s": self.wall_time_s,
             "reason": self.reason,
             "vehicle": dict(self.vehicle),
@@ -160,7 +178,7 @@ class ScheduleDesign:
                 p.speed,
                 p.status,
                 p.wall_time_s,
-                min((m["pm_deg"] or math.inf) for m in p.margins.values()) if p.margins else "",
+                min((m.pm_deg or math.inf) for m in p.margins.values()) if p.margins else "",
                 p.reason,
             ]
             for p in self.points

@@ -44,7 +44,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import asdict, dataclass, replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -62,7 +62,7 @@ from .speed import scale_vehicle
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-__all__ = ["RampComparison", "RampRun", "fly_ramp", "ramp_profile"]
+__all__ = ["RampComparison", "RampFigures", "RampRun", "RampStep", "fly_ramp", "ramp_profile"]
 
 #: The depth reference: (fraction of the run, depth [m]).
 DEPTH_STEPS = ((0.02, 10.0), (0.40, 15.0), (0.70, 5.0))
@@ -103,8 +103,8 @@ class RampRun:
         The fin's commanded angle [deg], absolute (the trim feedforward included).
     saturated : ndarray of bool
         Whether the command was clipped.
-    metrics : dict
-        :meth:`figures`.
+    metrics : RampFigures
+        The depth error, the depth changes' overshoot and the fin's use.
     """
 
     label: str
@@ -114,7 +114,64 @@ class RampRun:
     z: np.ndarray
     fin_deg: np.ndarray
     saturated: np.ndarray
-    metrics: dict[str, Any] = field(default_factory=dict)
+    metrics: RampFigures
+
+
+@dataclass(frozen=True)
+class RampStep:
+    """One depth change of the ramp's profile.
+
+    Attributes
+    ----------
+    t_s : float
+        When it is commanded [s].
+    from_m, to_m : float
+        The depths it goes from and to [m].
+    overshoot_pct : float
+        The largest excursion past the new depth before the next change, in % of the change.
+    """
+
+    t_s: float
+    from_m: float
+    to_m: float
+    overshoot_pct: float
+
+
+@dataclass(frozen=True)
+class RampFigures:
+    """A ramp run's figures (:attr:`RampRun.metrics`).
+
+    Attributes
+    ----------
+    rmse_m : float
+        RMS of the depth error over the run [m].
+    hold_rmse_m : float or None
+        The same while holding a depth (from a quarter of each leg on); None when never.
+    max_abs_error_m : float
+        Largest ``|z − z_ref|`` [m].
+    steps : tuple of RampStep
+        Each depth change.
+    max_overshoot_pct : float
+        The largest of their overshoots [%].
+    fin_rms_deg, fin_max_abs_deg, fin_travel_deg : float
+        The fin's RMS about its mean, largest magnitude and total travel [deg].
+    saturated_fraction : float
+        Fraction of the samples at which the command was clipped.
+    """
+
+    rmse_m: float
+    hold_rmse_m: float | None
+    max_abs_error_m: float
+    steps: tuple[RampStep, ...]
+    max_overshoot_pct: float
+    fin_rms_deg: float
+    fin_max_abs_deg: float
+    fin_travel_deg: float
+    saturated_fraction: float
+
+    def to_dict(self) -> dict[str, Any]:
+        """The figures by name (``schedule.json``'s ``ramp.figures``)."""
+        return asdict(self)
 
 
 def _figures(
@@ -124,41 +181,34 @@ def _figures(
     fin: np.ndarray,
     sat: np.ndarray,
     duration: float,
-) -> dict[str, Any]:
+) -> RampFigures:
     """Depth error RMSE (the whole run, and while holding: from a quarter of each leg on),
     overshoot of each depth change [%], and the fin's use."""
     e = z - z_ref
     changes = [(frac * duration, depth) for frac, depth in DEPTH_STEPS]
     starts = [c[0] for c in changes] + [duration + 1.0]
     hold = np.zeros_like(t, dtype=bool)
-    steps = []
+    steps: list[RampStep] = []
     prev = 0.0
     for i, (t0, depth) in enumerate(changes):
         leg = (t >= t0) & (t < starts[i + 1])
         hold |= leg & (t >= t0 + 0.25 * (starts[i + 1] - t0))
         size = depth - prev
         over = np.max((z[leg] - depth) * math.copysign(1.0, size)) if leg.any() else 0.0
-        steps.append(
-            {
-                "t_s": t0,
-                "from_m": prev,
-                "to_m": depth,
-                "overshoot_pct": float(max(over, 0.0) / abs(size) * 100.0),
-            }
-        )
+        steps.append(RampStep(t0, prev, depth, float(max(over, 0.0) / abs(size) * 100.0)))
         prev = depth
     dfin = np.diff(fin)
-    return {
-        "rmse_m": float(np.sqrt(np.mean(e**2))),
-        "hold_rmse_m": float(np.sqrt(np.mean(e[hold] ** 2))) if hold.any() else None,
-        "max_abs_error_m": float(np.max(np.abs(e))),
-        "steps": steps,
-        "max_overshoot_pct": max(s["overshoot_pct"] for s in steps),
-        "fin_rms_deg": float(np.sqrt(np.mean((fin - np.mean(fin)) ** 2))),
-        "fin_max_abs_deg": float(np.max(np.abs(fin))),
-        "fin_travel_deg": float(np.sum(np.abs(dfin))),
-        "saturated_fraction": float(np.mean(sat)),
-    }
+    return RampFigures(
+        rmse_m=float(np.sqrt(np.mean(e**2))),
+        hold_rmse_m=float(np.sqrt(np.mean(e[hold] ** 2))) if hold.any() else None,
+        max_abs_error_m=float(np.max(np.abs(e))),
+        steps=tuple(steps),
+        max_overshoot_pct=max(s.overshoot_pct for s in steps),
+        fin_rms_deg=float(np.sqrt(np.mean((fin - np.mean(fin)) ** 2))),
+        fin_max_abs_deg=float(np.max(np.abs(fin))),
+        fin_travel_deg=float(np.sum(np.abs(dfin))),
+        saturated_fraction=float(np.mean(sat)),
+    )
 
 
 @dataclass(frozen=True, eq=False)
@@ -196,20 +246,20 @@ class RampComparison:
             "ramp_fractions": list(RAMP_FRACTIONS),
             "fixed_speed_m_s": self.fixed_speed,
             "plant": self.plant,
-            "figures": {k: r.metrics for k, r in self.runs.items()},
+            "figures": {k: r.metrics.to_dict() for k, r in self.runs.items()},
             "wall_time_s": self.wall_time_s,
         }
 
     def _repr_html_(self) -> str:
-        keys = (
-            "rmse_m",
-            "hold_rmse_m",
-            "max_overshoot_pct",
-            "fin_rms_deg",
-            "fin_travel_deg",
-            "saturated_fraction",
-        )
-        rows = [[k, *(self.runs[d].metrics[k] for d in DESIGNS)] for k in keys]
+        figures = [self.runs[d].metrics for d in DESIGNS]
+        rows: list[list[Any]] = [
+            ["rmse_m", *(f.rmse_m for f in figures)],
+            ["hold_rmse_m", *(f.hold_rmse_m for f in figures)],
+            ["max_overshoot_pct", *(f.max_overshoot_pct for f in figures)],
+            ["fin_rms_deg", *(f.fin_rms_deg for f in figures)],
+            ["fin_travel_deg", *(f.fin_travel_deg for f in figures)],
+            ["saturated_fraction", *(f.saturated_fraction for f in figures)],
+        ]
         return html_table(
             ["", *DESIGNS],
             rows,
