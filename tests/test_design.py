@@ -55,6 +55,12 @@ def test_margins_and_gate_are_the_analysis_layers() -> None:
     assert round(m.loops["continuous"].gm_db, 2) == -31.61
     assert round(m.loops["continuous"].pm_deg, 2) == -91.25
     assert d.margins() is m  # computed once per design
+    # a design derived with another scenario (the same loop's models, shared) has margins of
+    # its own configuration
+    longer = d.with_(scenario={"duration": 77.0})
+    assert longer.models.plant is d.models.plant
+    assert longer.margins().config == longer.config and longer.margins() is not m
+    assert longer.margins().loops == m.loops
     gate = d.check(min_gm_db=6.0, min_pm_deg=45.0)
     assert gate == check_margins(ref.loops)
     assert not gate.passed
