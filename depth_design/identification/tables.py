@@ -40,7 +40,7 @@ def identification_summary(ident: Identification) -> str:
             f"{name:<8}{sigma:>11.4g} {unit:<6}{fmt_number(fe, 4):>10}"
             f"{fmt_number(fv, 4):>10}{p:>13.3g}  {'yes' if ok else 'NO'}"
         )
-    bounds = ident.info.get("at_bounds") or []
+    bounds = ident.info.at_bounds
     if bounds:
         lines.append(f"on a bound of [vehicle] (interval not meaningful): {', '.join(bounds)}")
     return "\n".join(lines)

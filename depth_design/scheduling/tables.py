@@ -11,7 +11,7 @@ loop) is shown as such (``∞``, ``—``).
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from ..core.html import html_table
 from ..system.loops import LOOP_KEYS
@@ -66,7 +66,7 @@ def schedule_design_html(design: ScheduleDesign) -> str:
             p.speed,
             p.status,
             p.wall_time_s,
-            min((m["pm_deg"] or math.inf) for m in p.margins.values()) if p.margins else "",
+            min((m.pm_deg or math.inf) for m in p.margins.values()) if p.margins else "",
             p.reason,
         ]
         for p in design.points
@@ -80,15 +80,15 @@ def schedule_design_html(design: ScheduleDesign) -> str:
 
 def ramp_html(ramp: RampComparison) -> str:
     """The ramp's figures, both designs side by side (``RampComparison._repr_html_``)."""
-    keys = (
-        "rmse_m",
-        "hold_rmse_m",
-        "max_overshoot_pct",
-        "fin_rms_deg",
-        "fin_travel_deg",
-        "saturated_fraction",
-    )
-    rows = [[k, *(ramp.runs[d].metrics[k] for d in DESIGNS)] for k in keys]
+    figures = [ramp.runs[d].metrics for d in DESIGNS]
+    rows: list[list[Any]] = [
+        ["rmse_m", *(f.rmse_m for f in figures)],
+        ["hold_rmse_m", *(f.hold_rmse_m for f in figures)],
+        ["max_overshoot_pct", *(f.max_overshoot_pct for f in figures)],
+        ["fin_rms_deg", *(f.fin_rms_deg for f in figures)],
+        ["fin_travel_deg", *(f.fin_travel_deg for f in figures)],
+        ["saturated_fraction", *(f.saturated_fraction for f in figures)],
+    ]
     return html_table(
         ["", *DESIGNS],
         rows,
