@@ -119,6 +119,7 @@ def _valid_arguments(tmp: Path) -> dict[str, dict[str, Any]]:
     """A valid call of every checked public function (the baseline of the invalid cases)."""
     from depth_design.control.pid import PidLaw, pid_controller
     from depth_design.model.vehicle import vehicle_ss
+    from depth_design.simulation.batch import simulate_batch
 
     cfg = short_config(2.0, steps=((0.5, 1.0),), disturbance=())
     sig = np.linspace(0.0, 1.0, 11)
@@ -182,6 +183,8 @@ def _valid_arguments(tmp: Path) -> dict[str, dict[str, Any]]:
         "simulation.metrics.estimation_errors": {"result": result},
         "simulation.metrics.metrics_dict": {"result": result},
         "simulation.figures.paper_figures": {"result": result},
+        "simulation.figures.run_figure": {"r": result},
+        "simulation.figures.batch_depth_figure": {"b": simulate_batch([cfg], keep="trajectories")},
         "core.files.write_bytes_atomic": {"path": tmp / "a.bin", "data": b""},
         "core.files.write_text_atomic": {"path": tmp / "a.txt", "text": ""},
         "core.files.read_text": {"path": tmp / "a.txt", "who": "a.txt", "encoding": "utf-8"},

@@ -201,6 +201,7 @@ def paper_figures(result: SimulationResult) -> dict[str, Figure]:
     return {name: make(result) for name, make in PAPER_FIGURES.items()}
 
 
+@checked(r=HasAttributes(("t", "z_ref", "x", "delta_cmd", "config"), "a SimulationResult"))
 def run_figure(r: SimulationResult) -> Figure:
     """Depth against its reference, the command against its limit, and the pitch (the
     title counts the samples not drawn: beyond
@@ -234,6 +235,7 @@ def run_figure(r: SimulationResult) -> Figure:
     return fig
 
 
+@checked(b=HasAttributes(("signals", "trajectories", "depth_samples"), "a BatchResult"))
 def batch_depth_figure(b: BatchResult) -> Figure:
     """The depth of every run of a batch against the reference (needs trajectories or
     samples); a diverged run's curve stops where its depth is no longer drawable, and
