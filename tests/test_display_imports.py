@@ -2,7 +2,8 @@
 
 A fresh interpreter imports :mod:`depth_design.analysis`, :mod:`depth_design.tuning`,
 :mod:`depth_design.campaigns`, the packages whose results draw themselves
-(:mod:`~depth_design.simulation`, :mod:`~depth_design.scheduling`) and every submodule
+(:mod:`~depth_design.simulation`, :mod:`~depth_design.scheduling`,
+:mod:`~depth_design.identification`) and every submodule
 of them (:func:`pkgutil.walk_packages`, checked against the modules' files so that none
 is left out), with :func:`builtins.__import__` wrapped to record every import of matplotlib that a
 module of ``depth_design`` makes: there must be none. The modules that draw import
@@ -66,7 +67,7 @@ print(json.dumps({"made": sorted(made), "imported": imported, "alone": alone}))
 
 #: The packages whose every module must import without matplotlib: the computing ones,
 #: and those whose results draw themselves (their figures modules import it when drawing).
-PACKAGES = ("analysis", "tuning", "campaigns", "simulation", "scheduling")
+PACKAGES = ("analysis", "tuning", "campaigns", "simulation", "scheduling", "identification")
 
 
 def _modules_on_disk(package: str) -> set[str]:

@@ -26,13 +26,14 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from matplotlib.figure import Figure
 
 from ..core.validation import HasAttributes, checked
 from ..model.conventions import to_marine
 from .log import OUTPUTS
 
 if TYPE_CHECKING:  # pragma: no cover
+    from matplotlib.figure import Figure
+
     from .result import Identification
 
 __all__ = ["IDENTIFICATION_FIGURES", "fig_autocorrelation", "fig_fit", "fig_residuals",
@@ -47,6 +48,8 @@ def _axes(
 ) -> tuple[Figure, np.ndarray]:
     """A figure of ``nrows`` axes one above the other, sharing the x axis labelled ``xlabel``
     at the bottom, ``title`` (if any) on the top one."""
+    from matplotlib.figure import Figure
+
     fig = Figure(figsize=(9, height * nrows), layout="constrained")
     axes = np.atleast_1d(fig.subplots(nrows, 1, sharex=True, squeeze=False)[:, 0])
     if title is not None:
