@@ -37,10 +37,11 @@ demo: setup
 
 # the suite on every core (pytest-xdist); the notebooks and the docs site, which executes
 # them, on one worker, so each notebook runs once. The batch loop of each structure is
-# compiled first, once, a process per core (tests/compile_kernels.py), not by every worker.
+# compiled first, once, a process per core (tests/compile_kernels.py), not by every worker;
+# should that fail, the suite still runs and reports each failing test itself.
 TEST_WORKERS ?= auto
 test: setup
-	$(BIN)/python tests/compile_kernels.py
+	-$(BIN)/python tests/compile_kernels.py
 	$(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadgroup
 
 docs: setup
