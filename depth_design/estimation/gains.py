@@ -35,7 +35,7 @@ from ..model.stacked import discretize_stack, vehicle_matrices
 from ..model.vehicle import measurement_matrix
 from .runaxis import inv3, joseph_update
 
-__all__ = ["FilterGains", "GainBlock", "filter_gains", "riccati_step"]
+__all__ = ["FilterGains", "GainBlock", "design_models", "filter_gains", "riccati_step"]
 
 _FILTER_BUDGET_BYTES = 64 * 2**20
 #: Longest period of a filter's floating-point cycle that is detected and frozen.
@@ -131,11 +131,10 @@ class FilterGains:
     def __init__(
         self, models: np.ndarray, kalman: np.ndarray, ts: float, method: str, n: int
     ) -> None:
-        A, B = vehicle_matrices(models)
-        Ad, Bd = discretize_stack(A, B, ts, method)
+        F, Bf = design_models(models, ts, method)
         H = measurement_matrix()
         nx, ny = H.shape[1], H.shape[0]
-        self._setup(Ad, Bd[:, :, 0], H, kalman[:, :nx], kalman[:, nx : nx + ny],
+        self._setup(F, Bf, H, kalman[:, :nx], kalman[:, nx : nx + ny],
                     kalman[:, nx + ny : 2 * nx + ny], n)  # fmt: skip
 
     @classmethod
@@ -307,6 +306,21 @@ def _kernel_layout(g: GainBlock, t: int) -> tuple[np.ndarray, ...]:
 
 _gain_cache: dict[tuple[Any, ...], FilterGains] = {}
 _gain_lock = threading.Lock()  # Dask may run two chunks in threads of one process
+
+
+def design_models(models: np.ndarray, ts: float, method: str) -> tuple[np.ndarray, np.ndarray]:
+    """The discrete design models ``F`` ``(M, 4, 4)`` and the command's column ``B_f``
+    ``(M, 4)`` of M vehicle rows (those :class:`FilterGains` filters with).
+
+    Examples
+    --------
+    >>> F, Bf = design_models(np.array([[10.0, 0.8, 1.2, 50.0, 0.5]]), 0.02, "zoh")
+    >>> F.shape, Bf.shape
+    ((1, 4, 4), (1, 4))
+    """
+    A, B = vehicle_matrices(models)
+    Ad, Bd = discretize_stack(A, B, ts, method)
+    return Ad, Bd[:, :, 0]
 
 
 def filter_gains(

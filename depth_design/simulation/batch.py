@@ -89,7 +89,7 @@ from ..config.config import Config
 from ..core.errors import ConfigError
 from ..estimation.fault_filter import FaultyFilters, empty_fault_state
 from ..estimation.filter_model import FilterModel
-from ..estimation.gains import FilterGains, filter_gains
+from ..estimation.gains import FilterGains, design_models, filter_gains
 from ..model.faults import FAULT_COUNTS
 from ..model.truth import TRUTH_MODELS
 from ..model.vehicle import measurement_matrix
@@ -322,17 +322,16 @@ def _simulate_group(
     # filter models: gains shared per distinct model
     fkeys = np.hstack([spec.filter_vehicle, spec.kalman])
     fmodels, model_idx = _unique_rows(fkeys)
-    design_gains = filter_gains(
-        np.ascontiguousarray(fmodels[:, :5]), np.ascontiguousarray(fmodels[:, 5:]), ts,
-        sc.discretization, n,
-    )  # fmt: skip
-    # each run's design model: the law's (the shaped reference flies it)
-    law_F = np.ascontiguousarray(np.moveaxis(design_gains.F[model_idx], 0, -1))  # (4, 4, B)
-    law_Bf = np.ascontiguousarray(design_gains.Bf[model_idx].T)  # (4, B)
+    design_idx = model_idx
+    vehicle_rows = np.ascontiguousarray(fmodels[:, :5])
     kalman_rows, x0_est = spec.kalman, spec.x0_est
     if filter_model is None:
-        gains_seq = design_gains
-    else:  # one filter of its own sizes for every run
+        gains_seq = filter_gains(
+            vehicle_rows, np.ascontiguousarray(fmodels[:, 5:]), ts, sc.discretization, n
+        )
+        design_F, design_Bf = gains_seq.F, gains_seq.Bf
+    else:  # one filter of its own sizes for every run; the laws keep their design models
+        design_F, design_Bf = design_models(vehicle_rows, ts, sc.discretization)
         fm = filter_model
         gains_seq = FilterGains.of_matrices(
             fm.F[None], fm.B[None], fm.H, fm.q_diag[None], fm.r_diag[None], fm.p0_diag[None], n
@@ -340,6 +339,9 @@ def _simulate_group(
         model_idx = np.zeros(B, dtype=np.int64)
         kalman_rows = np.tile(fm.kalman_row(), (B, 1))
         x0_est = np.tile(fm.x0, (B, 1))
+    # each run's design model: the law's (the shaped reference flies it)
+    law_F = np.ascontiguousarray(np.moveaxis(design_F[design_idx], 0, -1))  # (4, 4, B)
+    law_Bf = np.ascontiguousarray(design_Bf[design_idx].T)  # (4, B)
     FB = np.ascontiguousarray(
         np.concatenate([gains_seq.F, gains_seq.Bf[:, :, None]], axis=2)
     )  # (M, nx, nx + 1)
