@@ -323,26 +323,24 @@ def paper_limit_cycle() -> str:
 
 def paper_run_measured() -> str:
     """The paper's scenario with its published gains, simulated: the figures beside its claims."""
-    from depth_design.simulation.metrics import metrics_dict
-
     result, caught = _paper_run()
-    m = metrics_dict(result)
-    tr, co = m["tracking"], m["control"]
+    m = result.metrics()
+    tr, co = m.tracking, m.control
     rows = [
-        ("depth error, max", f"{tr['z']['max_abs']:.2f} m", "13 m (Fig. 5)"),
-        ("pitch, max", f"{tr['theta']['max_abs']:.3f} rad", "1.24 rad (Fig. 5)"),
-        ("pitch rate, max", f"{tr['q']['max_abs']:.3f} rad/s", "1.26 rad/s (Fig. 5)"),
-        ("depth MAE over the run", f"{tr['z']['mae']:.2f} m", "≈ 0.5 m in steady state (Fig. 6)"),
+        ("depth error, max", f"{tr.z.max_abs:.2f} m", "13 m (Fig. 5)"),
+        ("pitch, max", f"{tr.theta.max_abs:.3f} rad", "1.24 rad (Fig. 5)"),
+        ("pitch rate, max", f"{tr.q.max_abs:.3f} rad/s", "1.26 rad/s (Fig. 5)"),
+        ("depth MAE over the run", f"{tr.z.mae:.2f} m", "≈ 0.5 m in steady state (Fig. 6)"),
         (
             "command saturated",
-            f"{100 * co['saturated_fraction']:.1f} % of the run "
-            f"(longest {co['longest_saturation_s']:.2f} s)",
+            f"{100 * co.saturated_fraction:.1f} % of the run "
+            f"(longest {co.longest_saturation_s:.2f} s)",
             '"no prolonged saturation" (Fig. 4)',
         ),
     ]
-    for s in m["steps"]:
-        settle = "never" if s["settling_time"] is None else f"{s['settling_time']:.2f} s"
-        rows.append((f"settling after the {s['size']:+g} m step", settle, "< 3 s (§3)"))
+    for s in m.steps:
+        settle = "never" if s.settling_time is None else f"{s.settling_time:.2f} s"
+        rows.append((f"settling after the {s.size:+g} m step", settle, "< 3 s (§3)"))
     lines = ["| quantity | simulated | the paper says |", "|---|---|---|"]
     lines += [f"| {a} | {b} | {c} |" for a, b, c in rows]
     said = sorted({str(w.message) for w in caught})

@@ -58,34 +58,31 @@ for fig in paper_figures(result).values():
 # ## The measured figures beside the paper's claims
 
 # %%
-tr, est, co = metrics["tracking"], metrics["estimation"], metrics["control"]
+tr, est, co = metrics.tracking, metrics.estimation, metrics.control
 settling = ", ".join(
-    f"{s['size']:+g} m step: "
-    + ("never" if s["settling_time"] is None else f"{s['settling_time']:.2f} s")
-    for s in metrics["steps"]
+    f"{s.size:+g} m step: " + ("never" if s.settling_time is None else f"{s.settling_time:.2f} s")
+    for s in metrics.steps
 )
 rows = [
-    ("steady-state depth error", "below 0.05 m", f"depth MAE {tr['z']['mae']:.2f} m over the run"),
+    ("steady-state depth error", "below 0.05 m", f"depth MAE {tr.z.mae:.2f} m over the run"),
     ("settling time", "under 3 s", settling),
-    ("pitch", "within ±0.02 rad", f"max |θ| {tr['theta']['max_abs']:.3f} rad"),
-    ("pitch rate", "below ±0.015 rad/s", f"max |q| {tr['q']['max_abs']:.3f} rad/s"),
+    ("pitch", "within ±0.02 rad", f"max |θ| {tr.theta.max_abs:.3f} rad"),
+    ("pitch rate", "below ±0.015 rad/s", f"max |q| {tr.q.max_abs:.3f} rad/s"),
     (
         "command",
         '"no prolonged saturation"',
-        f"saturated {100 * co['saturated_fraction']:.1f} % of the run, "
-        f"stretches up to {co['longest_saturation_s']:.2f} s",
+        f"saturated {100 * co.saturated_fraction:.1f} % of the run, "
+        f"stretches up to {co.longest_saturation_s:.2f} s",
     ),
     (
         "Fig. 5 error maxima",
         "13 m, 1.24 rad, 1.26 rad/s",
-        f"{tr['z']['max_abs']:.2f} m, {tr['theta']['max_abs']:.3f} rad, "
-        f"{tr['q']['max_abs']:.3f} rad/s",
+        f"{tr.z.max_abs:.2f} m, {tr.theta.max_abs:.3f} rad, {tr.q.max_abs:.3f} rad/s",
     ),
     (
         "Fig. 7 estimation error maxima",
         "±0.25 m, ±0.025 rad, ±0.03 rad/s",
-        f"{est['z']['max_abs']:.3f} m, {est['theta']['max_abs']:.4f} rad, "
-        f"{est['q']['max_abs']:.4f} rad/s",
+        f"{est.z.max_abs:.3f} m, {est.theta.max_abs:.4f} rad, {est.q.max_abs:.4f} rad/s",
     ),
 ]
 table = "| quantity | the paper says | measured |\n|---|---|---|\n"
@@ -139,15 +136,15 @@ print(
 )
 print(
     f"The simulation limit-cycles in saturation: command saturated "
-    f"{100 * co['saturated_fraction']:.1f} % of the run; depth error max "
-    f"{tr['z']['max_abs']:.2f} m, pitch max {tr['theta']['max_abs']:.3f} rad, rate max "
-    f"{tr['q']['max_abs']:.3f} rad/s (the paper's Fig. 5: 13 m, 1.24 rad, 1.26 rad/s)."
+    f"{100 * co.saturated_fraction:.1f} % of the run; depth error max "
+    f"{tr.z.max_abs:.2f} m, pitch max {tr.theta.max_abs:.3f} rad, rate max "
+    f"{tr.q.max_abs:.3f} rad/s (the paper's Fig. 5: 13 m, 1.24 rad, 1.26 rad/s)."
 )
 print(
     f"After 50 s the depth still swings between {z_tail.min():.2f} m and {z_tail.max():.2f} m "
     f"around a 5 m reference: it never settles, against the claimed < 3 s and < 0.05 m."
 )
 print(
-    f"The Kalman filter is fine: estimation error maxima {est['z']['max_abs']:.3f} m, "
-    f"{est['theta']['max_abs']:.4f} rad, {est['q']['max_abs']:.4f} rad/s."
+    f"The Kalman filter is fine: estimation error maxima {est.z.max_abs:.3f} m, "
+    f"{est.theta.max_abs:.4f} rad, {est.q.max_abs:.4f} rad/s."
 )

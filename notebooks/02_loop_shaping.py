@@ -148,8 +148,8 @@ for ax in (ax1, ax2):
     ax.grid(True, alpha=0.3)
     ax.legend(loc="upper right", fontsize="small")
 display(fig, result)
-step = metrics["steps"][0]
-tr = metrics["tracking"]
+step = metrics.steps[0]
+tr = metrics.tracking
 
 # %% [markdown]
 # ## What it found
@@ -162,8 +162,8 @@ print("Passing design: " + "; ".join(
     for k, m in mp.items()) + f"; gate {'PASSED' if gate.passed else 'FAILED'}.")  # fmt: skip
 print(f"Of {len(sweep)} (kp, kd) pairs at ki = {c.ki:g}: {sweep.stable.mean():.1%} stable, "
       f"{meets.mean():.1%} meet GM ≥ 6 dB and PM ≥ 45°.")  # fmt: skip
-settle = "never" if step["settling_time"] is None else f"{step['settling_time']:.1f} s"
+settle = "never" if step.settling_time is None else f"{step.settling_time:.1f} s"
 print(f"Time response of the passing design over the paper's scenario: the 10 m step settles "
-      f"(±{step['band']:.2g} m) in {settle} with {step['overshoot_pct']:.1f} % overshoot; depth "
-      f"RMSE {tr['z']['rmse']:.2f} m, max error {tr['z']['max_abs']:.2f} m; command saturated "
-      f"{100 * metrics['control']['saturated_fraction']:.1f} % of the run.")  # fmt: skip
+      f"(±{step.band:.2g} m) in {settle} with {step.overshoot_pct:.1f} % overshoot; depth "
+      f"RMSE {tr.z.rmse:.2f} m, max error {tr.z.max_abs:.2f} m; command saturated "
+      f"{100 * metrics.control.saturated_fraction:.1f} % of the run.")  # fmt: skip

@@ -58,7 +58,7 @@ print(f"Q = diag{kalman.q_diag}, R = diag"
 
 # %%
 result = design.simulate()
-est = result.metrics()["estimation"]
+est = result.metrics().estimation
 display(fig_estimation_errors(result), result)
 noise = sensor.noise_std
 print(f"measurement noise std: z {noise[0]:.4g} m, θ {noise[1]:.4g} rad, q {noise[2]:.4g} rad/s")
@@ -219,8 +219,8 @@ for name, mc in {**campaigns, **mismatch}.items():
           f"{mc.metrics['estimation.z.rmse'].mean:.4f} m, q "
           f"{mc.metrics['estimation.q.rmse'].mean:.4f} rad/s.")  # fmt: skip
 print(
-    f"One run: estimation RMSE z {est['z']['rmse']:.4f} m, θ {est['theta']['rmse']:.5f} rad, "
-    f"q {est['q']['rmse']:.5f} rad/s against sensor noise {sensor.noise_std[0]:g} m, "
+    f"One run: estimation RMSE z {est.z.rmse:.4f} m, θ {est.theta.rmse:.5f} rad, "
+    f"q {est.q.rmse:.5f} rad/s against sensor noise {sensor.noise_std[0]:g} m, "
     f"{sensor.noise_std[1]:.5f} rad, {sensor.noise_std[2]:g} rad/s."
 )
 print(f"Paper gains with a2_est = 0.5·a2 in one run: {100 * health.above_fraction:.0f} % of the "

@@ -226,17 +226,17 @@ def test_loop_survives_every_fault_at_once_and_reports_them() -> None:
 
 def test_divergence_flag() -> None:
     healthy = simulate(quiet(20.0))
-    assert metrics_dict(healthy)["filter"]["diverging"] is False
+    assert healthy.metrics().filter.diverging is False
     # a filter that believes the sensors 10⁴ times better than they are
     cfg = quiet(20.0)
     overconfident = replace(
         cfg, kalman=replace(cfg.kalman, r_diag=tuple(1e-4 * np.asarray(cfg.kalman.r_diag)))
     )
-    h = metrics_dict(simulate(overconfident))["filter"]
-    assert h["diverging"] is True and h["above_fraction"] > 0.9
+    h = simulate(overconfident).metrics().filter
+    assert h.diverging is True and h.above_fraction > 0.9
     # a sensor stuck from 12 s to the end, behind a gate: the filter locks out
     locked = with_faults(quiet(20.0), stuck_windows=((12.0, 20.0),), nis_gate=GATE_999)
-    assert metrics_dict(simulate(locked))["filter"]["diverging"] is True
+    assert simulate(locked).metrics().filter.diverging is True
 
 
 def test_figures_shade_the_fault_windows() -> None:

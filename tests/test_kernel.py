@@ -169,10 +169,8 @@ def test_one_thread_gives_the_numbers_of_many() -> None:
         np.testing.assert_array_equal(v, np.array(one[k], dtype=float), err_msg=k)
 
 
-def test_the_loops_trajectories_are_the_results_but_the_status() -> None:
-    from dataclasses import fields
-
+def test_the_loops_trajectories_are_the_results() -> None:
     from depth_design.simulation.batch_result import BatchTrajectories
 
-    names = tuple(f.name for f in fields(BatchTrajectories))
-    assert kernel.Trajectories._fields == tuple(n for n in names if n != "status")
+    assert issubclass(BatchTrajectories, kernel.Trajectories)
+    assert BatchTrajectories._fields == kernel.Trajectories._fields

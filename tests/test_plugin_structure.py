@@ -49,9 +49,9 @@ r = dd.simulate(short)
 b = simulate_batch([short])
 ref = r.metrics()
 out["batch_vs_reference"] = max(
-    abs(b.metrics["tracking.z.rmse"][0] - ref["tracking"]["z"]["rmse"]),
-    abs(b.metrics["estimation.z.rmse"][0] - ref["estimation"]["z"]["rmse"]),
-    abs(b.metrics["control.max_abs_delta_cmd"][0] - ref["control"]["max_abs_delta_cmd"]),
+    abs(b.metrics["tracking.z.rmse"][0] - ref.tracking.z.rmse),
+    abs(b.metrics["estimation.z.rmse"][0] - ref.estimation.z.rmse),
+    abs(b.metrics["control.max_abs_delta_cmd"][0] - ref.control.max_abs_delta_cmd),
 )
 batch = simulate_batch([short], keep="trajectories")
 out["trajectory_difference"] = float(np.max(np.abs(batch.trajectories.x[0] - r.x)))

@@ -40,12 +40,13 @@ from ..core.validation import Flag, InstanceOf, PathLike, checked
 from ..estimation.nis import FilterHealth
 from ..simulation.figures import fig_command, fig_depth, fig_estimation_errors, fig_pitch
 from ..simulation.loop import simulate
-from ..simulation.metrics import filter_health, metrics_dict
+from ..simulation.metrics import RunMetrics
 from ..simulation.result import SimulationResult
+from ..simulation.tables import SIGNAL_UNITS
 from ..system.loops import design_loops
 from ..system.models import LoopModels, as_models
 from ..system.warnings import DepthDesignWarning, design_warnings
-from .report import Cell, Report
+from .report import Cell, Report, Section
 from .vehicle_check import SECTION_TITLE, check_on_vehicle
 
 __all__ = [
@@ -114,7 +115,7 @@ LOOP_TITLES = {
 }
 
 
-def _fmt(x: float, unit: str = "", digits: int = 4) -> str:
+def _fmt(x: float | None, unit: str = "", digits: int = 4) -> str:
     if x is None or (isinstance(x, float) and math.isnan(x)):
         return "—"
     if math.isinf(x):
@@ -220,7 +221,7 @@ def design_report(
         # the design's warnings are stated in the summary; not printed again by the run
         warnings.simplefilter("ignore", DepthDesignWarning)
         result = simulate(models)
-    metrics = metrics_dict(result)
+    metrics = result.metrics()
     unstable = [key for key, m in margins.items() if not m.stable]
 
     c = config.controller
@@ -238,7 +239,7 @@ def design_report(
     _margins_section(report, margins)
     _frequency_sections(report, models, loops, margins)
     _time_response_section(report, result, metrics)
-    _filter_section(report, models, result, consistency_runs)
+    _filter_section(report, models, result, metrics.filter, consistency_runs)
     if unstable:
         _limit_cycle_section(report, models, result, unstable)
     if config.schedule.active:
@@ -257,7 +258,7 @@ def _box_section(
 
     wc = worst_case_margins(models, spec, n_samples=samples)
     gate = wc.gate(thresholds)
-    s = report.add_section("Over the parameter box", status="pass" if gate.passed else "fail")
+    s = _gated_section(report, "Over the parameter box", gate)
     s.add_text(
         f"The design as built (law and filter held) on every plant of the box {wc.box.describe()}"
         f": the worst case of each margin, found by optimisation over the box (its vertices, a "
@@ -299,6 +300,11 @@ def _box_section(
     )
 
 
+def _gated_section(report: Report, title: str, gate: GateResult) -> Section:
+    """A new section whose status is the gate's verdict."""
+    return report.add_section(title, status="pass" if gate.passed else "fail")
+
+
 def _gate_table(s: Any, gate: GateResult) -> None:
     """Every check of ``gate``, one row each: what, pass or fail, the message."""
     s.add_table(
@@ -313,7 +319,7 @@ def _schedule_section(report: Report, config: Config, thresholds: MarginRequirem
 
     check = check_schedule(config, fixed_speed=best_fixed_speed(config))
     gate = check.gate(thresholds)
-    s = report.add_section("Over the speed range", status="pass" if gate.passed else "fail")
+    s = _gated_section(report, "Over the speed range", gate)
     s.add_text(
         f"The design's gains are scheduled over forward speed ({check.speeds.size} design "
         f"points, {config.schedule.interpolation} in speed between them). Frozen at each of "
@@ -363,11 +369,11 @@ def _summary_section(
     gate: GateResult,
     margins: dict[str, LoopMargins],
     warned: list[Any],
-    metrics: dict[str, Any],
+    metrics: RunMetrics,
     unstable: list[str],
 ) -> None:
     t = gate.thresholds
-    s = report.add_section("Summary", status="pass" if gate.passed else "fail")
+    s = _gated_section(report, "Summary", gate)
     n_failed = len(gate.failures)
     if gate.passed:
         s.add_text(
@@ -401,11 +407,11 @@ def _summary_section(
             "signed, that of the crossing nearest 0 dB (the gate compares its magnitude)."
         ),
     )
-    tr, co = metrics["tracking"], metrics["control"]
+    z, co = metrics.tracking.z, metrics.control
     s.add_text(
-        f"Over the scenario: depth error max {tr['z']['max_abs']:.3g} m, RMSE "
-        f"{tr['z']['rmse']:.3g} m; command saturated {100 * co['saturated_fraction']:.1f} % "
-        f"of the run (longest {co['longest_saturation_s']:.2f} s)."
+        f"Over the scenario: depth error max {z.max_abs:.3g} m, RMSE {z.rmse:.3g} m; command "
+        f"saturated {100 * co.saturated_fraction:.1f} % of the run (longest "
+        f"{co.longest_saturation_s:.2f} s)."
     )
     for w in warned:
         s.add_text(f"Warning ({w.code}): {w.message}", note=True)
@@ -515,9 +521,7 @@ def _frequency_sections(
         )
 
 
-def _time_response_section(
-    report: Report, result: SimulationResult, metrics: dict[str, Any]
-) -> None:
+def _time_response_section(report: Report, result: SimulationResult, metrics: RunMetrics) -> None:
     s = report.add_section("Closed-loop time response")
     sc = result.config.scenario
     s.add_text(
@@ -528,37 +532,36 @@ def _time_response_section(
     s.add_figure(fig_depth(result), "Reference, true, measured and estimated depth.")
     s.add_figure(fig_command(result), "The rudder command, its limits and the saturated samples.")
     s.add_figure(fig_pitch(result), "Pitch angle: true, measured and estimated.")
-    rows = []
-    units = {"z": "m", "theta": "rad", "q": "rad/s"}
-    for name, st in metrics["tracking"].items():
-        rows.append([name, units[name], st["mae"], st["rmse"], st["bias"], st["std"],
-                     st["max_abs"]])  # fmt: skip
+    rows = [
+        [name, SIGNAL_UNITS[name], st.mae, st.rmse, st.bias, st.std, st.max_abs]
+        for name, st in metrics.tracking.items()
+    ]
     s.add_table(
         ["tracking error", "unit", "MAE", "RMSE", "bias", "STD", "max |e|"],
         rows,
         caption="Over the whole run; the pitch and rate references are 0.",
     )
     steps = [
-        [f"{st['t_step']:g} s", f"{st['size']:+g} m", _fmt(st["rise_time"], " s"),
-         "never" if st["settling_time"] is None else _fmt(st["settling_time"], " s"),
-         f"{st['overshoot_pct']:.1f} %", f"±{st['band']:.3g} m"]
-        for st in metrics["steps"]
+        [f"{st.t_step:g} s", f"{st.size:+g} m", _fmt(st.rise_time, " s"),
+         "never" if st.settling_time is None else _fmt(st.settling_time, " s"),
+         f"{st.overshoot_pct:.1f} %", f"±{st.band:.3g} m"]
+        for st in metrics.steps
     ]  # fmt: skip
     if steps:
         s.add_table(
             ["step at", "size", "rise time 10–90 %", "settling time", "overshoot", "band"],
             steps,
         )
-    co = metrics["control"]
+    co = metrics.control
     s.add_text(
-        f"Command saturated {100 * co['saturated_fraction']:.1f} % of the run, longest stretch "
-        f"{co['longest_saturation_s']:.2f} s; max |δ_cmd| = {co['max_abs_delta_cmd']:.3f} rad "
-        f"(limit {co['u_limit']:.3f} rad)."
+        f"Command saturated {100 * co.saturated_fraction:.1f} % of the run, longest stretch "
+        f"{co.longest_saturation_s:.2f} s; max |δ_cmd| = {co.max_abs_delta_cmd:.3f} rad "
+        f"(limit {co.u_limit:.3f} rad)."
     )
 
 
 def _filter_section(
-    report: Report, models: LoopModels, result: SimulationResult, runs: int
+    report: Report, models: LoopModels, result: SimulationResult, health: FilterHealth, runs: int
 ) -> None:
     config = result.config
     engine = "batch"
@@ -573,7 +576,6 @@ def _filter_section(
         status = "fail"
     else:
         status = "info"
-    health = filter_health(result)
     if health.diverging:
         status = "fail"
     s = report.add_section("Filter consistency", status=status)
@@ -687,8 +689,7 @@ def _limit_cycle_section(
             ["amplitude at the saturation input", f"{p.amplitude:.4g} rad",
              _fmt(meas.first_harmonic["u"], " rad") if meas is not None else "—"],
         ]  # fmt: skip
-        units = {"z": "m", "theta": "rad", "q": "rad/s"}
-        for key, unit in units.items():
+        for key, unit in SIGNAL_UNITS.items():
             measured = meas.first_harmonic.get(key, math.nan) if meas is not None else math.nan
             rows.append([f"amplitude of {key}", _fmt(p.amplitudes.get(key, math.nan), f" {unit}"),
                          _fmt(measured, f" {unit}")])  # fmt: skip

@@ -17,7 +17,6 @@ from ..config.toml import config_to_toml
 from ..core.files import staged_output_dir, write_bytes_atomic, write_text_atomic
 from ..core.validation import ANY, Flag, InstanceOf, IntInterval, PathLike, checked
 from ..simulation.figures import paper_figures
-from ..simulation.metrics import metrics_dict
 from ..simulation.result import SimulationResult
 
 __all__ = ["figure_png", "write_json", "write_simulation"]
@@ -50,7 +49,7 @@ def write_simulation(
     OutputExistsError
         ``out`` is not empty and ``force`` is false.
     """
-    metrics = metrics_dict(result)
+    metrics = result.metrics().to_dict()
     with staged_output_dir(Path(out), force=force) as stage:
         write_text_atomic(stage / "trajectories.csv", result.to_csv())
         write_json(stage / "metrics.json", metrics)

@@ -2,7 +2,7 @@
 
 * :mod:`.loop` — :func:`simulate`, the reference loop on python-control and filterpy;
 * :mod:`.result` — :class:`SimulationResult`, one run sample by sample;
-* :mod:`.metrics` — the indices of a run (``metrics.json``);
+* :mod:`.metrics` — the indices of a run, :class:`RunMetrics` (``metrics.json``);
 * :mod:`.figures` — the paper's seven figures of a run;
 * :mod:`.batch` — :func:`simulate_batch`, B runs side by side (numpy over the runs),
   equal to the reference, with its parts: :mod:`.spec` (what a batch is),
@@ -18,7 +18,7 @@ if TYPE_CHECKING:
     from .batch import KEEP, simulate_batch
     from .batch_result import BatchResult, BatchTrajectories
     from .loop import simulate
-    from .metrics import metrics_dict
+    from .metrics import RunMetrics, metrics_dict, run_metrics
     from .result import TRAJECTORY_COLUMNS, SimulationResult
     from .spec import BatchSpec
     from .streamed import flatten_metrics, metric_names
@@ -29,10 +29,12 @@ __all__ = [
     "BatchResult",
     "BatchSpec",
     "BatchTrajectories",
+    "RunMetrics",
     "SimulationResult",
     "flatten_metrics",
     "metric_names",
     "metrics_dict",
+    "run_metrics",
     "simulate",
     "simulate_batch",
 ]
@@ -43,7 +45,7 @@ __getattr__, __dir__ = lazy_exports(
         ".batch": ("KEEP", "simulate_batch"),
         ".batch_result": ("BatchResult", "BatchTrajectories"),
         ".loop": ("simulate",),
-        ".metrics": ("metrics_dict",),
+        ".metrics": ("RunMetrics", "metrics_dict", "run_metrics"),
         ".result": ("TRAJECTORY_COLUMNS", "SimulationResult"),
         ".spec": ("BatchSpec",),
         ".streamed": ("flatten_metrics", "metric_names"),

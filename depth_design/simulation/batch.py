@@ -77,7 +77,6 @@ Examples
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
@@ -253,8 +252,8 @@ def _concatenate(spec: BatchSpec, parts: list[BatchResult]) -> BatchResult:
     if first.trajectories is not None:
         traj = BatchTrajectories(
             **{
-                f.name: np.concatenate([getattr(p.trajectories, f.name) for p in parts])
-                for f in dataclasses.fields(BatchTrajectories)
+                name: np.concatenate([getattr(p.trajectories, name) for p in parts])
+                for name in BatchTrajectories._fields
             }
         )
     samples = (

@@ -16,6 +16,7 @@ import numpy as np
 from ..core.errors import ConfigError, SimulationDivergedError
 from ..model.scenario import ScenarioSignals
 from . import tables
+from .kernel import Trajectories
 from .result import SimulationResult
 from .spec import BatchSpec
 
@@ -25,9 +26,10 @@ if TYPE_CHECKING:  # pragma: no cover
 __all__ = ["BatchResult", "BatchTrajectories"]
 
 
-@dataclass(frozen=True)
-class BatchTrajectories:
-    """Every sample of every run, leading axis the run, named as in ``SimulationResult``.
+class BatchTrajectories(Trajectories):
+    """Every sample of every run, leading axis the run, named as in ``SimulationResult``
+    (the arrays the compiled loop writes: :class:`~depth_design.simulation.kernel.Trajectories`,
+    an immutable ``NamedTuple``).
 
     Attributes
     ----------
@@ -44,17 +46,7 @@ class BatchTrajectories:
         ``MISSING`` or ``REJECTED``), as in ``SimulationResult.fault_log.status``.
     """
 
-    x: np.ndarray
-    y: np.ndarray
-    x_hat: np.ndarray
-    P_diag: np.ndarray
-    innovation: np.ndarray
-    nis: np.ndarray
-    nees: np.ndarray
-    delta_cmd: np.ndarray
-    u_unsat: np.ndarray
-    saturated: np.ndarray
-    status: np.ndarray
+    __slots__ = ()
 
 
 @dataclass(frozen=True)

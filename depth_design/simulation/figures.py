@@ -9,12 +9,10 @@ left out of the curves and counted in the title.
 
 Examples
 --------
->>> from dataclasses import replace
 >>> from depth_design.config import Config
 >>> from depth_design.simulation.loop import simulate
->>> cfg = Config()
->>> short = replace(cfg.scenario, duration=2.0, steps=((0.5, 1.0),), disturbance=())
->>> r = simulate(replace(cfg, scenario=short))
+>>> short = {"duration": 2.0, "steps": [[0.5, 1.0]], "disturbance": []}
+>>> r = simulate(Config().with_(scenario=short))
 >>> sorted(paper_figures(r))[:3]
 ['fig1_depth', 'fig2_pitch', 'fig3_pitch_rate']
 """
@@ -31,6 +29,7 @@ from ..core.drawable import drawable, off_scale_note, plot_drawable, with_note
 from ..core.errors import ConfigError
 from ..core.validation import HasAttributes, checked
 from .metrics import estimation_errors, result_fault_spans, running_stats, tracking_errors
+from .tables import SIGNAL_UNITS
 
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.figure import Figure
@@ -132,14 +131,15 @@ def fig_command(r: SimulationResult) -> Figure:
 def fig_normalized_errors(r: SimulationResult) -> Figure:
     """Fig. 5: tracking errors of z, θ, q, each divided by its maximum |·|."""
     fig, (ax,) = _figure()
-    units = {"z": "m", "theta": "rad", "q": "rad/s"}
     off = []
     for name, e in tracking_errors(r).items():
         peak = float(np.max(np.abs(e))) or 1.0
         with np.errstate(invalid="ignore"):  # an infinite peak: not drawn, counted below
             curve = e / peak
         off.append(
-            plot_drawable(ax, r.t, curve, lw=0.9, label=f"e_{name} / {peak:.3g} {units[name]}")
+            plot_drawable(
+                ax, r.t, curve, lw=0.9, label=f"e_{name} / {peak:.3g} {SIGNAL_UNITS[name]}"
+            )
         )
     title = "Fig. 5 — normalised tracking errors (divided by their maxima)"
     note = off_scale_note(np.concatenate(off), "samples")
@@ -149,38 +149,56 @@ def fig_normalized_errors(r: SimulationResult) -> Figure:
     return fig
 
 
+def _error_panels(
+    r: SimulationResult,
+    errors: dict[str, np.ndarray],
+    height: float,
+    title: str,
+    draw: Callable[[Any, str, np.ndarray], list[np.ndarray]],
+) -> tuple[Figure, np.ndarray]:
+    """One panel per error signal, stacked: ``draw(ax, name, e)`` draws a signal and returns
+    the off-scale masks of its curves; the title (with the samples not drawn) above the
+    first panel, time below the last."""
+    fig, axes = _figure(len(errors), height)
+    off = []
+    for ax, (name, e) in zip(axes, errors.items(), strict=True):
+        off += draw(ax, name, e)
+        ax.grid(True, alpha=0.3)
+    note = off_scale_note(np.concatenate(off), "samples")
+    axes[0].set_title(with_note(title, note))
+    axes[-1].set_xlabel("time [s]")
+    return fig, axes
+
+
 def fig_running_indices(r: SimulationResult) -> Figure:
     """Fig. 6: running MAE, RMSE, bias and STD of the tracking errors."""
-    fig, axes = _figure(3, 2.6)
-    units = {"z": "m", "theta": "rad", "q": "rad/s"}
-    off = []
-    for ax, (name, e) in zip(axes, tracking_errors(r).items(), strict=True):
-        for index, curve in running_stats(e).items():
-            off.append(plot_drawable(ax, r.t, curve, lw=1.0, label=index.upper()))
-        ax.set(ylabel=f"e_{name} [{units[name]}]")
-        ax.grid(True, alpha=0.3)
+
+    def draw(ax: Any, name: str, e: np.ndarray) -> list[np.ndarray]:
+        off = [
+            plot_drawable(ax, r.t, curve, lw=1.0, label=index.upper())
+            for index, curve in running_stats(e).items()
+        ]
+        ax.set(ylabel=f"e_{name} [{SIGNAL_UNITS[name]}]")
         ax.legend(loc="upper right", fontsize="small", ncols=4)
-    note = off_scale_note(np.concatenate(off), "samples")
-    axes[0].set_title(with_note("Fig. 6 — running error indices over [0, t]", note))
-    axes[-1].set_xlabel("time [s]")
-    return fig
+        return off
+
+    title = "Fig. 6 — running error indices over [0, t]"
+    return _error_panels(r, tracking_errors(r), 2.6, title, draw)[0]
 
 
 def fig_estimation_errors(r: SimulationResult) -> Figure:
     """Fig. 7: estimation errors ``x − x̂`` of z, θ, q."""
-    fig, axes = _figure(3, 2.4)
-    units = {"z": "m", "theta": "rad", "q": "rad/s"}
-    off = []
-    for ax, (name, e) in zip(axes, estimation_errors(r).items(), strict=True):
-        off.append(plot_drawable(ax, r.t, e, lw=0.7))
+
+    def draw(ax: Any, name: str, e: np.ndarray) -> list[np.ndarray]:
+        off = [plot_drawable(ax, r.t, e, lw=0.7)]
         _mark_faults(ax, r)
-        ax.set(ylabel=f"{name} − {name}̂ [{units[name]}]")
-        ax.grid(True, alpha=0.3)
-    note = off_scale_note(np.concatenate(off), "samples")
-    axes[0].set_title(with_note("Fig. 7 — estimation errors (true − estimated)", note))
+        ax.set(ylabel=f"{name} − {name}̂ [{SIGNAL_UNITS[name]}]")
+        return off
+
+    title = "Fig. 7 — estimation errors (true − estimated)"
+    fig, axes = _error_panels(r, estimation_errors(r), 2.4, title, draw)
     if any(result_fault_spans(r).values()):
         axes[0].legend(loc="upper right", fontsize="small")
-    axes[-1].set_xlabel("time [s]")
     return fig
 
 

@@ -168,10 +168,10 @@ class StepScratch(NamedTuple):
 
 class Trajectories(NamedTuple):
     """Every run's trajectories, as the compiled loop writes them (``(B, n, …)``), or
-    zero-sized arrays when they are not kept: the fields of
-    :class:`~depth_design.simulation.batch_result.BatchTrajectories` but ``status`` (which
-    the fault filter keeps), as a ``NamedTuple``, the form numba compiles (a test keeps the
-    two lists equal)."""
+    zero-sized arrays when they are not kept: the one list of the arrays of
+    :class:`~depth_design.simulation.batch_result.BatchTrajectories` (which documents
+    them), as a ``NamedTuple``, the form numba compiles. ``status`` is the fault filter's
+    (the loop leaves it as allocated)."""
 
     x: np.ndarray
     y: np.ndarray
@@ -183,6 +183,7 @@ class Trajectories(NamedTuple):
     delta_cmd: np.ndarray
     u_unsat: np.ndarray
     saturated: np.ndarray
+    status: np.ndarray
 
     @classmethod
     def empty(cls, B: int, n: int, nx: int = 4, ny: int = 3) -> Trajectories:
@@ -193,6 +194,7 @@ class Trajectories(NamedTuple):
             P_diag=np.empty((B, n, nx)), innovation=np.empty((B, n, ny)),
             nis=np.empty((B, n)), nees=np.empty((B, n)), delta_cmd=np.empty((B, n)),
             u_unsat=np.empty((B, n)), saturated=np.empty((B, n), dtype=np.bool_),
+            status=np.zeros((B, n), dtype=np.int8),
         )  # fmt: skip
 
 

@@ -4,6 +4,10 @@ Tracking errors are ``z_ref − z``, ``−theta`` and ``−q`` (the pitch and ra
 references are 0); estimation errors are ``z − ẑ``, ``theta − θ̂`` and
 ``q − q̂``. Running curves are the indices over ``[0, t_k]`` (the paper's Fig. 6).
 
+:func:`run_metrics` measures a run as a :class:`RunMetrics`, one record per block of
+``metrics.json`` (its :meth:`~RunMetrics.to_dict` is that file);
+:func:`metrics_dict` is that JSON form.
+
 Examples
 --------
 >>> import numpy as np
@@ -16,7 +20,7 @@ Examples
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -24,13 +28,17 @@ import numpy as np
 from ..core.validation import Array, HasAttributes, InstanceOf, Interval, checked
 from ..estimation.nis import FilterHealth, filter_divergence
 from ..model.faults import REJECTED, fault_spans, fault_summary
+from . import tables
 
 if TYPE_CHECKING:  # pragma: no cover
     from .result import SimulationResult
 
 __all__ = [
     "SETTLING_BAND_FRACTION",
+    "ControlUse",
     "ErrorStats",
+    "RunMetrics",
+    "SignalErrors",
     "StepFigures",
     "error_stats",
     "estimation_errors",
@@ -38,6 +46,7 @@ __all__ = [
     "filter_health",
     "metrics_dict",
     "result_fault_spans",
+    "run_metrics",
     "running_stats",
     "step_figures",
     "tracking_errors",
@@ -183,8 +192,115 @@ def step_figures(
     return out
 
 
-def _stats_block(errors: dict[str, np.ndarray]) -> dict[str, dict[str, float]]:
-    return {name: asdict(error_stats(e)) for name, e in errors.items()}
+@dataclass(frozen=True)
+class SignalErrors:
+    """The :class:`ErrorStats` of the depth, pitch and pitch-rate errors of a run
+    (``metrics.json``'s ``tracking`` or ``estimation``).
+
+    Attributes
+    ----------
+    z, theta, q : ErrorStats
+        Depth [m], pitch [rad] and pitch rate [rad/s].
+
+    Examples
+    --------
+    >>> e = SignalErrors.of({name: np.array([1.0, -1.0]) for name in ("z", "theta", "q")})
+    >>> e.z.rmse, [name for name, _ in e.items()]
+    (1.0, ['z', 'theta', 'q'])
+    """
+
+    z: ErrorStats
+    theta: ErrorStats
+    q: ErrorStats
+
+    @classmethod
+    def of(cls, errors: dict[str, np.ndarray]) -> SignalErrors:
+        """The statistics of each error signal of ``errors`` (keyed ``z``, ``theta``, ``q``)."""
+        return cls(**{f.name: error_stats(errors[f.name]) for f in fields(cls)})
+
+    def items(self) -> list[tuple[str, ErrorStats]]:
+        """``(name, stats)`` of depth, pitch and pitch rate, in that order."""
+        return [(f.name, getattr(self, f.name)) for f in fields(self)]
+
+    def to_dict(self) -> dict[str, dict[str, float]]:
+        return {name: asdict(stats) for name, stats in self.items()}
+
+
+@dataclass(frozen=True)
+class ControlUse:
+    """How a run used the rudder (``metrics.json``'s ``control``).
+
+    Attributes
+    ----------
+    saturated_fraction : float
+        Fraction of the samples at which the command was clipped.
+    longest_saturation_s : float
+        Longest stretch of consecutive clipped samples [s].
+    max_abs_delta_cmd : float
+        Largest ``|delta_cmd|`` [rad].
+    u_limit : float
+        The command limit [rad].
+    """
+
+    saturated_fraction: float
+    longest_saturation_s: float
+    max_abs_delta_cmd: float
+    u_limit: float
+
+    def to_dict(self) -> dict[str, float]:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class RunMetrics:
+    """Every metric of a run (:func:`run_metrics`), block by block as in ``metrics.json``.
+
+    ``str()`` is a readable table of the errors, the steps, the rudder's use and the
+    filter's health; a notebook shows it as HTML (:mod:`~depth_design.simulation.tables`).
+
+    Attributes
+    ----------
+    tracking : SignalErrors
+        ``z_ref − z``, ``−theta``, ``−q``.
+    estimation : SignalErrors
+        ``z − ẑ``, ``theta − θ̂``, ``q − q̂``.
+    control : ControlUse
+        The rudder's use.
+    filter : FilterHealth
+        The windowed NIS test of the filter (:func:`filter_health`).
+    nis_dof : int
+        Degrees of freedom of the NIS (the measurements).
+    faults : dict
+        The counts and windows of the sensor faults (:func:`fault_metrics`; JSON values).
+    steps : tuple of StepFigures
+        Each reference step's rise time, settling time and overshoot.
+    """
+
+    tracking: SignalErrors
+    estimation: SignalErrors
+    control: ControlUse
+    filter: FilterHealth
+    nis_dof: int
+    faults: dict[str, Any]
+    steps: tuple[StepFigures, ...]
+
+    def to_dict(self) -> dict[str, Any]:
+        """``metrics.json``: tracking, estimation, control, filter (with ``nis_dof``), faults,
+        steps."""
+        return {
+            "tracking": self.tracking.to_dict(),
+            "estimation": self.estimation.to_dict(),
+            "control": self.control.to_dict(),
+            "filter": {"nis_dof": self.nis_dof, **self.filter.to_dict()},
+            "faults": self.faults,
+            "steps": [asdict(s) for s in self.steps],
+        }
+
+    def __str__(self) -> str:
+        return tables.metrics_text(self)
+
+    def _repr_html_(self) -> str:
+        return tables.metrics_html(self)
 
 
 @checked(result=_RESULT)
@@ -233,27 +349,31 @@ def result_fault_spans(result: SimulationResult) -> dict[str, list[tuple[float, 
 
 
 @checked(result=_RESULT)
-def metrics_dict(result: SimulationResult) -> dict[str, Any]:
+def run_metrics(result: SimulationResult) -> RunMetrics:
     """Everything of ``metrics.json``: tracking, estimation, control, filter, faults, steps.
 
-    ``"filter"`` holds the windowed NIS test (:func:`filter_health`, with
-    ``"diverging"``); ``"faults"`` the counts and windows of the sensor faults
-    (:func:`fault_metrics`).
+    ``filter`` holds the windowed NIS test (:func:`filter_health`); ``faults`` the
+    counts and windows of the sensor faults (:func:`fault_metrics`).
     """
     ts = result.config.scenario.ts
     s = result.signals
-    return {
-        "tracking": _stats_block(tracking_errors(result)),
-        "estimation": _stats_block(estimation_errors(result)),
-        "control": {
-            "saturated_fraction": float(np.mean(result.saturated)),
-            "longest_saturation_s": _longest_run(result.saturated) * ts,
-            "max_abs_delta_cmd": float(np.max(np.abs(result.delta_cmd))),
-            "u_limit": result.config.controller.u_limit,
-        },
-        "filter": {"nis_dof": 3, **filter_health(result).to_dict()},
-        "faults": fault_metrics(result),
-        "steps": [
-            asdict(f) for f in step_figures(s.t, result.x[:, 0], s.z_ref, s.z_base, s.step_indices)
-        ],
-    }
+    return RunMetrics(
+        tracking=SignalErrors.of(tracking_errors(result)),
+        estimation=SignalErrors.of(estimation_errors(result)),
+        control=ControlUse(
+            saturated_fraction=float(np.mean(result.saturated)),
+            longest_saturation_s=_longest_run(result.saturated) * ts,
+            max_abs_delta_cmd=float(np.max(np.abs(result.delta_cmd))),
+            u_limit=result.config.controller.u_limit,
+        ),
+        filter=filter_health(result),
+        nis_dof=3,
+        faults=fault_metrics(result),
+        steps=tuple(step_figures(s.t, result.x[:, 0], s.z_ref, s.z_base, s.step_indices)),
+    )
+
+
+@checked(result=_RESULT)
+def metrics_dict(result: SimulationResult) -> dict[str, Any]:
+    """``metrics.json`` of a run: :func:`run_metrics` as JSON (``RunMetrics.to_dict``)."""
+    return run_metrics(result).to_dict()

@@ -18,7 +18,7 @@ from ..model.faults import FaultLog
 from ..model.scenario import ScenarioSignals
 from ..system.models import LoopModels
 from . import tables
-from .metrics import metrics_dict
+from .metrics import RunMetrics, run_metrics
 
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.figure import Figure
@@ -110,9 +110,10 @@ class SimulationResult:
         lines += [",".join(repr(float(v)) for v in row) for row in data]
         return "\n".join(lines) + "\n"
 
-    def metrics(self) -> dict[str, Any]:
-        """Every metric of ``metrics.json`` (:func:`~.metrics.metrics_dict`)."""
-        return metrics_dict(self)
+    def metrics(self) -> RunMetrics:
+        """Every metric of ``metrics.json``, as named fields (:func:`~.metrics.run_metrics`;
+        its ``to_dict()`` is the file)."""
+        return run_metrics(self)
 
     def _repr_html_(self) -> str:
         return tables.run_html(self)

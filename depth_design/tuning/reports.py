@@ -7,7 +7,7 @@ integral action keeps) and its end error, the largest over the last :data:`HOLD_
 
 :func:`scenario_report` measures the paper scenario (the design's own
 ``[scenario]``): the blocks of ``metrics.json``
-(:func:`~depth_design.simulation.metrics.metrics_dict`: tracking, estimation, control,
+(:class:`~depth_design.simulation.metrics.RunMetrics`: tracking, estimation, control,
 filter, faults, steps), each as a record with named fields, and ``rmse_z_30_40``: the
 RMSE of the true depth error ``z_ref − z`` over ``30 s ≤ t < 40 s`` (:func:`rmse_window`),
 after the first step has settled and the 15–17 s disturbance has been rejected, and
@@ -31,24 +31,20 @@ Examples
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from typing import Any
 
 import numpy as np
 
-from ..estimation.nis import FilterHealth
-from ..simulation.metrics import ErrorStats, StepFigures, metrics_dict
+from ..simulation.metrics import RunMetrics, run_metrics
 from ..simulation.result import SimulationResult
 from .time_scale import RMSE_WINDOW_S, rmse_window_s
 
 __all__ = [
     "HOLD_END_S",
     "HOLD_TAIL_S",
-    "ControlUse",
     "HoldReport",
     "ScenarioReport",
-    "SignalErrors",
     "hold_report",
     "rmse_window",
     "scenario_report",
@@ -96,100 +92,23 @@ def hold_report(result: SimulationResult) -> HoldReport:
 
 
 @dataclass(frozen=True)
-class SignalErrors:
-    """The :class:`~depth_design.simulation.metrics.ErrorStats` of the depth, pitch and
-    pitch-rate errors of a run (``metrics.json``'s ``tracking`` or ``estimation``).
+class ScenarioReport(RunMetrics):
+    """The metrics of a scenario run (:func:`scenario_report`): its
+    :class:`~depth_design.simulation.metrics.RunMetrics`, block by block, and the RMSE of
+    the settled stretch.
 
     Attributes
     ----------
-    z, theta, q : ErrorStats
-        Depth [m], pitch [rad] and pitch rate [rad/s].
-    """
-
-    z: ErrorStats
-    theta: ErrorStats
-    q: ErrorStats
-
-    @classmethod
-    def from_dict(cls, block: Mapping[str, Mapping[str, float]]) -> SignalErrors:
-        """The record of a ``tracking`` or ``estimation`` block of ``metrics.json``."""
-        return cls(**{name: ErrorStats(**block[name]) for name in ("z", "theta", "q")})
-
-    def to_dict(self) -> dict[str, dict[str, float]]:
-        return {"z": asdict(self.z), "theta": asdict(self.theta), "q": asdict(self.q)}
-
-
-@dataclass(frozen=True)
-class ControlUse:
-    """How a run used the rudder (``metrics.json``'s ``control``).
-
-    Attributes
-    ----------
-    saturated_fraction : float
-        Fraction of the samples at which the command was clipped.
-    longest_saturation_s : float
-        Longest stretch of consecutive clipped samples [s].
-    max_abs_delta_cmd : float
-        Largest ``|delta_cmd|`` [rad].
-    u_limit : float
-        The command limit [rad].
-    """
-
-    saturated_fraction: float
-    longest_saturation_s: float
-    max_abs_delta_cmd: float
-    u_limit: float
-
-    def to_dict(self) -> dict[str, float]:
-        return asdict(self)
-
-
-@dataclass(frozen=True)
-class ScenarioReport:
-    """The metrics of a scenario run (:func:`scenario_report`), block by block.
-
-    Attributes
-    ----------
-    tracking : SignalErrors
-        ``z_ref − z``, ``−theta``, ``−q``.
-    estimation : SignalErrors
-        ``z − ẑ``, ``theta − θ̂``, ``q − q̂``.
-    control : ControlUse
-        The rudder's use.
-    filter : FilterHealth
-        The windowed NIS test of the filter.
-    nis_dof : int
-        Degrees of freedom of the NIS (the measurements).
-    faults : dict
-        The counts and windows of the sensor faults
-        (:func:`~depth_design.simulation.metrics.fault_metrics`; JSON values).
-    steps : tuple of StepFigures
-        Each reference step's rise time, settling time and overshoot.
     rmse_z_30_40 : float or None
         RMSE of ``z_ref − z`` over the window of :func:`~.time_scale.rmse_window_s` [m]
         (30–40 s for the paper's vehicle); None when the run has no sample in it.
     """
 
-    tracking: SignalErrors
-    estimation: SignalErrors
-    control: ControlUse
-    filter: FilterHealth
-    nis_dof: int
-    faults: dict[str, Any]
-    steps: tuple[StepFigures, ...]
     rmse_z_30_40: float | None
 
     def to_dict(self) -> dict[str, Any]:
         """``metrics.json``'s blocks and ``rmse_z_30_40``, as ``tune --json`` prints them."""
-        return {
-            "tracking": self.tracking.to_dict(),
-            "estimation": self.estimation.to_dict(),
-            "control": self.control.to_dict(),
-            "filter": {"nis_dof": self.nis_dof, **self.filter.to_dict()},
-            "faults": self.faults,
-            "steps": [asdict(s) for s in self.steps],
-            "rmse_z_30_40": self.rmse_z_30_40,
-        }
+        return {**super().to_dict(), "rmse_z_30_40": self.rmse_z_30_40}
 
 
 def rmse_window(
@@ -212,26 +131,19 @@ def rmse_window(
 
 
 def scenario_report(result: SimulationResult) -> ScenarioReport:
-    """The metrics of a scenario run (:func:`~depth_design.simulation.metrics.metrics_dict`,
-    its blocks as records), with ``rmse_z_30_40``.
+    """The metrics of a scenario run (:func:`~depth_design.simulation.metrics.run_metrics`),
+    with ``rmse_z_30_40``.
 
     ``rmse_z_30_40`` is ``None`` when the run has no sample in the window (30–40 s for the
     paper's vehicle, stretched for a slower one:
     :func:`~depth_design.tuning.time_scale.rmse_window_s`).
     """
-    m = metrics_dict(result)
+    m = run_metrics(result)
     t = result.t
     window = rmse_window_s(result.config)
     inside = (t >= window[0]) & (t < window[1])
     err = result.z_ref - result.x[:, 0]
-    health = {k: v for k, v in m["filter"].items() if k != "nis_dof"}
     return ScenarioReport(
-        tracking=SignalErrors.from_dict(m["tracking"]),
-        estimation=SignalErrors.from_dict(m["estimation"]),
-        control=ControlUse(**m["control"]),
-        filter=FilterHealth(**health),
-        nis_dof=m["filter"]["nis_dof"],
-        faults=m["faults"],
-        steps=tuple(StepFigures(**s) for s in m["steps"]),
+        **{f.name: getattr(m, f.name) for f in fields(m)},
         rmse_z_30_40=rmse_window(t, err, window) if np.any(inside) else None,
     )
