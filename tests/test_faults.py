@@ -64,7 +64,7 @@ def test_default_is_no_fault_and_a_gate_that_never_fires_changes_nothing() -> No
     base = simulate(cfg)
     assert not cfg.faults.any
     assert np.all(base.fault_log.status == UPDATED)
-    m = metrics_dict(base)["faults"]
+    m = base.metrics().faults
     assert m["configured"] is False and m["filter"]["prediction_only"] == 0
     gated = simulate(with_faults(cfg, nis_gate=1e300))
     for name in ("x", "y", "x_hat", "P_diag", "delta_cmd"):
@@ -119,7 +119,7 @@ def test_stuck_sensor_repeats_its_last_reading() -> None:
         np.testing.assert_array_equal(r.y[k], r.y[k0 - 1])
     assert not np.array_equal(r.y[k1], r.y[k0 - 1])
     assert np.all(r.fault_log.status[k0:k1] == UPDATED)  # no gate: the filter believes it
-    assert metrics_dict(r)["faults"]["stuck"]["samples"] == k1 - k0
+    assert r.metrics().faults["stuck"]["samples"] == k1 - k0
 
 
 def test_gate_rejects_a_stuck_sensor_while_the_vehicle_moves() -> None:
@@ -131,7 +131,7 @@ def test_gate_rejects_a_stuck_sensor_while_the_vehicle_moves() -> None:
     # the vehicle is in its limit cycle (pitch rate up to ~1 rad/s): the frozen
     # reading is soon many standard deviations from the prediction
     assert rejected.sum() > 0.8 * (k1 - k0)
-    gate = metrics_dict(r)["faults"]["gate"]
+    gate = r.metrics().faults["gate"]
     assert gate["rejected_stuck"] == rejected.sum() and gate["rejected_healthy"] < 5
     assert np.max(np.abs(r.x[k0:k1, 0] - r.x_hat[k0:k1, 0])) < 0.5
 
@@ -165,7 +165,7 @@ def test_nis_gate_removes_outliers_from_the_estimate() -> None:
     ungated = estimation_rmse(with_faults(base, **spiky))
     gated_cfg = with_faults(base, nis_gate=GATE_999, **spiky)
     gated = estimation_rmse(gated_cfg)
-    m = metrics_dict(simulate(gated_cfg))["faults"]
+    m = simulate(gated_cfg).metrics().faults
     print(
         f"\ndepth estimation RMSE: clean {clean:.4f} m, outliers {ungated:.4f} m, "
         f"outliers + gate {gated:.4f} m; spikes {m['outliers']['samples']}, rejected "
@@ -324,7 +324,7 @@ def test_the_gate_gives_way_after_max_rejections_and_ends_a_lock_out() -> None:
 
     assert _longest_run(locked.fault_log.status == REJECTED) > 50  # over a second: a lock-out
     assert _longest_run(guarded.fault_log.status == REJECTED) <= 5
-    m = metrics_dict(guarded)["faults"]["gate"]
+    m = guarded.metrics().faults["gate"]
     assert m["max_rejections"] == 5 and m["reacquired"] == int(guarded.fault_log.reacquired.sum())
     assert m["reacquired"] > 0
     # each step the gate gave way on comes right after 5 rejections in a row
