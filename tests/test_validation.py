@@ -182,6 +182,7 @@ def _valid_arguments(tmp: Path) -> dict[str, dict[str, Any]]:
         "simulation.metrics.tracking_errors": {"result": result},
         "simulation.metrics.estimation_errors": {"result": result},
         "simulation.metrics.metrics_dict": {"result": result},
+        "simulation.metrics.run_metrics": {"result": result},
         "simulation.figures.paper_figures": {"result": result},
         "simulation.figures.run_figure": {"r": result},
         "simulation.figures.batch_depth_figure": {"b": simulate_batch([cfg], keep="trajectories")},
