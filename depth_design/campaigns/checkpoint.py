@@ -57,7 +57,7 @@ from ..config.config import Config
 from ..config.toml import config_sha256
 from ..core.errors import ConfigError
 from ..core.files import write_bytes_atomic, write_text_atomic
-from ..core.resume import check_same_key, json_array, json_from_array
+from ..core.resume import check_same_key, json_from_array, npz_bytes
 from .chunks import ChunkResult
 
 __all__ = ["FORMAT", "Checkpoint", "StoredChunk", "campaign_key", "checkpoint_dir"]
@@ -159,12 +159,11 @@ class Checkpoint:
             "nees_available": part.nees_available,
             "filter_settled_step": part.filter_settled_step,
         }
-        arrays["meta"] = json_array(meta)
-        buf = io.BytesIO()
-        np.savez(buf, allow_pickle=False, **arrays)
+        data = npz_bytes(arrays, meta)
         path = self.path / f"chunk-{part.start:012d}.npz"
-        write_bytes_atomic(path, buf.getvalue())
-        return StoredChunk.read(path, buf)  # described from the bytes written, not read back
+        write_bytes_atomic(path, data)
+        # described from the bytes written, not read back
+        return StoredChunk.read(path, io.BytesIO(data))
 
     def discard(self) -> None:
         """Remove the checkpoint (the campaign finished, or starts again)."""

@@ -17,6 +17,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "add_config_argument",
+    "add_margin_arguments",
     "add_output_arguments",
     "add_threshold_arguments",
     "checked_number",
@@ -73,20 +74,36 @@ def add_output_arguments(
     parser.add_argument("--force", action="store_true", help="replace a non-empty output folder")
 
 
-def add_threshold_arguments(parser: argparse.ArgumentParser, helps: tuple[str, str, str]) -> None:
-    """``--min-gm-db X``, ``--min-pm-deg Y`` and ``--min-disk-margin Z``, the margin
-    thresholds with :class:`~depth_design.analysis.gate.GateThresholds`' defaults (no disk
-    margin), each with its help in ``helps``."""
-    from ..analysis.gate import GateThresholds
+def add_margin_arguments(parser: argparse.ArgumentParser, gm_help: str, pm_help: str) -> None:
+    """``--min-gm-db X`` and ``--min-pm-deg Y``, the smallest gain and phase margins, with
+    the requirements' defaults (:data:`~depth_design.analysis.requirements.DEFAULT_MIN_GM_DB`,
+    :data:`~depth_design.analysis.requirements.DEFAULT_MIN_PM_DEG`); each help may show the
+    default as ``%(default)g``.
 
-    defaults = GateThresholds()
-    flags = (
-        ("--min-gm-db", defaults.min_gm_db, "X"),
-        ("--min-pm-deg", defaults.min_pm_deg, "Y"),
-        ("--min-disk-margin", None, "Z"),
+    Examples
+    --------
+    >>> p = argparse.ArgumentParser()
+    >>> add_margin_arguments(p, "gain margin (default %(default)g)", "phase margin")
+    >>> p.parse_args(["--min-pm-deg", "30"])
+    Namespace(min_gm_db=6.0, min_pm_deg=30.0)
+    """
+    from ..analysis.requirements import DEFAULT_MIN_GM_DB, DEFAULT_MIN_PM_DEG
+
+    parser.add_argument(
+        "--min-gm-db", type=float, default=DEFAULT_MIN_GM_DB, metavar="X", help=gm_help
     )
-    for (flag, default, metavar), text in zip(flags, helps, strict=True):
-        parser.add_argument(flag, type=float, default=default, metavar=metavar, help=text)
+    parser.add_argument(
+        "--min-pm-deg", type=float, default=DEFAULT_MIN_PM_DEG, metavar="Y", help=pm_help
+    )
+
+
+def add_threshold_arguments(parser: argparse.ArgumentParser, helps: tuple[str, str, str]) -> None:
+    """:func:`add_margin_arguments`' ``--min-gm-db X`` and ``--min-pm-deg Y``, then
+    ``--min-disk-margin Z`` (no disk margin by default): the thresholds of
+    :class:`~depth_design.analysis.gate.GateThresholds`, each with its help in ``helps``."""
+    gm_help, pm_help, disk_help = helps
+    add_margin_arguments(parser, gm_help, pm_help)
+    parser.add_argument("--min-disk-margin", type=float, default=None, metavar="Z", help=disk_help)
 
 
 def thresholds_from_args(args: argparse.Namespace) -> GateThresholds:

@@ -10,31 +10,28 @@ from typing import Any
 from ..config.toml import config_to_toml, load_config
 from ..core.errors import ConfigError
 from ..core.files import check_output_dir, staged_output_dir, write_bytes_atomic, write_text_atomic
+from ._common import add_output_arguments, command_parser
+
+HELP = "compare designs on the margins, steps of 0.2–30 m, the hold run and the scenario"
+DESCRIPTION = """
+Margins of every loop, the noise-free steps of 0.2–30 m, the hold run and the
+paper scenario of each design: by default the paper's gains and the tuned PID,
+cascade and LQI of examples/. Prints a table; --out also writes comparison.json,
+comparison.md, depth_responses.png and each design's config.
+"""
 
 
 def add_parser(sub: Any) -> None:
-    p = sub.add_parser(
-        "compare",
-        help="compare designs on the margins, steps of 0.2–30 m, the hold run and the scenario",
-        description=(
-            "Margins of every loop, the noise-free steps of 0.2–30 m, the hold run and the "
-            "paper scenario of each design: by "
-            "default the paper's gains and the tuned PID, cascade and LQI of examples/. "
-            "Prints a table; --out also writes comparison.json, comparison.md, "
-            "depth_responses.png and each design's config."
-        ),
-    )
+    p = command_parser(sub, "compare", run, help=HELP, description=DESCRIPTION)
     p.add_argument("--design", action="append", default=None, metavar="NAME=FILE",
                    help="compare this design instead of the defaults (repeatable)")  # fmt: skip
     p.add_argument("--examples", type=Path, default=None, metavar="DIR",
                    help="folder of the tuned designs (default: examples/ of the source tree)",
                    )  # fmt: skip
-    p.add_argument("--out", type=Path, default=None, metavar="DIR", help="output folder")
-    p.add_argument("--force", action="store_true", help="replace a non-empty output folder")
+    add_output_arguments(p, required=False)
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--markdown", action="store_true",
                    help="print the README's tables (summary, step sweep, hold run)")  # fmt: skip
-    p.set_defaults(run=run)
 
 
 def _designs(args: argparse.Namespace) -> dict[str, Any]:

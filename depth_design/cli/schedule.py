@@ -16,13 +16,9 @@ import json
 import math
 import sys
 import time
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
-from ..analysis.requirements import DEFAULT_MIN_GM_DB, DEFAULT_MIN_PM_DEG
-from ._common import add_output_arguments, command_parser, config_from_args
-
-if TYPE_CHECKING:
-    pass
+from ._common import add_margin_arguments, add_output_arguments, command_parser, config_from_args
 
 __all__ = ["add_parser", "run"]
 
@@ -76,21 +72,10 @@ def add_parser(sub: Any) -> None:
         "or (default) the best one, whose gains held at every speed keep the best worst case "
         "(stable everywhere, then the largest lowest |PM|, then the largest lowest GM)",
     )
-    p.add_argument(
-        "--min-gm-db",
-        type=float,
-        default=DEFAULT_MIN_GM_DB,
-        metavar="X",
-        help=f"the tuner's gain-margin requirement at each speed [dB] (default "
-        f"{DEFAULT_MIN_GM_DB:g})",
-    )
-    p.add_argument(
-        "--min-pm-deg",
-        type=float,
-        default=DEFAULT_MIN_PM_DEG,
-        metavar="Y",
-        help=f"the tuner's phase-margin requirement at each speed [deg] (default "
-        f"{DEFAULT_MIN_PM_DEG:g})",
+    add_margin_arguments(
+        p,
+        "the tuner's gain-margin requirement at each speed [dB] (default %(default)g)",
+        "the tuner's phase-margin requirement at each speed [deg] (default %(default)g)",
     )
     p.add_argument("--seed", type=int, default=0, help="the tuner's seed (default 0)")
     p.add_argument(

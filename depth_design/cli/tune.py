@@ -13,33 +13,47 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from ..analysis.requirements import DEFAULT_MIN_GM_DB, DEFAULT_MIN_PM_DEG
 from ..config.toml import config_to_toml
 from ..control.registry import STRUCTURES
 from ..core.errors import ConfigError, OutputExistsError
 from ..core.files import write_text_atomic
 from ..system.warnings import design_warnings
-from ._common import add_config_argument, config_from_args
+from ._common import add_config_argument, add_margin_arguments, command_parser, config_from_args
 
 if TYPE_CHECKING:
     from ..tuning.result import TuningResult
 
 
+HELP = "tune a PID, cascade or LQI under margin constraints (or place a PID's crossover)"
+DESCRIPTION = """
+Search the design that minimises the nonlinear loop's cost (ITAE of noise-free
+steps of 0.2-30 m, of a hold run with a persistent offset and of the scenario,
+plus saturated time) subject to stability, gain and phase margins on the
+continuous, discrete and estimator loops and the structure's time-domain
+requirements (PID: the hold run ends within 0.03 m; cascade, LQI: every step of
+0.2-20 m settles within 6 s with at most 5 %% overshoot), with scipy's
+differential evolution (seeded). --crossover/--target-pm places a PID's gain
+crossover analytically instead. Exit 1 when the request is infeasible.
+"""
+
+#: The numeric options after the margins, in the order of ``--help``: flag, type,
+#: default, metavar and help.
+_NUMBERS: tuple[tuple[str, type, float | None, str, str], ...] = (
+    ("--max-ms", float, None, "M", "largest peak sensitivity Ms (default: not constrained)"),
+    ("--min-disk-margin", float, None, "D", "smallest disk margin α (default: not constrained)"),
+    ("--seed", int, 0, "S", "seed of the search"),
+    ("--maxiter", int, None, "N", "generations of the evolution (default 40)"),
+    ("--popsize", int, None, "P", "population multiplier (default 10 for pid, 8 otherwise)"),
+    ("--crossover", float, None, "W", "analytic PID: gain crossover [rad/s] (with --target-pm)"),
+    ("--target-pm", float, None, "P", "analytic PID: phase margin at the crossover [deg]"),
+    ("--budget", float, None, "SECONDS",
+     "stop the search after SECONDS and keep the best feasible design found so far (default: "
+     "no limit)"),
+)  # fmt: skip
+
+
 def add_parser(sub: Any) -> None:
-    p = sub.add_parser(
-        "tune",
-        help="tune a PID, cascade or LQI under margin constraints (or place a PID's crossover)",
-        description=(
-            "Search the design that minimises the nonlinear loop's cost (ITAE of noise-free "
-            "steps of 0.2-30 m, of a hold run with a persistent offset and of the scenario, "
-            "plus saturated time) subject to stability, gain and phase margins on the "
-            "continuous, discrete and estimator loops and the structure's time-domain "
-            "requirements (PID: the hold run ends within 0.03 m; cascade, LQI: every step of "
-            "0.2-20 m settles within 6 s with at most 5 %% overshoot), with scipy's "
-            "differential evolution (seeded). --crossover/--target-pm places a PID's gain "
-            "crossover analytically instead. Exit 1 when the request is infeasible."
-        ),
-    )
+    p = command_parser(sub, "tune", run, help=HELP, description=DESCRIPTION)
     p.add_argument("--structure", choices=sorted(STRUCTURES), default="pid",
                    help="control structure to tune (default pid)")  # fmt: skip
     add_config_argument(p)
@@ -47,28 +61,10 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--write-config", type=Path, metavar="OUT.toml",
                    help="write the complete tuned configuration")  # fmt: skip
     p.add_argument("--force", action="store_true", help="replace an existing --write-config file")
-    p.add_argument("--min-gm-db", type=float, default=DEFAULT_MIN_GM_DB, metavar="X",
-                   help=f"smallest gain margin both ways [dB] (default "
-                        f"{DEFAULT_MIN_GM_DB:g})")  # fmt: skip
-    p.add_argument("--min-pm-deg", type=float, default=DEFAULT_MIN_PM_DEG, metavar="Y",
-                   help=f"smallest phase margin [deg] (default "
-                        f"{DEFAULT_MIN_PM_DEG:g})")  # fmt: skip
-    p.add_argument("--max-ms", type=float, default=None, metavar="M",
-                   help="largest peak sensitivity Ms (default: not constrained)")  # fmt: skip
-    p.add_argument("--min-disk-margin", type=float, default=None, metavar="D",
-                   help="smallest disk margin α (default: not constrained)")  # fmt: skip
-    p.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the search")
-    p.add_argument("--maxiter", type=int, default=None, metavar="N",
-                   help="generations of the evolution (default 40)")  # fmt: skip
-    p.add_argument("--popsize", type=int, default=None, metavar="P",
-                   help="population multiplier (default 10 for pid, 8 otherwise)")  # fmt: skip
-    p.add_argument("--crossover", type=float, default=None, metavar="W",
-                   help="analytic PID: gain crossover [rad/s] (with --target-pm)")  # fmt: skip
-    p.add_argument("--target-pm", type=float, default=None, metavar="P",
-                   help="analytic PID: phase margin at the crossover [deg]")  # fmt: skip
-    p.add_argument("--budget", type=float, default=None, metavar="SECONDS",
-                   help="stop the search after SECONDS and keep the best feasible design "
-                        "found so far (default: no limit)")  # fmt: skip
+    add_margin_arguments(p, "smallest gain margin both ways [dB] (default %(default)g)",
+                         "smallest phase margin [deg] (default %(default)g)")  # fmt: skip
+    for flag, kind, default, metavar, text in _NUMBERS:
+        p.add_argument(flag, type=kind, default=default, metavar=metavar, help=text)
     p.add_argument("--resume", action="store_true",
                    help="go on with the interrupted search of the same command (its state is "
                         "kept beside --write-config after each generation) and give the design "
@@ -84,7 +80,6 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--progress", action="store_true",
                    help="show the progress bar on stderr even when it is not a terminal or "
                         "with --json (default: on a terminal, without --json)")  # fmt: skip
-    p.set_defaults(run=run)
 
 
 def _f(x: float | None, digits: int = 2) -> str:

@@ -4,9 +4,9 @@
 --write-config`` (:mod:`depth_design.tuning.checkpoint`) keep the state of an
 interrupted run with a key that says which run it is (the configuration's SHA-256,
 the seed, the run's settings). :func:`check_same_key` refuses, in one line naming the
-first field that differs and both values, to resume another run; :func:`json_array`
-and :func:`json_from_array` keep a JSON document as an array of an ``.npz`` beside the
-numbers.
+first field that differs and both values, to resume another run; :func:`npz_bytes`
+writes the state's arrays and its JSON description as one ``.npz``, whose description
+:func:`json_from_array` reads back (:func:`json_array` keeps it as an array).
 
 Examples
 --------
@@ -18,10 +18,14 @@ Examples
 --resume: the interrupted campaign in 'out' has seed 1, this one 2
 >>> json_from_array(json_array({"a": [1, 2]}))
 {'a': [1, 2]}
+>>> with np.load(io.BytesIO(npz_bytes({"x": np.arange(3)}, {"n": 3}))) as kept:
+...     kept["x"].tolist(), json_from_array(kept["meta"])
+([0, 1, 2], {'n': 3})
 """
 
 from __future__ import annotations
 
+import io
 import json
 from collections.abc import Mapping
 from typing import Any
@@ -30,7 +34,7 @@ import numpy as np
 
 from .errors import ConfigError
 
-__all__ = ["check_same_key", "describe_key_value", "json_array", "json_from_array"]
+__all__ = ["check_same_key", "describe_key_value", "json_array", "json_from_array", "npz_bytes"]
 
 
 def describe_key_value(field: str, value: Any) -> str:
@@ -69,3 +73,12 @@ def json_array(doc: Any) -> np.ndarray:
 def json_from_array(array: np.ndarray) -> Any:
     """The document of :func:`json_array`."""
     return json.loads(bytes(array).decode("utf-8"))
+
+
+def npz_bytes(arrays: Mapping[str, np.ndarray], meta: Any) -> bytes:
+    """The bytes of an ``.npz`` (no pickle, uncompressed) of ``arrays`` and, as its member
+    ``meta``, the JSON document ``meta`` (:func:`json_array`): a resumable run's state, to
+    be written whole (:func:`~depth_design.core.files.write_bytes_atomic`)."""
+    buf = io.BytesIO()
+    np.savez(buf, allow_pickle=False, **arrays, meta=json_array(meta))
+    return buf.getvalue()

@@ -19,6 +19,8 @@ Examples
 >>> chk = check_schedule(sched, refine=2)
 >>> chk.fine.tolist(), sorted(chk.worst()["scheduled"])
 ([8.0, 10.0, 12.0], ['continuous', 'discrete', 'estimator_loop'])
+>>> best_fixed_speed(sched, refine=2) in (8.0, 12.0)
+True
 """
 
 from __future__ import annotations
@@ -255,16 +257,8 @@ def best_fixed_speed(
     Each design point's design is frozen at every speed of the grid (as the fixed-gain
     design of :func:`check_schedule`) and ranked by, in order: stable at every speed on
     every loop; the largest lowest ``|PM|`` over the loops and speeds; the largest lowest
-    upper gain margin. Ties go to the slower design point.
-
-    Examples
-    --------
-    >>> from depth_design.config import Config
-    >>> from depth_design.scheduling.design import design_schedule
-    >>> cfg = Config().with_(controller={"structure": "lqi"})
-    >>> sched = design_schedule(cfg, [8.0, 12.0], design="lqr").config
-    >>> best_fixed_speed(sched, refine=2) in (8.0, 12.0)
-    True
+    upper gain margin. Ties go to the slower design point. The module's example, on the
+    schedule it checks, finds it.
     """
     speeds, fine = schedule_speeds(config, refine)
     best, best_key = float(speeds[0]), None

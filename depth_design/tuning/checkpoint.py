@@ -27,7 +27,6 @@ Examples
 from __future__ import annotations
 
 import contextlib
-import io
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -39,7 +38,7 @@ from ..config.config import Config
 from ..config.toml import config_sha256
 from ..core.errors import ConfigError
 from ..core.files import write_bytes_atomic
-from ..core.resume import check_same_key, json_array, json_from_array
+from ..core.resume import check_same_key, json_from_array, npz_bytes
 from .resumable import SearchState
 from .settings import RobustRound
 
@@ -112,10 +111,7 @@ class SearchCheckpoint:
             arrays.update({f"a{i}": kept.state.arrays[n] for i, n in enumerate(names)})
             meta["state"] = {"generation": kept.state.generation, "arrays": names,
                              "rng": kept.state.rng, "nfev": kept.state.nfev}  # fmt: skip
-        arrays["meta"] = json_array(meta)
-        buf = io.BytesIO()
-        np.savez(buf, allow_pickle=False, **arrays)
-        write_bytes_atomic(self.path, buf.getvalue())
+        write_bytes_atomic(self.path, npz_bytes(arrays, meta))
 
     def load(self, key: dict[str, Any]) -> KeptSearch:
         """Where the interrupted search of ``key`` stands.
