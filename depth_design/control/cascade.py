@@ -55,16 +55,8 @@ import numpy as np
 
 from ..core.params import param
 from ..core.validation import Interval, validate_dataclass
-from .base import (
-    CONTROL_LAW_INPUTS,
-    LawContext,
-    LawSignals,
-    StepWriter,
-    relabel,
-    saturation_block,
-)
+from .base import CONTROL_LAW_INPUTS, LawContext, LawSignals, StepWriter
 from .reference import (
-    REFERENCE_OUTPUTS,
     ModelFollowingLaw,
     ModelFollowingStructure,
     ReferenceModel,
@@ -184,27 +176,15 @@ class CascadeLaw(ModelFollowingLaw):
 
     structure = "cascade"
     inputs = CONTROL_LAW_INPUTS
+    feedback_inputs: ClassVar[list[str]] = _FEEDBACK_INPUTS
 
     def __init__(self, ctx: LawContext, gains: Cascade, reference: ShapedReference) -> None:
         super().__init__(ctx, gains, reference)
         self.gains = gains
 
-    def controller(self) -> ct.InterconnectedSystem:
-        """The saturated cascade with its shaped state reference, as the loop runs it.
-
-        Inputs ``z_ref, z, theta, q``; outputs ``delta_cmd`` (saturated) and ``u``
-        (before saturation); all states zero at k = 0.
-        """
-        import control as ct
-
-        ts = self.ts
-        blocks = [self.reference.block(), cascade_block(self.gains, ts),
-                  saturation_block(self.u_limit, ts)]  # fmt: skip
-        return ct.interconnect(
-            blocks, inplist=CONTROL_LAW_INPUTS, outlist=["delta_cmd", "u"],
-            inputs=CONTROL_LAW_INPUTS, outputs=["delta_cmd", "u"], dt=ts, name="depth_cascade",
-            ignore_outputs=["delta_m"],
-        )  # fmt: skip
+    def feedback_block(self) -> ct.NonlinearIOSystem:
+        """:func:`cascade_block` of the design's gains."""
+        return cascade_block(self.gains, self.ts)
 
     def export_step(self, w: StepWriter, signals: LawSignals) -> tuple[Any, Any]:
         """The ``reference`` and ``cascade`` blocks' step (:func:`cascade_block`), in order."""
@@ -229,8 +209,12 @@ class CascadeLaw(ModelFollowingLaw):
         w.update("cascade_I", w.select(clipped, integral, integral + e * ts))
         return u, d
 
-    def _feedback_ss(self) -> ct.StateSpace:
-        """The feedback block's linear part (no limit active); state ``I``."""
+    def feedback_ss(self) -> ct.StateSpace:
+        """The feedback block's linear part (no limit active); state ``I``.
+
+        With the reference model's states it makes :meth:`law_ss`, whose poles are the
+        model's Bessel poles, ``z_ref_prev``'s 0 and the integral's 1.
+        """
         import control as ct
 
         g, ts = self.gains, self.ts
@@ -240,26 +224,6 @@ class CascadeLaw(ModelFollowingLaw):
         D = np.array([[gain, g.ktheta, g.kq, 1.0, -gain, -g.ktheta, -g.kq]])
         return ct.ss([[1.0]], B, C, D, dt=ts, inputs=_FEEDBACK_INPUTS, outputs=["u"],
                      states=["I"], name="cascade")  # fmt: skip
-
-    def law_ss(self) -> ct.StateSpace:
-        """The cascade's linear part (reference model and feedback, no limits).
-
-        Inputs ``z_ref, z, theta, q``; output ``u``; states
-        ``z_m, theta_m, q_m, delta_m, z_ref_prev`` (the reference model) and ``I``.
-        Its poles are the model's Bessel poles, ``z_ref_prev``'s 0 and the integral's 1.
-        """
-        import control as ct
-
-        ts = self.ts
-        ref = self.reference.ss()
-        sys = ct.interconnect(
-            [ref, self._feedback_ss()], inplist=CONTROL_LAW_INPUTS, outlist=["u"],
-            inputs=CONTROL_LAW_INPUTS, outputs=["u"], dt=ts, name="cascade_law",
-            ignore_outputs=[o for o in REFERENCE_OUTPUTS if o not in _FEEDBACK_INPUTS],
-        )  # fmt: skip
-        states = [*ref.state_labels, "I"]
-        return relabel(sys, dt=ts, inputs=CONTROL_LAW_INPUTS, outputs=["u"], states=states,
-                       name="cascade_law")  # fmt: skip
 
     def continuous_feedback(self) -> ct.StateSpace:
         """The feedback in continuous time, from the fed-back ``[z, theta, q]`` to ``u``.
@@ -273,17 +237,6 @@ class CascadeLaw(ModelFollowingLaw):
         return ct.ss([[0.0]], [[-1.0, 0.0, 0.0]], [[g.ktheta * g.kiz]],
                      [[-g.ktheta * g.kz, -g.ktheta, -g.kq]], inputs=["z", "theta", "q"],
                      outputs=["u"], states=["I"], name="cascade_continuous")  # fmt: skip
-
-    def continuous_loop(self, plant: ct.StateSpace, depth: ct.TransferFunction) -> ct.LTI:
-        """``L(s) = −K(s)·P(s)``, broken at the plant input (input ``delta_cmd``, output
-        ``u_return``), ``P`` the continuous plant from ``delta_cmd`` to ``[z, θ, q]``."""
-        import control as ct
-
-        K = self.continuous_feedback()
-        P = ct.ss(plant.A, plant.B[:, :1], plant.C, plant.D[:, :1])
-        L = -(K * P)
-        return ct.ss(L.A, L.B, L.C, L.D, inputs=["delta_cmd"], outputs=["u_return"],
-                     name="L_continuous")  # fmt: skip
 
     def parameters(self) -> dict[str, Any]:
         g, ref = self.gains, self.reference

@@ -47,14 +47,7 @@ import numpy as np
 from ..core.params import param
 from ..core.validation import Interval, Optional, Vector, validate_dataclass
 from ..model.discretization import DiscreteModel
-from .base import (
-    STATE_LAW_INPUTS,
-    LawContext,
-    LawSignals,
-    StepWriter,
-    relabel,
-    saturation_block,
-)
+from .base import STATE_LAW_INPUTS, LawContext, LawSignals, StepWriter
 from .reference import (
     REFERENCE_OUTPUTS,
     ModelFollowingLaw,
@@ -200,6 +193,7 @@ class LqiLaw(ModelFollowingLaw):
 
     structure = "lqi"
     inputs = STATE_LAW_INPUTS
+    feedback_inputs: ClassVar[list[str]] = _FEEDBACK_INPUTS
 
     def __init__(self, ctx: LawContext, weights: Lqi, reference: ShapedReference) -> None:
         super().__init__(ctx, weights, reference)
@@ -214,21 +208,9 @@ class LqiLaw(ModelFollowingLaw):
         else:
             self.K = lqi_gain(ctx.filter_model, weights)
 
-    def controller(self) -> ct.InterconnectedSystem:
-        """The saturated LQI with its shaped state reference, as the loop runs it.
-
-        Inputs ``z_ref, z, theta, q, delta_act``; outputs ``delta_cmd`` (saturated)
-        and ``u`` (before saturation); all states zero at k = 0.
-        """
-        import control as ct
-
-        ts = self.ts
-        blocks = [self.reference.block(), lqi_block(self.K, ts),
-                  saturation_block(self.u_limit, ts)]  # fmt: skip
-        return ct.interconnect(
-            blocks, inplist=STATE_LAW_INPUTS, outlist=["delta_cmd", "u"],
-            inputs=STATE_LAW_INPUTS, outputs=["delta_cmd", "u"], dt=ts, name="depth_lqi",
-        )  # fmt: skip
+    def feedback_block(self) -> ct.NonlinearIOSystem:
+        """:func:`lqi_block` of the design's gain."""
+        return lqi_block(self.K, self.ts)
 
     def export_step(self, w: StepWriter, signals: LawSignals) -> tuple[Any, Any]:
         """The ``reference`` and ``lqi`` blocks' step (:func:`lqi_block`), in order."""
@@ -249,7 +231,7 @@ class LqiLaw(ModelFollowingLaw):
         w.update("lqi_xi", w.select(w.ne(d, u), xi, xi + ts * (xm[0] - signals.z)))
         return u, d
 
-    def _feedback_ss(self) -> ct.StateSpace:
+    def feedback_ss(self) -> ct.StateSpace:
         """The feedback block's linear part; state ``xi``."""
         import control as ct
 
@@ -259,23 +241,6 @@ class LqiLaw(ModelFollowingLaw):
         D = np.concatenate([K[:4], [1.0], -K[:4]]).reshape(1, 9)
         return ct.ss([[1.0]], B, C, D, dt=ts, inputs=_FEEDBACK_INPUTS, outputs=["u"],
                      states=["xi"], name="lqi")  # fmt: skip
-
-    def law_ss(self) -> ct.StateSpace:
-        """The LQI's linear part (reference model and feedback, no limits).
-
-        Inputs ``z_ref, z, theta, q, delta_act``; output ``u``; states
-        ``z_m, theta_m, q_m, delta_m, z_ref_prev`` and ``xi``.
-        """
-        import control as ct
-
-        ts = self.ts
-        ref = self.reference.ss()
-        sys = ct.interconnect(
-            [ref, self._feedback_ss()], inplist=STATE_LAW_INPUTS, outlist=["u"],
-            inputs=STATE_LAW_INPUTS, outputs=["u"], dt=ts, name="lqi_law",
-        )  # fmt: skip
-        return relabel(sys, dt=ts, inputs=STATE_LAW_INPUTS, outputs=["u"],
-                       states=[*ref.state_labels, "xi"], name="lqi_law")  # fmt: skip
 
     def continuous_feedback(self) -> ct.StateSpace:
         """The feedback in continuous time, from the state ``[z, θ, q, δ_act]`` to ``u``.
@@ -289,17 +254,6 @@ class LqiLaw(ModelFollowingLaw):
         return ct.ss([[0.0]], [[-1.0, 0.0, 0.0, 0.0]], [[-K[4]]], -K[:4].reshape(1, 4),
                      inputs=["z", "theta", "q", "delta_act"], outputs=["u"], states=["xi"],
                      name="lqi_continuous")  # fmt: skip
-
-    def continuous_loop(self, plant: ct.StateSpace, depth: ct.TransferFunction) -> ct.LTI:
-        """``L(s) = −K(s)·P(s)``, broken at the plant input (input ``delta_cmd``, output
-        ``u_return``), ``P`` the continuous plant from ``delta_cmd`` to its whole state."""
-        import control as ct
-
-        K = self.continuous_feedback()
-        P = ct.ss(plant.A, plant.B[:, :1], np.eye(4), np.zeros((4, 1)))
-        L = -(K * P)
-        return ct.ss(L.A, L.B, L.C, L.D, inputs=["delta_cmd"], outputs=["u_return"],
-                     name="L_continuous")  # fmt: skip
 
     def parameters(self) -> dict[str, Any]:
         w = self.weights

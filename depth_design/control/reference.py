@@ -65,12 +65,15 @@ from ..core.params import param
 from ..core.validation import Interval, validate_dataclass
 from ..model.discretization import DiscreteModel
 from .base import (
+    STATE_LAW_INPUTS,
     ControlLaw,
     ControlStructure,
     LawContext,
     SearchSpace,
     StepWriter,
     laws_of,
+    relabel,
+    saturation_block,
 )
 
 if TYPE_CHECKING:
@@ -305,15 +308,25 @@ class ShapedReference:
 
 class ModelFollowingLaw(ControlLaw):
     """What the laws of the model-following designs share: their shaped reference, the
-    check that it can run, and how the design is named.
+    check that it can run, how the design is named, and how the law is put together from
+    the reference and the structure's feedback.
+
+    A structure writes its feedback three ways: :meth:`feedback_block` as the loop runs
+    it, :meth:`feedback_ss` its linear part and :meth:`continuous_feedback` the law it
+    samples; the saturated controller, its linear part and its continuous loop are
+    assembled from them here, in the same way for every model-following design.
 
     Attributes
     ----------
     reference : ShapedReference
         The design's shaped reference.
+    feedback_inputs : list of str
+        Inputs of the feedback: the reference outputs it uses (among
+        :data:`REFERENCE_OUTPUTS`), then the fed-back signals.
     """
 
     reference: ShapedReference
+    feedback_inputs: ClassVar[list[str]]
 
     def __init__(self, ctx: LawContext, params: Any, reference: ShapedReference) -> None:
         self.ctx = ctx
@@ -334,6 +347,77 @@ class ModelFollowingLaw(ControlLaw):
 
     def heading(self) -> str:
         return f"{self.structure} design"
+
+    @abstractmethod
+    def feedback_block(self) -> ct.NonlinearIOSystem:
+        """The feedback with its limits and anti-windup, as the loop runs it: inputs
+        :attr:`feedback_inputs` and ``delta_cmd`` (the saturated command), output ``u``."""
+
+    @abstractmethod
+    def feedback_ss(self) -> ct.StateSpace:
+        """The feedback's linear part (no limit active): inputs :attr:`feedback_inputs`,
+        output ``u``."""
+
+    @abstractmethod
+    def continuous_feedback(self) -> ct.StateSpace:
+        """The feedback in continuous time (reference at rest, no limit active), from the
+        fed-back signals to ``u``: the law the discrete feedback samples."""
+
+    def controller(self) -> ct.InterconnectedSystem:
+        """The saturated law with its shaped state reference, as the loop runs it: the
+        reference's block, :meth:`feedback_block` and the saturation.
+
+        Inputs :attr:`inputs`; outputs ``delta_cmd`` (saturated) and ``u`` (before
+        saturation); all states zero at k = 0.
+        """
+        import control as ct
+
+        ts = self.ts
+        blocks = [self.reference.block(), self.feedback_block(),
+                  saturation_block(self.u_limit, ts)]  # fmt: skip
+        return ct.interconnect(
+            blocks, inplist=self.inputs, outlist=["delta_cmd", "u"], inputs=self.inputs,
+            outputs=["delta_cmd", "u"], dt=ts, name=f"depth_{self.structure}",
+            ignore_outputs=self._unused_reference_outputs(),
+        )  # fmt: skip
+
+    def law_ss(self) -> ct.StateSpace:
+        """The law's linear part: the reference model and :meth:`feedback_ss`, no limits.
+
+        Inputs :attr:`inputs`; output ``u``; states ``z_m, theta_m, q_m, delta_m,
+        z_ref_prev`` (the reference model), then the feedback's.
+        """
+        import control as ct
+
+        ts, name = self.ts, f"{self.structure}_law"
+        ref, feedback = self.reference.ss(), self.feedback_ss()
+        sys = ct.interconnect(
+            [ref, feedback], inplist=self.inputs, outlist=["u"], inputs=self.inputs,
+            outputs=["u"], dt=ts, name=name, ignore_outputs=self._unused_reference_outputs(),
+        )  # fmt: skip
+        states = [*ref.state_labels, *feedback.state_labels]
+        return relabel(sys, dt=ts, inputs=self.inputs, outputs=["u"], states=states, name=name)
+
+    def continuous_loop(self, plant: ct.StateSpace, depth: ct.TransferFunction) -> ct.LTI:
+        """``L(s) = −K(s)·P(s)``, ``K`` the :meth:`continuous_feedback`, broken at the plant
+        input (input ``delta_cmd``, output ``u_return``); ``P`` is the continuous plant from
+        ``delta_cmd`` to what the law feeds back: ``[z, θ, q]``, or the whole state for a
+        law on :data:`~.base.STATE_LAW_INPUTS`."""
+        import control as ct
+
+        K = self.continuous_feedback()
+        if self.inputs == STATE_LAW_INPUTS:
+            n = plant.nstates
+            P = ct.ss(plant.A, plant.B[:, :1], np.eye(n), np.zeros((n, 1)))
+        else:
+            P = ct.ss(plant.A, plant.B[:, :1], plant.C, plant.D[:, :1])
+        L = -(K * P)
+        return ct.ss(L.A, L.B, L.C, L.D, inputs=["delta_cmd"], outputs=["u_return"],
+                     name="L_continuous")  # fmt: skip
+
+    def _unused_reference_outputs(self) -> list[str]:
+        """The reference's outputs the feedback does not take (left unconnected)."""
+        return [o for o in REFERENCE_OUTPUTS if o not in self.feedback_inputs]
 
 
 #: The reference model's parameters and the filter's actuator noise, searched by the tuner
