@@ -389,20 +389,23 @@ def law_step(
     """The compiled engine's call of a law's step: the step registered for ``type(law)``.
 
     In compiled code numba resolves the call by the class of ``law``; called from
-    Python it looks the step up in :data:`LAW_STEPS`.
+    Python it looks the step up in :data:`LAW_STEPS`, where :func:`compiled_step`
+    registered it (:meth:`BatchLaw.load` shows a design's step called).
 
     Examples
     --------
-    >>> import tempfile
-    >>> from depth_design.config import Config
-    >>> from depth_design.system import build_models
-    >>> models = build_models(Config())
-    >>> law = models.structure.batch_law([models.law], np.array([[1.0, 0.0, 0.0, 0.3]]),
-    ...                                  np.zeros((4, 4, 1)), np.zeros((4, 1)))
-    >>> params, _ = law.load(Path(tempfile.mkdtemp()))
-    >>> u, d, sat = law_step(params, law.state, 0, 0.1, 0.0, 0.0, 0.0, 0.0)
-    >>> float(u), float(d), bool(sat)
-    (0.1, 0.1, False)
+    A proportional law on the depth error, its step registered for its parameters:
+
+    >>> from typing import NamedTuple
+    >>> class GainParams(NamedTuple):
+    ...     K: float
+    >>> @compiled_step(GainParams)
+    ... def gain_step(law, S, b, z_ref, z, theta, q, delta_act):
+    ...     u = law.K * (z_ref - z)
+    ...     return u, u, False
+    >>> law_step(GainParams(2.0), np.zeros((0, 1)), 0, 1.0, 0.25, 0.0, 0.0, 0.0)
+    (1.5, 1.5, False)
+    >>> del LAW_STEPS[GainParams]  # the registry as it was: the engine compiles what it holds
     """
     return LAW_STEPS[type(law)](law, S, b, z_ref, z, theta, q, delta_act)
 

@@ -13,11 +13,18 @@ per-window sums, as the batch engine streams them.
 
 Examples
 --------
+Two runs at once from their per-window sums, as the batch engine streams them: a
+filter whose NIS has its χ² distribution, and one fifty times too confident.
+
 >>> import numpy as np
 >>> rng = np.random.default_rng(0)
->>> healthy = filter_divergence(rng.chisquare(3, 4000), ts=0.02)
->>> healthy.diverging, healthy.windows
-(False, 40)
+>>> nis = np.column_stack([rng.chisquare(3, 4000), 50 * rng.chisquare(3, 4000)])
+>>> m, edges = nis_window_edges(4000, ts=0.02)
+>>> total = np.add.reduceat(nis, edges[:-1])  # (W, B): the NIS summed per window
+>>> count = np.repeat(np.diff(edges)[:, None], 2, axis=1)
+>>> v = window_verdicts(total, count, np.zeros_like(count), m * 0.02, NIS_CONFIDENCE)
+>>> v["windows"].tolist(), v["diverging"].tolist()
+([40, 40], [False, True])
 """
 
 from __future__ import annotations
