@@ -29,7 +29,7 @@ True
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -125,15 +125,7 @@ class StableSampling:
     note: str = ""
 
     def to_dict(self) -> dict[str, Any]:
-        return {
-            "method": self.method,
-            "loop": self.loop,
-            "ts_max": self.ts_max,
-            "ts_lo": self.ts_lo,
-            "ts_hi": self.ts_hi,
-            "spectral_radius_at_ts": self.spectral_radius_at_ts,
-            "note": self.note,
-        }
+        return asdict(self)
 
 
 @dataclass(frozen=True)

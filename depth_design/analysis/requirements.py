@@ -46,7 +46,7 @@ depth_design.core.errors.ConfigError: requirements.min_disk_margin must be unset
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
@@ -147,13 +147,7 @@ class MarginRequirements:
 
     def to_dict(self) -> dict[str, Any]:
         """The four bounds and the loops they apply to."""
-        return {
-            "min_gm_db": self.min_gm_db,
-            "min_pm_deg": self.min_pm_deg,
-            "max_ms": self.max_ms,
-            "min_disk_margin": self.min_disk_margin,
-            "loops": list(_loops()),
-        }
+        return asdict(self) | {"loops": list(_loops())}
 
     def shortfalls(self, margins: dict[str, LoopMargins]) -> list[tuple[float, str]]:
         """``(amount, text)`` for every criterion a loop misses (amount > 0), worst first."""

@@ -25,18 +25,19 @@ True
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from typing import TYPE_CHECKING, Any
 
 from ..core.html import Mark, fmt_number, html_table
 
 if TYPE_CHECKING:  # pragma: no cover
-    from .discretization_study import DiscretizationStudy
+    from .discretization_study import DiscretizationStudy, StableSampling
     from .gate import GateResult
     from .limitcycle import LimitCycle
     from .margins import LoopMargins
     from .stacked_margins import StackedMargins
     from .summary import DesignAnalysis
-    from .worst_case import WorstCaseMargins
+    from .worst_case import WorstCase, WorstCaseMargins
 
 __all__ = [
     "design_html",
@@ -195,8 +196,7 @@ def discretization_lines(st: DiscretizationStudy) -> list[str]:
         )
     e = st.euler_stability
     if e is not None:
-        ts_max = "none" if e.ts_max is None else f"{e.ts_max:.4g} s"
-        out.append(f"  largest stable Euler ts: {ts_max} ({e.note})")
+        out.append(f"  largest stable Euler ts: {_ts_max(e)} ({e.note})")
     return out
 
 
@@ -210,12 +210,15 @@ def discretization_html(st: DiscretizationStudy) -> str:
     e = st.euler_stability
     caption = f"Discretisations at ts = {st.ts:g} s (depth loop)"
     if e is not None:
-        ts_max = "none" if e.ts_max is None else f"{e.ts_max:.4g} s"
-        caption += f"; largest stable Euler ts: {ts_max}"
+        caption += f"; largest stable Euler ts: {_ts_max(e)}"
     return html_table(
         ["method", "max pole error", "max |pole|", "GM dB", "PM °", "stable"], rows,
         caption=caption,
     )  # fmt: skip
+
+
+def _ts_max(e: StableSampling) -> str:
+    return "none" if e.ts_max is None else f"{e.ts_max:.4g} s"
 
 
 # ------------------------------------------------------------------ a design's analysis
@@ -320,6 +323,17 @@ def _where(parameters: dict[str, float], sep: str = "=") -> str:
     return ", ".join(f"{k}{sep}{v:.4g}" for k, v in parameters.items())
 
 
+def _worst_rows(
+    wc: WorstCaseMargins,
+) -> Iterator[tuple[str, str, WorstCase, WorstCase | None, float | None]]:
+    """``(loop, criterion, worst, sampled worst, gap)`` of each row of the worst-case
+    tables; the sampled worst is ``None`` without a sample."""
+    for loop, crits in wc.worst.items():
+        for c, w in crits.items():
+            s = None if wc.sampled_worst is None else wc.sampled_worst[loop][c]
+            yield loop, c, w, s, wc.gap(loop, c)
+
+
 def worst_case_table(wc: WorstCaseMargins) -> str:
     """Per loop and criterion: nominal, worst case and where, sampled worst, the gap;
     then the robust stability scale (``WorstCaseMargins.table``)."""
@@ -330,15 +344,12 @@ def worst_case_table(wc: WorstCaseMargins) -> str:
         f"{'loop':<15}{'criterion':<17}{'nominal':>10}{'worst':>11}{'sampled':>11}"
         f"{'worse by':>10}  at",
     ]
-    for loop, crits in wc.worst.items():
-        for c, w in crits.items():
-            s = None if wc.sampled_worst is None else wc.sampled_worst[loop][c]
-            gap = wc.gap(loop, c)
-            lines.append(
-                f"{loop:<15}{c:<17}{wc.nominal[loop][c].cell(c):>10}{w.cell(c):>11}"
-                f"{'' if s is None else s.cell(c):>11}"
-                f"{'' if gap is None else f'{gap:.3g}':>10}  {_where(w.parameters)}"
-            )
+    for loop, c, w, s, gap in _worst_rows(wc):
+        lines.append(
+            f"{loop:<15}{c:<17}{wc.nominal[loop][c].cell(c):>10}{w.cell(c):>11}"
+            f"{'' if s is None else s.cell(c):>11}"
+            f"{'' if gap is None else f'{gap:.3g}':>10}  {_where(w.parameters)}"
+        )
     rs = wc.robust_stability
     if rs:
         lines.append("")
@@ -355,16 +366,12 @@ def worst_case_table(wc: WorstCaseMargins) -> str:
 
 def worst_case_html(wc: WorstCaseMargins) -> str:
     """The worst case and the robust stability scale (``WorstCaseMargins._repr_html_``)."""
-    rows = []
-    for loop, crits in wc.worst.items():
-        for c, w in crits.items():
-            s = None if wc.sampled_worst is None else wc.sampled_worst[loop][c]
-            gap = wc.gap(loop, c)
-            rows.append([
-                loop, c, wc.nominal[loop][c].cell(c),
-                Mark(w.cell(c), w.stable), "" if s is None else s.cell(c),
-                "" if gap is None else f"{gap:.3g}", _where(w.parameters, " = "),
-            ])  # fmt: skip
+    rows = [
+        [loop, c, wc.nominal[loop][c].cell(c), Mark(w.cell(c), w.stable),
+         "" if s is None else s.cell(c), "" if gap is None else f"{gap:.3g}",
+         _where(w.parameters, " = ")]
+        for loop, c, w, s, gap in _worst_rows(wc)
+    ]  # fmt: skip
     out = html_table(
         ["loop", "criterion", "nominal", "worst case", "sampled worst", "worse by",
          "worst plant"],
