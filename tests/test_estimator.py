@@ -4,7 +4,7 @@ batch engine's filter step against filterpy on a 5-state model.
 Reference: eqs. (13)–(20) written here with numpy alone, with the Joseph-form
 covariance update (algebraically equal to eq. 20's ``(I−KH)P`` for the optimal
 gain); agreement to 1e-10 over 500 steps with random measurements and inputs.
-The engine's filter (:mod:`depth_design.estimation.filter_step`) takes its sizes
+The engine's filter (:mod:`depth_design.control.filter_program`) takes its sizes
 from the model: a 5-state model with 3 and with 2 outputs is filtered by it and by
 filterpy's ``KalmanFilter``, with missing readings and the NIS gate.
 """
@@ -20,13 +20,8 @@ import numpy as np
 import pytest
 
 from depth_design import Config, Faults
-from depth_design.estimation.fault_filter import FaultyFilters, fault_predict, fault_update
-from depth_design.estimation.filter_step import (
-    gain_update,
-    innovation_nis,
-    predict_mean,
-    scratch_size,
-)
+from depth_design.estimation.fault_filter import FaultyFilters, fault_reading
+from depth_design.estimation.filter_step import nis_gate
 from depth_design.estimation.kalman import kalman_filter
 from depth_design.model.faults import MISSING, REJECTED, UPDATED
 from depth_design.simulation import kernel
@@ -78,68 +73,75 @@ def _five_state_model(m: int) -> tuple[np.ndarray, ...]:
     return F, Bf, H, q, r, p0
 
 
-def _update(
-    fs: Any, rej: Any, reacq: Any, status: Any, nonfin: Any, last: Any, has_last: Any,
-    held: Any, P: Any, k: int, b: int, Y: Any, XP: Any, XH: Any, NIS: Any, PP: Any, YF: Any,
-    W: Any, n: int, m: int,
-) -> None:  # fmt: skip
-    """The engine's per-run update under faults (step 2 of its loop)."""
-    fault_update(fs, rej, reacq, status, nonfin, last, has_last, held, P, k, 0, b, Y, XP, XH,
-                 NIS, PP, YF, W, n, m)  # fmt: skip
+def _steps(n: int, m: int) -> tuple[Callable[..., Any], ...]:
+    """The engine's filter of ``n`` states and ``m`` readings, composed as its loop composes
+    it (:func:`~depth_design.simulation.kernel.run_block`): the update under faults (step
+    2: the reading under its plan, the innovation, the NIS gate, the correction, of the
+    filter's state ``x`` and ``P`` in place), the prediction under faults (step 5), and the
+    nominal update with a given gain and the prediction of the mean."""
+    kf = kernel.filter_kernel(n, m)
+    innovation, nis_of, correction = kf.innovation, kf.nis, kf.correction
+    predict_covariance, predict_mean, given = (
+        kf.predict_covariance,
+        kf.predict_mean,
+        kf.given_gain_update,
+    )
 
+    def update(
+        fs: Any, rej: Any, reacq: Any, status: Any, nonfin: Any, last: Any, has_last: Any,
+        held: Any, P: Any, k: int, b: int, Y: Any, YF: Any, x: Any, W: Any,
+    ) -> float:  # fmt: skip
+        finite = fault_reading(fs, nonfin, last, has_last, held, k, 0, b, Y, YF, m)
+        nis = np.nan
+        if finite:
+            innovation(x, Y, P, fs.r, W, b)
+            nis = nis_of(W, b)
+        rejected = nis_gate(nis, finite, fs.gate, fs.max_rejections, rej, reacq, k, b)
+        if finite and not rejected:
+            correction(x, P, fs.r, W, b)
+        status[k, b] = MISSING if not finite else (REJECTED if rejected else UPDATED)
+        return nis
 
-def _predict(
-    fs: Any, P: Any, b: int, PP: Any, W: Any, FB: Any, XH: Any, u: float, xp: Any, n: int
-) -> None:
-    """The engine's per-run prediction under faults (step 5 of its loop)."""
-    fault_predict(fs, P, 0, b, PP, W, n)
-    predict_mean(FB, 0, XH, 0, u, xp, b, n)
+    def predict(fs: Any, P: Any, FB: Any, u: float, x: Any, W: Any, b: int) -> None:
+        predict_covariance(P, FB, fs.q, 0, W, b)
+        predict_mean(x, FB, 0, u, W, b)
 
+    def nominal(G: Any, SI: Any, Y: Any, x: Any, W: Any) -> float:
+        return given(x, Y, G, SI, 0, 0, W, 0)  # type: ignore[no-any-return]
 
-def _nominal(
-    G: Any, SI: Any, XP: Any, Y: Any, XH: Any, FB: Any, u: float, xp: Any, n: int, m: int
-) -> float:
-    """The engine's nominal update with a given gain, its NIS and the prediction."""
-    gain_update(G, 0, 0, XP, Y, XH, 0, 0, n, m)
-    nis = innovation_nis(SI, 0, 0, Y, XP, 0, 0, m)
-    predict_mean(FB, 0, XH, 0, u, xp, 0, n)
-    return nis
+    def mean(FB: Any, u: float, x: Any, W: Any) -> None:
+        predict_mean(x, FB, 0, u, W, 0)
+
+    return update, predict, nominal, mean
 
 
 @functools.cache
-def _compiled(fn: Callable[..., Any]) -> Callable[..., Any]:
-    """``fn`` compiled by numba with the helpers inlined, as the engine's loop compiles
-    them (once per test run; cached on disk beside the engine's compiled loop)."""
+def _engine(n: int, m: int, engine: str) -> tuple[Callable[..., Any], ...]:
+    """:func:`_steps` as plain Python or compiled by numba with the filter's functions
+    inlined, as the engine's loop compiles them (once per test run)."""
+    steps = _steps(n, m)
+    if engine == "python":
+        return steps
     import numba
 
-    kernel._register()
-    path = kernel.cache_dir()
-    path.mkdir(parents=True, exist_ok=True)
-    config: Any = numba.config
-    saved, config.CACHE_DIR = config.CACHE_DIR, str(path)
-    try:
-        return numba.njit(cache=True)(fn)  # type: ignore[no-any-return]
-    finally:
-        config.CACHE_DIR = saved
-
-
-def _engine(fn: Callable[..., Any], engine: str) -> Callable[..., Any]:
-    return fn if engine == "python" else _compiled(fn)
+    kernel.compiled(n, m)  # registers the helpers and the filter's functions
+    return tuple(numba.njit(fn) for fn in steps)
 
 
 @pytest.mark.parametrize("engine", ["python", "compiled"])
 @pytest.mark.parametrize("m", [3, 2])
 def test_batch_filter_step_filters_a_five_state_model_as_filterpy(m: int, engine: str) -> None:
-    # The batch engine's per-run filter (fault_update / fault_predict, which compose
-    # filter_step: S⁻¹ by the adjugate for m = 3 and by elimination otherwise, the NIS
-    # gate, the gain, the Joseph form, the prediction), its sizes from F and H, on a
+    # The batch engine's per-run filter (the reading under its plan, then the filter
+    # written once, as the engine's loop composes them: S⁻¹ by the adjugate for m = 3 and
+    # by elimination otherwise, the NIS gate, the gain, the Joseph form, the prediction),
+    # its sizes from F and H, on a
     # 5-state model against filterpy's update / predict, as plain Python and compiled as
     # the engine compiles it. Steps with a NaN reading predict only; spikes of 50 σ are
     # rejected by the gate. Agreement to 1e-10 (the states and covariances are O(1), the
     # NIS O(10)) over 300 steps: the same operations as filterpy's, in other orders.
     from filterpy.kalman import KalmanFilter
 
-    update, predict = _engine(_update, engine), _engine(_predict, engine)
+    update, predict, _, _ = _engine(5, m, engine)
     F, Bf, H, q, r, p0 = _five_state_model(m)
     n, runs, steps, gate = 5, 2, 300, 16.0
     rng = np.random.default_rng(12)
@@ -154,7 +156,7 @@ def test_batch_filter_step_filters_a_five_state_model_as_filterpy(m: int, engine
                        np.repeat(F[:, :, None], runs, axis=2), H)  # fmt: skip
     fs = ff.kernel_state()
     sc = StepScratch.empty(runs, n, m)
-    W = np.zeros((runs, scratch_size(n, m)))
+    W = np.zeros((runs, kernel.filter_kernel(n, m).SCRATCH))
     FB = np.concatenate([F, Bf[:, None]], axis=1)[None]
     xp = np.zeros((n, runs))
     kfs = []
@@ -167,24 +169,23 @@ def test_batch_filter_step_filters_a_five_state_model_as_filterpy(m: int, engine
     for k in range(steps):
         for b, kf in enumerate(kfs):
             y = y_all[k, b]
-            sc.XP[0, :, b] = xp[:, b]
             sc.Y[0, :, b] = y
-            update(fs, *ff.written(), k, b, sc.Y, sc.XP, sc.XH, sc.NIS, sc.PP, sc.YF, W, n, m)
+            got = update(fs, *ff.written(), k, b, sc.Y, sc.YF, xp, W)
             # the reference: filterpy's update when finite and through the gate
             status = MISSING
             if np.all(np.isfinite(y)):
                 res = y - H @ kf.x[:, 0]
                 S = H @ kf.P @ H.T + kf.R
                 nis = float(res @ np.linalg.solve(S, res))
-                np.testing.assert_allclose(sc.NIS[0, b], nis, rtol=1e-10)
+                np.testing.assert_allclose(got, nis, rtol=1e-10)
                 status = REJECTED if nis > gate else UPDATED
                 if status == UPDATED:
                     kf.update(y.reshape(m, 1))
             assert ff.status[k, b] == status
             counts[status] += 1
-            np.testing.assert_allclose(sc.XH[0, :, b], kf.x[:, 0], rtol=0, atol=1e-10)
-            np.testing.assert_allclose(sc.PP[0, :, :, b], kf.P, rtol=1e-10, atol=1e-14)
-            predict(fs, ff.P, b, sc.PP, W, FB, sc.XH, u_all[k, b], xp, n)
+            np.testing.assert_allclose(xp[:, b], kf.x[:, 0], rtol=0, atol=1e-10)
+            np.testing.assert_allclose(ff.P[:, :, b], kf.P, rtol=1e-10, atol=1e-14)
+            predict(fs, ff.P, FB, u_all[k, b], xp, W, b)
             kf.predict(u=np.array([[u_all[k, b]]]))
             np.testing.assert_allclose(xp[:, b], kf.x[:, 0], rtol=0, atol=1e-10)
             np.testing.assert_allclose(ff.P[:, :, b], kf.P, rtol=1e-10, atol=1e-14)
@@ -193,12 +194,12 @@ def test_batch_filter_step_filters_a_five_state_model_as_filterpy(m: int, engine
 
 @pytest.mark.parametrize("engine", ["python", "compiled"])
 def test_batch_gain_update_filters_a_five_state_model_as_filterpy(engine: str) -> None:
-    # The engine's nominal path: gain_update with filterpy's own gain of each step as
-    # [I − K H, K], innovation_nis with its S⁻¹, predict_mean, on a 5-state model with 3
+    # The engine's nominal path: the update with a given gain, filterpy's own gain of each
+    # step as [I − K H, K], its NIS with that S⁻¹, the prediction, on a 5-state model with 3
     # outputs; 1e-10 over 300 steps (states O(1), the same operations in other orders).
     from filterpy.kalman import KalmanFilter
 
-    step = _engine(_nominal, engine)
+    _, _, step, predict = _engine(5, 3, engine)
     F, Bf, H, q, r, p0 = _five_state_model(3)
     n, m, steps = 5, 3, 300
     rng = np.random.default_rng(13)
@@ -208,18 +209,20 @@ def test_batch_gain_update_filters_a_five_state_model_as_filterpy(engine: str) -
     sc = StepScratch.empty(1, n, m)
     FB = np.concatenate([F, Bf[:, None]], axis=1)[None]
     xp = np.zeros((n, 1))
+    W = np.zeros((1, kernel.filter_kernel(n, m).SCRATCH))
     for _ in range(steps):
         y, u = rng.normal(size=m) * np.sqrt(r), rng.uniform(-0.3, 0.3)
         S = H @ kf.P @ H.T + kf.R
         K = kf.P @ H.T @ np.linalg.inv(S)
         G = np.ascontiguousarray(np.concatenate([np.eye(n) - K @ H, K], axis=1)[None, None])
         SI = np.ascontiguousarray(np.linalg.inv(S)[None, None])
-        sc.XP[0, :, 0], sc.Y[0, :, 0] = xp[:, 0], y
+        sc.Y[0, :, 0] = y
         res = y - H @ kf.x[:, 0]
         kf.update(y.reshape(m, 1))
-        nis = step(G, SI, sc.XP, sc.Y, sc.XH, FB, u, xp, n, m)
-        np.testing.assert_allclose(sc.XH[0, :, 0], kf.x[:, 0], rtol=0, atol=1e-10)
+        nis = step(G, SI, sc.Y, xp, W)
+        np.testing.assert_allclose(xp[:, 0], kf.x[:, 0], rtol=0, atol=1e-10)
         np.testing.assert_allclose(nis, res @ np.linalg.solve(S, res), rtol=1e-10)
+        predict(FB, u, xp, W)
         kf.predict(u=np.array([[u]]))
         np.testing.assert_allclose(xp[:, 0], kf.x[:, 0], rtol=0, atol=1e-10)
 

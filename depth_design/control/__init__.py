@@ -8,7 +8,11 @@
 * :mod:`.reference` — the shaped state reference of the model-following designs
   (``[reference]``);
 * :mod:`.registry` — the structures ``[controller] structure`` selects;
-* :mod:`.settings` — the ``[controller]`` section.
+* :mod:`.settings` — the ``[controller]`` section;
+* :mod:`.program`, :mod:`.emitter` — a law's step and the statements of the exported
+  controller, written once and rendered in C, Python and the batch engine's Python;
+* :mod:`.filter_program` — the Kalman filter's update and prediction, written once for
+  the export and the batch engine.
 """
 
 from .base import (

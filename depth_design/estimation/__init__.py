@@ -4,10 +4,11 @@
   under sensor faults, the steady-state gain;
 * :mod:`.filter_model` — a filter's discrete model and settings of any size, for the
   batch engine;
-* :mod:`.filter_step` — one step of the batch engine's filters, compiled;
+* :mod:`.filter_step` — the batch engine's NIS gate and NEES, compiled (its filter is
+  written once with the export's, :mod:`depth_design.control.filter_program`);
 * :mod:`.gains` — the gain and covariance sequence of many filter models at once;
 * :mod:`.fault_filter` — the filters of many runs under sensor faults, each with its
-  own covariance;
+  own covariance and fault plan;
 * :mod:`.runaxis` — the small matrix algebra of those over the run axis;
 * :mod:`.nis` — the windowed NIS test of one run (is the filter diverging?);
 * :mod:`.consistency` — NEES and NIS over Monte Carlo runs (is the covariance honest?);

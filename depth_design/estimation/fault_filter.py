@@ -3,9 +3,11 @@
 Without faults every run of one filter model shares one covariance and gain
 sequence (:mod:`.gains`); with sensor faults each run skips or rejects updates
 of its own, so its covariance follows its own path. :class:`FaultyFilters`
-keeps those covariances as one ``(n, n, B)`` stack (the runs last) and steps
-them with filterpy's arithmetic (:mod:`.filter_step`), applying each run's fault
-plan as the reference loop does. The batch engine
+keeps those covariances as one ``(n, n, B)`` stack (the runs last), which the
+engine steps with the filter written once for it and the export
+(:mod:`depth_design.control.filter_program`), applying each run's fault plan
+(:func:`fault_reading`, the NIS gate :func:`~.filter_step.nis_gate`) as the
+reference loop does. The batch engine
 (:func:`~depth_design.simulation.batch.simulate_batch`) uses it for steps 1,
 2 and 5 of the loop whenever ``[faults]`` is set or the given noise is not finite.
 """
@@ -19,23 +21,13 @@ import numpy as np
 
 from ..core.compiled import compiled_helper
 from ..core.errors import ConfigError
-from ..model.faults import MISSING, REJECTED, UPDATED, Faults, fault_counts, fault_draws
-from .filter_step import (
-    gain_from_inverse,
-    innovation_inverse,
-    joseph_update_c,
-    mean_update,
-    nis_gate,
-    predict_covariance,
-    scratch_nis,
-)
+from ..model.faults import Faults, fault_counts, fault_draws
 
 __all__ = [
     "FaultState",
     "FaultyFilters",
     "empty_fault_state",
-    "fault_predict",
-    "fault_update",
+    "fault_reading",
 ]
 
 
@@ -46,8 +38,9 @@ class FaultyFilters:
     :func:`~depth_design.estimation.kalman.update_filter` for B runs: each run's plan
     comes from :func:`~depth_design.model.faults.fault_draws` and its seed, and its
     covariance, ``(n, n, B)`` with the runs last, is stepped by the compiled engine
-    with :func:`fault_update` and :func:`fault_predict` (filterpy's arithmetic: update
-    in Joseph form when the reading is finite and passes the gate, then predict).
+    (:func:`fault_reading`, then filterpy's arithmetic as
+    :mod:`depth_design.control.filter_program` writes it: the update in Joseph form
+    when the reading is finite and passes the gate, then the prediction).
     ``C = [I 0]`` (eq. 6), and ``Q``, ``R`` are diagonal (the ``[kalman]`` diagonals).
     The sizes, ``n`` states and ``m`` outputs, are those of ``F`` and ``H``.
 
@@ -137,9 +130,9 @@ class FaultyFilters:
         )  # fmt: skip
 
     def written(self) -> tuple[np.ndarray, ...]:
-        """The arrays :func:`fault_update` and :func:`fault_predict` write, in their order:
-        ``rejections``, ``reacquired``, ``status``, ``nonfinite``, ``last``,
-        ``has_last``, ``held``, ``P``."""
+        """The arrays the engine's fault path writes, in this order: ``rejections``,
+        ``reacquired`` (the gate's), ``status``, ``nonfinite``, ``last``, ``has_last``,
+        ``held`` (:func:`fault_reading`'s), ``P`` (the filter's covariance)."""
         return (self.rejections, self.reacquired, self.status, self.nonfinite, self.last,
                 self.has_last, self.held, self.P)  # fmt: skip
 
@@ -195,25 +188,21 @@ def empty_fault_state() -> FaultState:
 
 
 @compiled_helper
-def fault_update(
-    fs: FaultState, rejections: np.ndarray, reacquired: np.ndarray, status: np.ndarray,
-    nonfinite: np.ndarray, last: np.ndarray, has_last: np.ndarray, held: np.ndarray,
-    P: np.ndarray, k: int, j: int, b: int, Y: np.ndarray, XP: np.ndarray, XH: np.ndarray,
-    NIS: np.ndarray, PP: np.ndarray, YF: np.ndarray, W: np.ndarray, n: int, m: int,
-) -> None:  # fmt: skip
-    """Run ``b``'s measurement and filter update at step ``k`` (row ``j`` of the block), for
-    a filter of ``n`` states and ``m`` outputs.
+def fault_reading(
+    fs: FaultState, nonfinite: np.ndarray, last: np.ndarray, has_last: np.ndarray,
+    held: np.ndarray, k: int, j: int, b: int, Y: np.ndarray, YF: np.ndarray, m: int,
+) -> bool:  # fmt: skip
+    """Run ``b``'s reading at step ``k`` (row ``j`` of the block) under its fault plan, for a
+    filter of ``m`` outputs; whether it is finite (the filter may use it).
 
     The healthy reading ``Y[j, :, b]`` becomes the step's measurement in place
-    (spikes added, a stuck sensor's last reading, NaN for a dropout); the update
-    from the prior ``XP[j, :, b]`` goes to ``XH[j, :, b]``, its NIS to ``NIS[j, b]``,
-    the posterior covariance to ``PP[j, :, :, b]`` and the fed-back measurement (the
-    last finite one while the reading is missing) to ``YF[j, :, b]``. The filters'
-    state it writes (``rejections`` … ``P``, the fields of ``fs`` of those names) is
-    given apart: numba's parallel loop does not store through a tuple's fields. ``W``
-    ``(B, scratch_size(n, m))`` is scratch (:func:`~.filter_step.scratch_size`), so that
-    a step allocates nothing. The filter's arithmetic is :mod:`.filter_step`'s: ``S⁻¹``,
-    the NIS and its gate, the gain, the mean and the Joseph form.
+    (spikes added, a stuck sensor's last reading, NaN for a dropout), and the fed-back
+    measurement (the last finite one while the reading is missing) goes to
+    ``YF[j, :, b]``. The filters' state it writes (``nonfinite`` … ``held``, the fields
+    of ``fs`` of those names) is given apart: numba's parallel loop does not store
+    through a tuple's fields. The update itself is the filter's
+    (:mod:`depth_design.control.filter_program`), behind the NIS gate
+    (:func:`~.filter_step.nis_gate`).
     """
     if fs.signs.shape[0] > 0:
         for i in range(m):
@@ -236,22 +225,4 @@ def fault_update(
         has_last[b] = True
     for i in range(m):
         YF[j, i, b] = held[i, b]
-    det = innovation_inverse(P, fs.r, Y, XP, j, b, W, n, m)
-    nis = scratch_nis(W, b, m, det) if finite else np.nan
-    rejected = nis_gate(nis, finite, fs.gate, fs.max_rejections, rejections, reacquired, k, b)
-    used = finite and not rejected
-    gain_from_inverse(P, W, b, n, m, det, used)
-    mean_update(XP, XH, W, j, b, n, m, used)
-    joseph_update_c(P, fs.r, W, PP, j, b, n, m)
-    NIS[j, b] = nis
-    status[k, b] = MISSING if not finite else (REJECTED if rejected else UPDATED)
-
-
-@compiled_helper
-def fault_predict(
-    fs: FaultState, P: np.ndarray, j: int, b: int, PP: np.ndarray, W: np.ndarray, n: int
-) -> None:
-    """Run ``b``'s covariance prediction ``P⁻ = F P⁺ Fᵀ + Q`` (filterpy's predict, Q
-    diagonal, :func:`~.filter_step.predict_covariance`) from ``PP[j, :, :, b]`` into
-    ``P[:, :, b]`` (``fs.P``, given apart); ``W[b]`` is scratch."""
-    predict_covariance(fs.F, fs.q, PP, j, b, P, W, n)
+    return finite

@@ -20,8 +20,8 @@ True
 
 from __future__ import annotations
 
+from ..control.emitter import CEmitter
 from ..control.program import Constant, walk
-from .code import CEmitter
 from .controller import ControllerExport
 from .step import state_fields, write_init, write_step
 

@@ -20,7 +20,7 @@ Examples
 
 from __future__ import annotations
 
-from .code import PythonEmitter
+from ..control.emitter import PythonEmitter
 from .controller import ControllerExport
 from .step import state_fields, write_init, write_step
 

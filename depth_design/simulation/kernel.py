@@ -5,10 +5,11 @@ compiled with numba: for each run, each step of the block, in the reference
 loop's order —
 
 1. measure: ``y = C x + v`` (``C = [I 0]``, eq. 6);
-2. filter update: ``x̂ = (I − K H) x̂⁻ + K y`` with the shared gain sequence
-   (:func:`~depth_design.estimation.filter_step.gain_update`), or, under sensor
-   faults, the run's own plan and covariance
-   (:func:`~depth_design.estimation.fault_filter.fault_update`);
+2. filter update: ``x̂ = x̂⁻ + K r`` with the shared gain sequence's ``K``, or,
+   under sensor faults, the reading under the run's plan
+   (:func:`~depth_design.estimation.fault_filter.fault_reading`) and, when it is
+   finite and passes the NIS gate (:func:`~depth_design.estimation.filter_step.nis_gate`),
+   the update of the run's own covariance (Joseph form);
 3. the structure's law on the fed-back signals, with its saturation and
    anti-windup: the law's step as its
    :meth:`~depth_design.control.base.ControlLaw.export_step` writes it, rendered as a
@@ -17,17 +18,17 @@ loop's order —
 4. plant: the truth plant's sample step (:func:`~depth_design.core.compiled.plant_step`:
    for the linear model ``x⁺ = A_d x + B_d δ_cmd + G_d w_z (+ w)``), which returns its
    state in the design model's states;
-5. filter predict: ``x̂⁻ = F x̂ + B_f δ_cmd``
-   (:func:`~depth_design.estimation.filter_step.predict_mean`; and, under faults,
-   ``P⁻ = F P Fᵀ + Q``);
+5. filter predict: ``x̂⁻ = F x̂ + B_f δ_cmd`` (and, under faults, ``P⁻ = F P Fᵀ + Q``);
 
-The filter's sizes, its states and outputs, are the design model's
-(:data:`FILTER_STATES`, :data:`FILTER_OUTPUTS`, of its measurement matrix), which the
-loop is compiled with as constants; a filter of other sizes (a
-:class:`~depth_design.estimation.filter_model.FilterModel` of more states) has the loop
-compiled with its own (:func:`compiled`), cached apart. The filter's arithmetic is
-:mod:`depth_design.estimation.filter_step`'s; a run's NEES is over the
-:data:`NEES_STATES` states the truth plant's step returns, the filter's first.
+The filter's arithmetic (steps 2 and 5) is written once, for this loop and for the
+exported controller (:mod:`depth_design.control.filter_program`): rendered as a module
+of numba's subset of Python for the filter's sizes (:func:`filter_kernel`), whose
+functions the loop calls on the filter's state in place. The sizes, its states and
+outputs, are the design model's (:data:`FILTER_STATES`, :data:`FILTER_OUTPUTS`, of its
+measurement matrix), which the loop is compiled with as constants; a filter of other
+sizes (a :class:`~depth_design.estimation.filter_model.FilterModel` of more states) has
+the loop compiled with its own (:func:`compiled`), cached apart. A run's NEES is over
+the :data:`NEES_STATES` states the truth plant's step returns, the filter's first.
 
 Between 3 and 4 come the step's NIS and NEES and its part of every streamed
 metric (:func:`~depth_design.simulation.streamed.accumulate_step`: the error
@@ -47,13 +48,14 @@ class is part of the compiled signature), and is cached on disk: in
 (or, when that is not writable, the user's cache folder). numba keys its cache
 on the source file of the compiled function only; the functions the loop calls
 live in other modules (the fault filter, the truth plants), so the cache folder
-is named after a hash of every such source file and of those the laws' steps are
-rendered from (:func:`cache_key`): editing a law compiles anew instead of loading
-stale code. numba caches only functions defined in files, so the laws' step modules
-are written into that folder, each named after the hash of its source (its
+is named after a hash of every such source file and of those the laws' steps and the
+filter are rendered from (:func:`cache_key`): editing a law compiles anew instead of
+loading stale code. numba caches only functions defined in files, so the laws' step
+modules are written into that folder, each named after the hash of its source (its
 parameter class, in the compiled signature, then names the step it was compiled
 with); the compiled loop imports every step module of the folder before it loads
-its cache, whose index names their classes.
+its cache, whose index names their classes. The filter's module is written into the
+folder of its sizes, named after the hash of its source, too.
 
 Examples
 --------
@@ -83,7 +85,7 @@ import numpy as np
 from numba import prange
 from numba.extending import overload, register_jitable
 
-from ..control import program
+from ..control import emitter, filter_program, program
 from ..control.base import (
     LAW_STEPS,
     STEP_MODULE_PREFIX,
@@ -93,17 +95,11 @@ from ..control.base import (
 )
 from ..control.registry import STRUCTURES
 from ..core.compiled import COMPILED_HELPERS, PLANT_STEPS, plant_step
-from ..estimation.fault_filter import fault_predict, fault_update
+from ..estimation.fault_filter import fault_reading
 from ..estimation.filter_model import DESIGN_STATES
-from ..estimation.filter_step import (
-    gain_update,
-    innovation_nis,
-    predict_mean,
-    scratch_size,
-    state_nees,
-)
+from ..estimation.filter_step import nis_gate, state_nees
 from ..estimation.runaxis import nees_cholesky
-from ..model.faults import MISSING, UPDATED
+from ..model.faults import MISSING, REJECTED, UPDATED
 from ..model.vehicle import measurement_matrix
 from .streamed import accumulate_step
 
@@ -118,6 +114,7 @@ __all__ = [
     "cache_dir",
     "cache_key",
     "compiled",
+    "filter_kernel",
     "law_kernel",
     "run_block",
     "threads",
@@ -142,6 +139,18 @@ FILTER_OUTPUTS, FILTER_STATES = measurement_matrix().shape
 #: returns, which are a filter's first states (its others are the filter's own; the NEES
 #: is over the marginal covariance of these).
 NEES_STATES = DESIGN_STATES
+
+
+def _rendered(*args: Any) -> Any:
+    raise RuntimeError("the filter's functions are rendered for the loop's sizes: see compiled")
+
+
+#: The filter's functions as :func:`run_block` calls them, and its scratch row's length:
+#: those of :func:`filter_kernel`'s module of the loop's sizes, which :func:`compiled` puts
+#: into the loop's globals (these names stand for them in this file).
+kf_given_gain_update = kf_innovation = kf_nis = kf_correction = _rendered
+kf_predict_mean = kf_predict_covariance = _rendered
+KF_SCRATCH = 0
 
 
 class StepScratch(NamedTuple):
@@ -215,7 +224,8 @@ def run_block(
     S : ndarray, shape (n_state, B)
         The laws' state, advanced in place.
     x, xp : ndarray, shape (4, B) and (nx, B)
-        True state and filter prior at ``k0``; left at ``k0 + T``.
+        True state and filter prior at ``k0``; left at ``k0 + T`` (the filter's state,
+        updated and predicted in place).
     V, vs, W, ws : ndarray
         Measurement normals ``(B, T, 3)`` and their scale ``(3, B)``, process normals
         ``(B, T, 4)`` (``(B, 0, 4)`` without process noise) and theirs ``(4, B)``
@@ -233,7 +243,8 @@ def run_block(
         The distinct filter models' ``[I − K H, K]`` ``(T, M, nx, nx + ny)``, ``S⁻¹``
         ``(T, M, ny, ny)``, the inverse of the :data:`NEES_STATES` states' block of
         ``P⁺`` ``(T, M, 4, 4)`` and ``diag P⁺`` ``(T, M, nx)`` at each step (unused
-        under faults); ``midx`` (B,) each run's model. The filter's states ``nx`` and
+        under faults, where each run's ``P`` is ``fs.P``, its posterior copied into
+        ``sc.PP``); ``midx`` (B,) each run's model. The filter's states ``nx`` and
         outputs ``ny`` are :data:`FILTER_STATES` and :data:`FILTER_OUTPUTS`, or the
         sizes the loop was compiled for (:func:`compiled`).
     FB : ndarray, shape (n_models, nx, nx + 1)
@@ -270,7 +281,8 @@ def run_block(
         acc.F, acc.I, acc.parts, acc.win_total, acc.win_counts, acc.step_f, acc.step_i,
     )  # fmt: skip
     nx, ny = FILTER_STATES, FILTER_OUTPUTS  # constants of the compiled loop
-    work = np.empty((B if faulty else 0, scratch_size(nx, ny)))  # the fault filter's, per run
+    work = np.empty((B, KF_SCRATCH))  # the filter's scratch, per run
+    Rf, Qf, gate, max_rej = fs.r, fs.q, fs.gate, fs.max_rejections
     tx, ty, txh, tpd, tin = traj.x, traj.y, traj.x_hat, traj.P_diag, traj.innovation
     tnis, tnees, td, tu, tsat = traj.nis, traj.nees, traj.delta_cmd, traj.u_unsat, traj.saturated
     for c in prange(nchunks):
@@ -286,18 +298,29 @@ def run_block(
                 # 1. measure
                 for i in range(ny):
                     Y[0, i, b] = x[i, b] + V[b, j, i] * vs[i, b]
-                # 2. filter update
+                # 2. filter update: the filter's state xp, P in place
                 if faulty:
-                    fault_update(
-                        fs, rej, reacq, fstatus, nonfin, last, has_last, held, Pf, k, 0, b,
-                        Y, XP, XH, NIS, PP, YF, work, nx, ny,
+                    finite = fault_reading(
+                        fs, nonfin, last, has_last, held, k, 0, b, Y, YF, ny
                     )  # fmt: skip
-                    status = fstatus[k, b]
-                    nis = NIS[0, b]
+                    nis = np.nan
+                    if finite:
+                        kf_innovation(xp, Y, Pf, Rf, work, b)
+                        nis = kf_nis(work, b)
+                    rejected = nis_gate(nis, finite, gate, max_rej, rej, reacq, k, b)
+                    if finite and not rejected:
+                        kf_correction(xp, Pf, Rf, work, b)
+                    status = MISSING if not finite else (REJECTED if rejected else UPDATED)
+                    fstatus[k, b] = status
+                    NIS[0, b] = nis
+                    for i in range(nx):
+                        for i2 in range(nx):
+                            PP[0, i, i2, b] = Pf[i, i2, b]
                 else:
-                    gain_update(UK, j, mi, XP, Y, XH, 0, b, nx, ny)
+                    nis = kf_given_gain_update(xp, Y, UK, SI, j, mi, work, b)
                     status = UPDATED
-                    nis = innovation_nis(SI, j, mi, Y, XP, 0, b, ny)
+                for i in range(nx):
+                    XH[0, i, b] = xp[i, b]
                 h0, h1, h2, h3 = XH[0, 0, b], XH[0, 1, b], XH[0, 2, b], XH[0, 3, b]
                 # 3. the law on the fed-back signals
                 if feedback == 0:
@@ -353,8 +376,8 @@ def run_block(
                 x[0, b], x[1, b], x[2, b], x[3, b] = n0, n1, n2, n3
                 # 5. filter predict
                 if faulty:
-                    fault_predict(fs, Pf, 0, b, PP, work, nx)
-                predict_mean(FB, mi, XH, 0, d, xp, b, nx)
+                    kf_predict_covariance(Pf, FB, Qf, mi, work, b)
+                kf_predict_mean(xp, FB, mi, d, work, b)
 
 
 def _sources() -> list[Path]:
@@ -364,7 +387,8 @@ def _sources() -> list[Path]:
     fns: list[Callable[..., Any]] = [run_block, *COMPILED_HELPERS, *PLANT_STEPS.values()]
     files = {Path(inspect.getsourcefile(fn) or "") for fn in fns}
     files.add(Path(__file__))
-    files.add(Path(inspect.getsourcefile(program) or ""))
+    for module in (program, emitter, filter_program):  # the laws' and the filter's renderers
+        files.add(Path(inspect.getsourcefile(module) or ""))
     for structure in STRUCTURES.values():
         for cls in type(structure).__mro__:
             if cls.__module__.split(".")[0] == __name__.split(".")[0] or cls is type(structure):
@@ -515,12 +539,58 @@ def law_kernel(law: BatchLaw) -> tuple[Any, LawStep]:
         return law.load(cache_dir())
 
 
+_filters: dict[tuple[int, int], types.ModuleType] = {}
+
+
+def _filter_module(nx: int, ny: int) -> types.ModuleType:
+    mod = _filters.get((nx, ny))
+    if mod is not None:
+        return mod
+    source = filter_program.kernel_filter_source(nx, ny)
+    name = f"depth_design_filter_{hashlib.sha256(source.encode()).hexdigest()[:16]}"
+    path = cache_dir(nx, ny)
+    path.mkdir(parents=True, exist_ok=True)
+    file = path / f"{name}.py"
+    if not file.is_file() or file.read_text(encoding="utf-8") != source:
+        part = path / f"{name}.{os.getpid()}.{threading.get_ident()}.tmp"
+        part.write_text(source, encoding="utf-8")
+        os.replace(part, file)  # whole, for the processes that read it meanwhile
+    spec = importlib.util.spec_from_file_location(name, file)
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    sys.modules[name] = mod
+    for fn in filter_program.KERNEL_FILTER_FUNCTIONS:
+        register_jitable(inline="always")(getattr(mod, fn))
+    _filters[nx, ny] = mod
+    return mod
+
+
+def filter_kernel(nx: int = FILTER_STATES, ny: int = FILTER_OUTPUTS) -> types.ModuleType:
+    """The batch engine's Kalman filter of ``nx`` states and ``ny`` readings: the module
+    :func:`~depth_design.control.filter_program.kernel_filter_source` renders (the
+    filter written once for the engine and the export), written into :func:`cache_dir` of
+    those sizes and imported from there. Its functions are plain Python, which the
+    compiled loop inlines.
+
+    Examples
+    --------
+    >>> kf = filter_kernel()
+    >>> kf.SCRATCH, Path(kf.__file__).parent == cache_dir()
+    (97, True)
+    """
+    with _lock:
+        return _filter_module(nx, ny)
+
+
 def _sized(nx: int, ny: int) -> Callable[..., None]:
-    """:func:`run_block` with the filter's sizes ``nx``, ``ny`` as its constants (its code,
-    reading :data:`FILTER_STATES` and :data:`FILTER_OUTPUTS` from other globals)."""
-    if (nx, ny) == (FILTER_STATES, FILTER_OUTPUTS):
-        return run_block
-    scope = {**run_block.__globals__, "FILTER_STATES": nx, "FILTER_OUTPUTS": ny}
+    """:func:`run_block` with the filter's sizes ``nx``, ``ny`` as its constants and the
+    filter's functions of those sizes (its code, reading :data:`FILTER_STATES`,
+    :data:`FILTER_OUTPUTS` and the ``kf_`` functions from other globals)."""
+    kf = _filter_module(nx, ny)
+    scope = {**run_block.__globals__, "FILTER_STATES": nx, "FILTER_OUTPUTS": ny,
+             "KF_SCRATCH": kf.SCRATCH}  # fmt: skip
+    scope.update({f"kf_{fn}": getattr(kf, fn) for fn in filter_program.KERNEL_FILTER_FUNCTIONS})
     fn = types.FunctionType(run_block.__code__, scope, run_block.__name__)
     fn.__qualname__, fn.__doc__ = run_block.__qualname__, run_block.__doc__
     return fn

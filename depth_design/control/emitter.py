@@ -1,11 +1,13 @@
-"""Statements in C and in Python, so that the exported step is written once (:mod:`.step`).
+"""Statements in C, Python and the batch engine's Python, so that the exported step and the
+Kalman filter are written once (:mod:`depth_design.export.step`, :mod:`.filter_program`).
 
 An :class:`Emitter` collects the lines of one function body. Its methods write
 the few statement forms the step needs (declarations, assignments, counted loops,
 conditions) in its language; expressions are strings in the syntax the two
 languages share (arithmetic, indexing, calls, ``!=``), with a state field written
 ``@name`` (``s->name`` in C, ``s.name`` in Python) and literals from
-:meth:`Emitter.lit`.
+:meth:`Emitter.lit`. A :class:`KernelEmitter` writes the same statements as the
+compiled engine's functions of one run ``b`` (runs last, :mod:`.filter_program`).
 
 Examples
 --------
@@ -31,11 +33,15 @@ from abc import ABC, abstractmethod
 from collections.abc import Iterator
 from typing import ClassVar
 
-from ..control.program import C_DOUBLE, C_FLOAT, PYTHON, Dialect
+import numpy as np
 
-__all__ = ["CEmitter", "Emitter", "PythonEmitter"]
+from .program import C_DOUBLE, C_FLOAT, PYTHON, Dialect
+
+__all__ = ["CEmitter", "Emitter", "KernelEmitter", "PythonEmitter"]
 
 _FIELD = re.compile(r"@([A-Za-z_][A-Za-z0-9_]*)")
+#: A name and its indices: ``kf_s[0][j]``, ``@P[i][k]``.
+_INDEXED = re.compile(r"(@?[A-Za-z_][A-Za-z0-9_]*)((?:\[[A-Za-z0-9_]+\])+)")
 
 
 class Emitter(ABC):
@@ -71,6 +77,15 @@ class Emitter(ABC):
     def eq_index(self, i: str, j: str) -> str:
         """The literal 1 when ``i == j``, else 0 (of ``real`` type)."""
         return f"({i} == {j} ? {self.lit(1.0)} : {self.lit(0.0)})"
+
+    def diag(self, i: str, j: str, value: str) -> str:
+        """Element ``[i][j]`` of the diagonal matrix of ``value`` (written for index ``i``)."""
+        return f"({self.eq_index(i, j)}) * {value}"
+
+    def h_term(self, i: str, j: str, term: str, h_first: bool = True) -> str:
+        """The product of ``KF_H[i][j]``, the measurement matrix's element, and ``term``."""
+        h = f"KF_H[{i}][{j}]"
+        return f"{h} * {term}" if h_first else f"{term} * {h}"
 
     def isfinite(self, value: str) -> str:
         """The condition that ``value`` is finite."""
@@ -199,3 +214,77 @@ class PythonEmitter(Emitter):
     def else_(self) -> None:
         self.line("else:")
         self.level += 1
+
+
+class KernelEmitter(PythonEmitter):
+    """The batch engine's Python: the statements of one run ``b``, read and written in the
+    engine's arrays (runs last), for numba to compile.
+
+    ``arrays`` maps each indexed name the statements read or write (a state field
+    ``@x``, a constant ``KF_F``, the input ``y``) to the engine's element, a
+    ``str.format`` template of the indices (``"P[{0}, {1}, b]"``). A local array
+    (:meth:`declare` with a shape) is a slice of the run's scratch row ``W[b]``, at an
+    offset kept for every function this emitter writes, so that one function's local
+    is read by the next (:attr:`scratch` doubles in all); it is not zeroed (the filter
+    writes each element before reading it).
+
+    The measurement matrix is ``[I 0]`` (the engine's filters measure their first
+    states, :class:`~depth_design.estimation.filter_model.FilterModel`), and a diagonal
+    matrix is zero off its diagonal: their products are written as the element's term
+    where it is 1 and as ``-0.0`` (which adding leaves unchanged) where it is 0 — the
+    values of the exported products, without the products by zero.
+
+    Examples
+    --------
+    >>> e = KernelEmitter({"@x": "X[{0}, b]", "y": "Y[0, {0}, b]"})
+    >>> e.declare("kf_r", (3,))
+    >>> with e.loop("i", 3):
+    ...     e.assign("kf_r[i]", "y[i] - @x[i]")
+    >>> print("\\n".join(e.lines))
+    for i in range(3):
+        W[b, 0 + i] = Y[0, i, b] - X[i, b]
+    >>> e.scratch
+    3
+    """
+
+    def __init__(self, arrays: dict[str, str], level: int = 0) -> None:
+        super().__init__(level)
+        self.arrays = dict(arrays)
+        self.scratch = 0
+
+    def x(self, text: str) -> str:
+        def element(m: re.Match[str]) -> str:
+            template = self.arrays.get(m.group(1))
+            if template is None:
+                return m.group(0)
+            return template.format(*m.group(2)[1:-1].split("]["))
+
+        out = _INDEXED.sub(element, text)
+        if "@" in out:
+            raise ValueError(f"a state field the engine does not hold: {text!r}")
+        return out
+
+    def diag(self, i: str, j: str, value: str) -> str:
+        return f"({value} if {i} == {j} else -0.0)"
+
+    def h_term(self, i: str, j: str, term: str, h_first: bool = True) -> str:
+        return f"({term} if {i} == {j} else -0.0)"
+
+    def declare(
+        self, name: str, shape: tuple[int, ...] = (), init: str | None = None, const: bool = False
+    ) -> None:
+        if not shape:
+            super().declare(name, shape, init, const)
+            return
+        if name not in self.arrays:
+            strides = [int(np.prod(shape[d + 1 :])) for d in range(len(shape))]
+            index = " + ".join(f"{{{d}}} * {s}" if s != 1 else f"{{{d}}}"
+                               for d, s in enumerate(strides))  # fmt: skip
+            self.arrays[name] = f"W[b, {self.scratch} + {index}]"
+            self.scratch += int(np.prod(shape))
+
+    @contextlib.contextmanager
+    def function(self, name: str, args: str) -> Iterator[None]:
+        """The block of a function ``name(args)``."""
+        with self._block(f"def {name}({args}):"):
+            yield
