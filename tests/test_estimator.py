@@ -255,3 +255,71 @@ def test_steady_state_gain_is_the_fixed_point_of_the_engines_step(method: str) -
     # and one step of the engine's update from the DARE's prior gives its gain
     K, _, _, _ = riccati_step(P_prior[None], g.F, g.H, g.Q, g.R)
     np.testing.assert_allclose(K[0], M, rtol=0, atol=1e-12 * np.abs(M).max())
+
+
+def test_the_engines_filter_is_the_exported_controllers_bit_for_bit(tmp_path: Any) -> None:
+    # One definition (depth_design.control.filter_program): the engine's update of a run's
+    # own covariance and its prediction give the exported Python controller's estimate and
+    # covariance to the last bit, step by step, on the same readings and commands (the
+    # engine leaves out the measurement matrix's products by zero, which change no value).
+    import importlib.util
+
+    from depth_design.export import export_files
+    from depth_design.system import build_models
+
+    text = export_files(build_models(Config()), "python")["depth_controller.py"]
+    (tmp_path / "ctl.py").write_text(text)
+    spec = importlib.util.spec_from_file_location("ctl_bit_for_bit", tmp_path / "ctl.py")
+    assert spec is not None and spec.loader is not None
+    ctl = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(ctl)
+    kf = kernel.filter_kernel(4, 3)
+    s = ctl.init()
+    X = np.array(ctl.KF_X0)[:, None]
+    P = np.diag(ctl.KF_P0)[:, :, None].copy()
+    FB = np.concatenate([np.array(ctl.KF_F), np.array(ctl.KF_B)[:, None]], axis=1)[None]
+    R, Q = np.array(ctl.KF_R)[:, None], np.array(ctl.KF_Q)[:, None]
+    Y, W = np.zeros((1, 3, 1)), np.zeros((1, kf.SCRATCH))
+    rng = np.random.default_rng(21)
+    for k in range(200):
+        y = rng.normal(size=3) * np.sqrt(ctl.KF_R)
+        cmd = ctl.step(s, 10.0, tuple(y), (True, True, True))
+        Y[0, :, 0] = y
+        kf.innovation(X, Y, P, R, W, 0)
+        kf.correction(X, P, R, W, 0)
+        kf.predict_covariance(P, FB, Q, 0, W, 0)
+        kf.predict_mean(X, FB, 0, cmd, W, 0)
+        assert X[:, 0].tolist() == list(s.x), k
+        assert P[:, :, 0].tolist() == [list(row) for row in s.P], k
+
+
+def test_the_engines_given_gain_update_is_the_steady_state_exports(tmp_path: Any) -> None:
+    # The update with a given gain (the engine's nominal path, with its gain sequence's K)
+    # is the exported --steady-state-gain controller's x += M r, bit for bit.
+    import importlib.util
+
+    from depth_design.export import export_files
+    from depth_design.system import build_models
+
+    files = export_files(build_models(Config()), "python", steady_state_gain=True)
+    (tmp_path / "ss.py").write_text(files["depth_controller.py"])
+    spec = importlib.util.spec_from_file_location("ss_bit_for_bit", tmp_path / "ss.py")
+    assert spec is not None and spec.loader is not None
+    ctl = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(ctl)
+    kf = kernel.filter_kernel(4, 3)
+    s = ctl.init()
+    M = np.array(ctl.KF_M)
+    UK = np.concatenate([np.eye(4) - M @ np.array(ctl.KF_H), M], axis=1)[None, None]
+    SI = np.eye(3)[None, None]  # the NIS's (the export without a gate computes none)
+    FB = np.concatenate([np.array(ctl.KF_F), np.array(ctl.KF_B)[:, None]], axis=1)[None]
+    X = np.array(ctl.KF_X0)[:, None]
+    Y, W = np.zeros((1, 3, 1)), np.zeros((1, kf.SCRATCH))
+    rng = np.random.default_rng(22)
+    for k in range(200):
+        y = rng.normal(size=3) * 0.01
+        cmd = ctl.step(s, 10.0, tuple(y), (True, True, True))
+        Y[0, :, 0] = y
+        kf.given_gain_update(X, Y, UK, SI, 0, 0, W, 0)
+        kf.predict_mean(X, FB, 0, cmd, W, 0)
+        assert X[:, 0].tolist() == list(s.x), k
