@@ -29,7 +29,7 @@ True
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -37,6 +37,7 @@ from scipy.optimize import brentq, linear_sum_assignment
 
 from ..config.config import Config
 from ..core.errors import ConfigError
+from ..core.records import Record
 from ..model.discretization import METHODS
 from ..system.loops import continuous_loop, discrete_loop, estimator_loop
 from ..system.models import LoopModels, as_models
@@ -95,7 +96,7 @@ class MethodComparison:
 
 
 @dataclass(frozen=True)
-class StableSampling:
+class StableSampling(Record):
     """The largest sampling time with a stable discrete loop.
 
     Attributes
@@ -123,9 +124,6 @@ class StableSampling:
     ts_hi: float
     spectral_radius_at_ts: float
     note: str = ""
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
 
 
 @dataclass(frozen=True)

@@ -42,6 +42,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from ..core.files import write_text_atomic
+from ..core.records import Verdict
 from . import tables
 from .requirements import MarginRequirements, margin_shortfalls
 
@@ -67,7 +68,7 @@ class GateThresholds(MarginRequirements):
 
 
 @dataclass(frozen=True)
-class CriterionResult:
+class CriterionResult(Verdict):
     """One criterion on one loop.
 
     Attributes
@@ -109,9 +110,6 @@ class CriterionResult:
         """:attr:`signed` when set, else :attr:`value`."""
         return self.value if self.signed is None else self.signed
 
-    def __bool__(self) -> bool:
-        return self.passed
-
     def __str__(self) -> str:
         return self.message
 
@@ -128,7 +126,7 @@ class CriterionResult:
 
 
 @dataclass(frozen=True)
-class GateResult:
+class GateResult(Verdict):
     """Every criterion on every loop.
 
     Attributes
@@ -163,9 +161,6 @@ class GateResult:
     def passed(self) -> bool:
         """Every criterion passed."""
         return all(c.passed for c in self.checks)
-
-    def __bool__(self) -> bool:
-        return self.passed
 
     def __str__(self) -> str:
         return self.summary()

@@ -43,6 +43,7 @@ from scipy.stats import chi2
 
 from ..core.drawable import drawable, mark_off_scale, off_scale_note, with_note
 from ..core.errors import ConfigError
+from ..core.records import Verdict
 
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.figure import Figure
@@ -81,7 +82,7 @@ def _fixed(x: float) -> str:
 
 
 @dataclass(frozen=True)
-class ConsistencyTest:
+class ConsistencyTest(Verdict):
     """The two-sided χ² test of a filter statistic's ensemble average.
 
     Attributes
@@ -130,9 +131,6 @@ class ConsistencyTest:
     passed: bool
     verdict: str
     ensemble_mean: np.ndarray
-
-    def __bool__(self) -> bool:
-        return self.passed
 
     def __str__(self) -> str:
         """One line: the mean, the interval, the fraction inside and the verdict."""

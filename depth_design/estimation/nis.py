@@ -30,13 +30,13 @@ filter whose NIS has its χ² distribution, and one fifty times too confident.
 from __future__ import annotations
 
 import itertools
-from dataclasses import asdict, dataclass
-from typing import Any
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.stats import chi2
 
 from ..core.errors import ConfigError
+from ..core.records import Record
 from ..core.validation import Array, Interval, Optional, checked
 
 __all__ = [
@@ -58,7 +58,7 @@ DIVERGING_WINDOWS = 3
 
 
 @dataclass(frozen=True)
-class FilterHealth:
+class FilterHealth(Record):
     """The filter's NIS over a run, windowed, against its χ² bounds.
 
     Attributes
@@ -87,9 +87,6 @@ class FilterHealth:
     below_fraction: float
     longest_above_s: float
     diverging: bool
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
 
 
 @checked(

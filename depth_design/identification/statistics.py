@@ -50,6 +50,7 @@ from typing import Any
 import numpy as np
 
 from ..core.errors import ConfigError
+from ..core.records import Verdict
 from ..core.validation import Array, Interval, IntInterval, checked
 
 __all__ = ["MAX_LAG", "WhitenessTest", "nrmse_fit", "whiteness_test"]
@@ -78,7 +79,7 @@ def nrmse_fit(y: np.ndarray, y_hat: np.ndarray) -> float | None:
 
 
 @dataclass(frozen=True, eq=False)
-class WhitenessTest:
+class WhitenessTest(Verdict):
     """The whiteness test of one residual series.
 
     Attributes
@@ -112,9 +113,6 @@ class WhitenessTest:
     p_value: float
     alpha: float
     passed: bool
-
-    def __bool__(self) -> bool:
-        return self.passed
 
     def __str__(self) -> str:
         """One line: the Ljung–Box statistic, its p-value against the level, the verdict."""

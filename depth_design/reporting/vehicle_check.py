@@ -55,6 +55,7 @@ from ..campaigns.sampling import VaryItem, parse_vary
 from ..config.config import Config
 from ..core.errors import ConfigError, SimulationDivergedError
 from ..core.html import Mark, fmt_number, html_table
+from ..core.records import Verdict
 from ..core.validation import InstanceOf, Interval, IntInterval, checked
 from ..simulation.loop import simulate
 from ..simulation.result import SimulationResult
@@ -203,7 +204,7 @@ Table = tuple[list[str], list[list[Any]], str]
 
 
 @dataclass(frozen=True)
-class VehicleCheck:
+class VehicleCheck(Verdict):
     """A design flown on its nonlinear vehicle, each result beside its design model's
     (:func:`check_on_vehicle`).
 
@@ -256,9 +257,6 @@ class VehicleCheck:
         """Every loop stable on the design model, and every Monte Carlo run on the vehicle
         bounded at its end."""
         return self.stable and self.bounded_fraction == 1.0
-
-    def __bool__(self) -> bool:
-        return self.passed
 
     def __str__(self) -> str:
         """The verdict and :meth:`tables` as text."""

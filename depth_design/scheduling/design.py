@@ -31,7 +31,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -42,6 +42,7 @@ from ..config.config import Config
 from ..config.schedule import INTERPOLATIONS, SCHEDULE_DESIGNS, Schedule, schedule_columns
 from ..control.registry import structure as structure_of
 from ..core.errors import ConfigError
+from ..core.records import Record
 from ..core.validation import InstanceOf, Interval, IntInterval, OneOf, Optional, checked
 from ..system.models import build_models
 from ..tuning.requirements import InfeasibleTuningError
@@ -58,7 +59,7 @@ __all__ = ["DesignPoint", "PointMargins", "ScheduleDesign", "design_schedule"]
 
 
 @dataclass(frozen=True)
-class PointMargins:
+class PointMargins(Record):
     """One loop's margins at a design point (None: no such crossover, an infinite margin).
 
     Attributes
@@ -75,9 +76,6 @@ class PointMargins:
     gm_upper_db: float | None
     gm_lower_db: float | None
     pm_deg: float | None
-
-    def to_dict(self) -> dict[str, float | bool | None]:
-        return asdict(self)
 
 
 def _loop_summary(margins: dict[str, Any]) -> dict[str, PointMargins]:

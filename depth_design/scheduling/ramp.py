@@ -44,13 +44,14 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, replace
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ..config.config import Config
 from ..core.errors import ConfigError, SimulationDivergedError
+from ..core.records import Record
 from ..core.validation import InstanceOf, Interval, IntInterval, Optional, checked
 from ..estimation.kalman import kalman_filter, update_filter
 from ..system.models import LoopModels
@@ -138,7 +139,7 @@ class RampStep:
 
 
 @dataclass(frozen=True)
-class RampFigures:
+class RampFigures(Record):
     """A ramp run's figures (:attr:`RampRun.metrics`).
 
     Attributes
@@ -168,10 +169,6 @@ class RampFigures:
     fin_max_abs_deg: float
     fin_travel_deg: float
     saturated_fraction: float
-
-    def to_dict(self) -> dict[str, Any]:
-        """The figures by name (``schedule.json``'s ``ramp.figures``)."""
-        return asdict(self)
 
 
 def _figures(

@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ..core.records import Record
 from ..core.validation import Array, HasAttributes, InstanceOf, Interval, checked
 from ..estimation.nis import FilterHealth, filter_divergence
 from ..model.faults import REJECTED, fault_spans, fault_summary
@@ -227,7 +228,7 @@ class SignalErrors:
 
 
 @dataclass(frozen=True)
-class ControlUse:
+class ControlUse(Record):
     """How a run used the rudder (``metrics.json``'s ``control``).
 
     Attributes
@@ -246,9 +247,6 @@ class ControlUse:
     longest_saturation_s: float
     max_abs_delta_cmd: float
     u_limit: float
-
-    def to_dict(self) -> dict[str, float]:
-        return asdict(self)
 
 
 @dataclass(frozen=True)

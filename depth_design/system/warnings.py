@@ -34,11 +34,12 @@ from __future__ import annotations
 import os
 import sys
 import warnings
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 
 from ..config.config import Config
+from ..core.records import Record
 from ..core.validation import InstanceOf, checked
 from .models import LoopModels, as_models
 
@@ -64,7 +65,7 @@ class DepthDesignWarning(UserWarning):
 
 
 @dataclass(frozen=True)
-class DesignWarning:
+class DesignWarning(Record):
     """One stated warning about a configuration.
 
     Attributes
@@ -78,9 +79,6 @@ class DesignWarning:
 
     code: str
     message: str
-
-    def to_dict(self) -> dict[str, str]:
-        return asdict(self)
 
 
 @checked(design=_DESIGN)

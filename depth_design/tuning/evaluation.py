@@ -49,7 +49,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, replace
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -57,6 +57,7 @@ import numpy as np
 from ..config.config import Config
 from ..core.errors import ConfigError
 from ..core.html import Mark, html_table
+from ..core.records import Record
 from ..core.validation import Interval, OptionalInterval
 from ..model.faults import Faults
 from ..model.scenario import event_index
@@ -228,7 +229,7 @@ def run_itae(config: Config, z: np.ndarray, z_ref: np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class StepReport:
+class StepReport(Record):
     """Response to the reference step of :func:`step_config`.
 
     Attributes
@@ -253,9 +254,6 @@ class StepReport:
     overshoot_pct: float
     rise_time_s: float | None
     saturation_fraction: float
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
 
 
 def step_report(result: SimulationResult) -> StepReport:

@@ -31,11 +31,12 @@ Examples
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass, fields
 from typing import Any
 
 import numpy as np
 
+from ..core.records import Record
 from ..simulation.metrics import RunMetrics, run_metrics
 from ..simulation.result import SimulationResult
 from .time_scale import RMSE_WINDOW_S, rmse_window_s
@@ -57,7 +58,7 @@ HOLD_END_S = 1.0
 
 
 @dataclass(frozen=True)
-class HoldReport:
+class HoldReport(Record):
     """The hold run's depth error ``z_ref − z`` [m] (:func:`hold_report`).
 
     Attributes
@@ -74,9 +75,6 @@ class HoldReport:
     max_abs_error_m: float
     final_error_m: float
     end_error_m: float
-
-    def to_dict(self) -> dict[str, float]:
-        return asdict(self)
 
 
 def hold_report(result: SimulationResult) -> HoldReport:
