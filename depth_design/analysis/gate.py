@@ -42,7 +42,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from ..core.files import write_text_atomic
-from ..core.records import Verdict
+from ..core.records import Verdict, json_number
 from . import tables
 from .requirements import MarginRequirements, margin_shortfalls
 
@@ -118,9 +118,9 @@ class CriterionResult(Verdict):
             "loop": self.loop,
             "criterion": self.criterion,
             "passed": self.passed,
-            "value": _num(self.value),
+            "value": json_number(self.value),
             "threshold": self.threshold,
-            "shortfall": _num(self.shortfall),
+            "shortfall": json_number(self.shortfall),
             "message": self.message,
         }
 
@@ -254,10 +254,6 @@ def junit_error_xml(message: str, suite: str = "depth-design margins") -> str:
     err.text = message
     ET.indent(root)
     return '<?xml version="1.0" encoding="utf-8"?>\n' + ET.tostring(root, "unicode") + "\n"
-
-
-def _num(x: float | None) -> float | None:
-    return None if x is None or not math.isfinite(x) else float(x)
 
 
 def _text(x: float | None) -> str:

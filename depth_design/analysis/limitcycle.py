@@ -50,6 +50,7 @@ from scipy.optimize import brentq
 
 from ..config.config import Config
 from ..core.errors import ConfigError
+from ..core.records import json_number
 from ..simulation.batch import simulate_batch
 from ..simulation.result import SimulationResult
 from ..system.loops import open_controller_ss, plant_outputs
@@ -121,14 +122,14 @@ class DescribingFunctionPrediction:
         """JSON-ready values (``nan`` as ``None``)."""
         return {
             "predicted": self.predicted,
-            "amplitude": _num(self.amplitude),
-            "frequency_rad_s": _num(self.frequency_rad_s),
-            "period_s": _num(2 * math.pi / self.frequency_rad_s)
+            "amplitude": json_number(self.amplitude),
+            "frequency_rad_s": json_number(self.frequency_rad_s),
+            "period_s": json_number(2 * math.pi / self.frequency_rad_s)
             if self.frequency_rad_s > 0
             else None,
             "amplitude_signal": "u, the command before saturation [rad]",
-            "amplitudes": {k: _num(v) for k, v in self.amplitudes.items()},
-            "unsaturated_fraction": _num(self.unsaturated_fraction),
+            "amplitudes": {k: json_number(v) for k, v in self.amplitudes.items()},
+            "unsaturated_fraction": json_number(self.unsaturated_fraction),
             "intersections": [
                 {"amplitude": a, "frequency_rad_s": w, "stable": s}
                 for a, w, s in self.intersections
@@ -186,12 +187,12 @@ class Oscillation:
         return {
             "periodic": self.periodic,
             "limit_cycle": self.is_limit_cycle,
-            "frequency_rad_s": _num(self.frequency_rad_s),
-            "period_s": _num(self.period_s),
+            "frequency_rad_s": json_number(self.frequency_rad_s),
+            "period_s": json_number(self.period_s),
             "n_cycles": self.n_cycles,
             "t_from": self.t_from,
-            "amplitudes": {k: _num(v) for k, v in self.amplitudes.items()},
-            "first_harmonic": {k: _num(v) for k, v in self.first_harmonic.items()},
+            "amplitudes": {k: json_number(v) for k, v in self.amplitudes.items()},
+            "first_harmonic": {k: json_number(v) for k, v in self.first_harmonic.items()},
             "saturated_fraction": self.saturated_fraction,
         }
 
@@ -244,12 +245,12 @@ class LimitCycle:
         p = self.prediction
         out: dict[str, Any] = {
             "predicted": p.predicted,
-            "amplitude": _num(p.amplitude),
-            "frequency_rad_s": _num(p.frequency_rad_s),
+            "amplitude": json_number(p.amplitude),
+            "frequency_rad_s": json_number(p.frequency_rad_s),
             "prediction": p.to_dict(),
             "alternative": None if self.alternative is None else self.alternative.to_dict(),
             "measured": None if self.measured is None else self.measured.to_dict(),
-            "relative_difference": {k: _num(v) for k, v in self.comparison().items()},
+            "relative_difference": {k: json_number(v) for k, v in self.comparison().items()},
         }
         return out
 
@@ -259,10 +260,6 @@ class LimitCycle:
     def plot(self, **kwargs: Any) -> Any:
         """Describing-function plot (:func:`~.plots.describing_function_figure`)."""
         return describing_function_figure(self.prediction, **kwargs)
-
-
-def _num(x: float | None) -> float | None:
-    return None if x is None or not math.isfinite(x) else float(x)
 
 
 def _drop_dead_states(sys: ct.StateSpace) -> ct.StateSpace:

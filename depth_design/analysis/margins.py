@@ -57,6 +57,7 @@ import numpy as np
 from scipy.optimize import brentq, minimize_scalar
 
 from ..core.errors import ConfigError
+from ..core.records import json_number
 from . import tables
 from .frequency import frequency_grid, frequency_response, is_discrete, nyquist_frequency
 from .plots import bode_figure
@@ -164,9 +165,9 @@ class LoopMargins:
             "gm_lower_db",
         )
         out: dict[str, Any] = {"name": self.name, "dt": self.dt}
-        out.update({k: _finite_or_none(getattr(self, k)) for k in keys})
+        out.update({k: json_number(getattr(self, k)) for k in keys})
         out["stable"] = bool(self.stable)
-        out["stability_index"] = _finite_or_none(self.stability_index)
+        out["stability_index"] = json_number(self.stability_index)
         out["poles"] = [[float(p.real), float(p.imag)] for p in self.poles]
         out["phase_crossings"] = [[w, g] for w, g in self.phase_crossings]
         out["gain_crossings"] = [[w, p] for w, p in self.gain_crossings]
@@ -181,10 +182,6 @@ class LoopMargins:
         if self.system is None:
             raise ConfigError(f"LoopMargins {self.name!r} holds no system to plot")
         return bode_figure([self], **kwargs)
-
-
-def _finite_or_none(x: float) -> float | None:
-    return float(x) if math.isfinite(x) else None
 
 
 def _refine_roots(f: Any, omega: np.ndarray, values: np.ndarray, ok: np.ndarray) -> list[float]:

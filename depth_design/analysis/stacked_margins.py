@@ -63,6 +63,7 @@ from scipy.linalg import lapack
 
 from ..config.config import Config
 from ..core.errors import ConfigError
+from ..core.records import json_number
 from ..system.loop_matrices import LoopMatrices, loop_matrices
 from ..system.loops import LOOP_KEYS
 from ..system.models import LoopModels
@@ -137,7 +138,7 @@ class StackedMargins:
                     "pm_deg", "wgc_rad_s", "ms", "disk_margin"):  # fmt: skip
             values = getattr(self, key)
             if values is not None:
-                out[key] = [float(v) if math.isfinite(v) else None for v in values]
+                out[key] = [json_number(v) for v in values]
         return out
 
     def _repr_html_(self) -> str:

@@ -13,6 +13,7 @@ from scipy import stats
 
 from ..analysis.batch_margins import MarginsBatch
 from ..config.config import Config
+from ..core.records import json_number
 from ..estimation.consistency import ConsistencyTest
 from ..model.scenario import ScenarioSignals
 from . import tables
@@ -77,17 +78,21 @@ class MetricSummary:
 
     def to_dict(self) -> dict[str, Any]:
         return {
-            "mean": _json(self.mean),
-            "std": _json(self.std),
-            "percentiles": {"p5": _json(self.p5), "p50": _json(self.p50), "p95": _json(self.p95)},
-            "ci": {"level": CI_LEVEL, "low": _json(self.ci_low), "high": _json(self.ci_high)},
+            "mean": json_number(self.mean),
+            "std": json_number(self.std),
+            "percentiles": {
+                "p5": json_number(self.p5),
+                "p50": json_number(self.p50),
+                "p95": json_number(self.p95),
+            },
+            "ci": {
+                "level": CI_LEVEL,
+                "low": json_number(self.ci_low),
+                "high": json_number(self.ci_high),
+            },
             "count": self.count,
             "undefined": self.undefined,
         }
-
-
-def _json(x: float) -> float | None:
-    return float(x) if math.isfinite(x) else None
 
 
 @dataclass(frozen=True, eq=False)

@@ -3,7 +3,9 @@
 * :class:`Record` — a frozen dataclass whose ``to_dict()`` is its fields by name
   (:func:`dataclasses.asdict`), the form ``--json`` and the written files take;
 * :class:`Verdict` — a pass/fail result, true when it passed, so that
-  ``assert result`` in a user's own test suite fails when the result does.
+  ``assert result`` in a user's own test suite fails when the result does;
+* :func:`json_number` — a figure as JSON writes it: ``None`` where it is not finite
+  (an infinite margin, a diverged run's error), since JSON has no ``inf`` or ``NaN``.
 
 Both are mixins for dataclasses and hold no fields of their own.
 
@@ -16,14 +18,17 @@ Examples
 ...     passed: bool
 >>> Check(1.5, False).to_dict(), bool(Check(1.5, False)), bool(Check(2.0, True))
 ({'value': 1.5, 'passed': False}, False, True)
+>>> json_number(2.5), json_number(float("inf")), json_number(None)
+(2.5, None, None)
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict
 from typing import TYPE_CHECKING, Any
 
-__all__ = ["Record", "Verdict"]
+__all__ = ["Record", "Verdict", "json_number"]
 
 
 class Record:
@@ -44,3 +49,8 @@ class Verdict:
 
     def __bool__(self) -> bool:
         return bool(self.passed)
+
+
+def json_number(x: float | None) -> float | None:
+    """``x`` as a JSON number: ``None`` when it is None or not finite."""
+    return None if x is None or not math.isfinite(x) else float(x)

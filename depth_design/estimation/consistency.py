@@ -43,7 +43,7 @@ from scipy.stats import chi2
 
 from ..core.drawable import drawable, mark_off_scale, off_scale_note, with_note
 from ..core.errors import ConfigError
-from ..core.records import Verdict
+from ..core.records import Verdict, json_number
 
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.figure import Figure
@@ -145,7 +145,7 @@ class ConsistencyTest(Verdict):
         """Everything but the per-step curve, JSON-ready (an infinite mean, a diverged
         filter's, as None)."""
         return {
-            "mean": self.mean if math.isfinite(self.mean) else None,
+            "mean": json_number(self.mean),
             "lower": self.lower,
             "upper": self.upper,
             "passed": self.passed,

@@ -26,13 +26,13 @@ Examples
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import dataclass, field, fields
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ..config.config import Config
+from ..core.records import json_number
 from ..model.vehicle import Vehicle
 from . import tables
 from .log import OUTPUTS, TrialLog
@@ -150,10 +150,6 @@ class FitInfo:
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
 
-def _json_number(x: float | None) -> float | None:
-    return None if x is None or not math.isfinite(x) else float(x)
-
-
 @dataclass(frozen=True, eq=False)
 class Identification:
     """The result of :func:`~depth_design.identification.fit.identify`.
@@ -227,7 +223,7 @@ class Identification:
         return {
             "parameters": {k: e.to_dict() for k, e in self.parameters.items()},
             "fit": {
-                part: {k: _json_number(v) for k, v in values.items()}
+                part: {k: json_number(v) for k, v in values.items()}
                 for part, values in self.fit.items()
             },
             "nuisance": {k: e.to_dict() for k, e in self.nuisance.items()},

@@ -55,7 +55,7 @@ from ..campaigns.sampling import VaryItem, parse_vary
 from ..config.config import Config
 from ..core.errors import ConfigError, SimulationDivergedError
 from ..core.html import Mark, fmt_number, html_table
-from ..core.records import Verdict
+from ..core.records import Verdict, json_number
 from ..core.validation import InstanceOf, Interval, IntInterval, checked
 from ..simulation.loop import simulate
 from ..simulation.result import SimulationResult
@@ -98,11 +98,6 @@ PROFILE_RUNS = {
 
 _DESIGN = InstanceOf((Config, LoopModels), "a Config or LoopModels")
 _STYLE = {"vehicle": ("C0", "-"), "current": ("C1", "-"), "design_model": ("C2", "--")}
-
-
-def _num(x: Any) -> float | None:
-    """``x`` as a JSON number: None when it is not finite."""
-    return float(x) if x is not None and math.isfinite(float(x)) else None
 
 
 def _f(x: float | None, unit: str = "", digits: int = 3) -> str:
@@ -168,10 +163,10 @@ class ProfileRun:
     def to_dict(self) -> dict[str, Any]:
         return {
             "current_w_m_s": self.current_w,
-            "rmse_m": _num(self.rmse_m),
-            "max_abs_m": _num(self.max_abs_m),
-            "max_pitch_deg": _num(self.max_pitch_deg),
-            "saturated_s": _num(self.saturated_s),
+            "rmse_m": json_number(self.rmse_m),
+            "max_abs_m": json_number(self.max_abs_m),
+            "max_pitch_deg": json_number(self.max_pitch_deg),
+            "saturated_s": json_number(self.saturated_s),
             "diverged": self.diverged,
         }
 
@@ -193,10 +188,10 @@ def _rmse(mc: MonteCarloResult) -> dict[str, Any]:
 def _margin_dict(m: LoopMargins) -> dict[str, Any]:
     return {
         "stable": bool(m.stable),
-        "gm_upper_db": _num(m.gm_upper_db),
-        "gm_lower_db": _num(m.gm_lower_db),
-        "pm_deg": _num(m.pm_deg),
-        "disk_margin": _num(m.disk_margin),
+        "gm_upper_db": json_number(m.gm_upper_db),
+        "gm_lower_db": json_number(m.gm_lower_db),
+        "pm_deg": json_number(m.pm_deg),
+        "disk_margin": json_number(m.disk_margin),
     }
 
 
@@ -271,9 +266,9 @@ class VehicleCheck(Verdict):
 
     def _sweep_dict(self, s: SweepBatch) -> dict[str, Any]:
         return {
-            "settling_time_s": [_num(v) for v in s.settling_time_s[0]],
-            "overshoot_pct": [_num(v) for v in s.overshoot_pct[0]],
-            "saturated_s": [_num(v) for v in s.saturated_s[0]],
+            "settling_time_s": [json_number(v) for v in s.settling_time_s[0]],
+            "overshoot_pct": [json_number(v) for v in s.overshoot_pct[0]],
+            "saturated_s": [json_number(v) for v in s.saturated_s[0]],
             "settled": [bool(math.isfinite(v)) for v in s.settling_time_s[0]],
         }
 
@@ -282,7 +277,9 @@ class VehicleCheck(Verdict):
             "runs": mc.n,
             "bounded_fraction": mc.bounded_fraction,
             "tail_bound_m": mc.tail_bound_m,
-            "rmse_m": {k: v if k == "not_finite" else _num(v) for k, v in _rmse(mc).items()},
+            "rmse_m": {
+                k: v if k == "not_finite" else json_number(v) for k, v in _rmse(mc).items()
+            },
             "coefficient_errors": {i.name: i.half_width for i in mc.vary},
         }
 

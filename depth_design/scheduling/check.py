@@ -38,6 +38,7 @@ from ..analysis.requirements import MarginRequirements, margin_shortfalls
 from ..analysis.stacked_margins import StackedMargins, stacked_design_margins
 from ..config.config import Config
 from ..config.schedule import Schedule
+from ..core.records import json_number
 from ..core.validation import InstanceOf, Interval, IntInterval, Optional, checked
 from ..system.models import LoopModels, build_models
 from . import tables
@@ -62,10 +63,6 @@ def frozen_grid(
         cfg = frozen_config(config, float(u), schedule=schedule)
         out.append(build_models(cfg, out[-1] if out else None))
     return out
-
-
-def _num(x: float) -> float | None:
-    return float(x) if math.isfinite(x) else None
 
 
 @dataclass(frozen=True, eq=False)
@@ -166,10 +163,10 @@ class ScheduleCheck:
             d: {
                 k: {
                     "stable": [bool(s) for s in m.stable],
-                    "gm_upper_db": [_num(v) for v in m.gm_upper_db],
-                    "gm_lower_db": [_num(v) for v in m.gm_lower_db],
-                    "pm_deg": [_num(v) for v in m.pm_deg],
-                    "stability_index": [_num(v) for v in m.stability_index],
+                    "gm_upper_db": [json_number(v) for v in m.gm_upper_db],
+                    "gm_lower_db": [json_number(v) for v in m.gm_lower_db],
+                    "pm_deg": [json_number(v) for v in m.pm_deg],
+                    "stability_index": [json_number(v) for v in m.stability_index],
                 }
                 for k, m in loops.items()
             }

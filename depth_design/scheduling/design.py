@@ -28,7 +28,6 @@ Examples
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
@@ -42,7 +41,7 @@ from ..config.config import Config
 from ..config.schedule import INTERPOLATIONS, SCHEDULE_DESIGNS, Schedule, schedule_columns
 from ..control.registry import structure as structure_of
 from ..core.errors import ConfigError
-from ..core.records import Record
+from ..core.records import Record, json_number
 from ..core.validation import InstanceOf, Interval, IntInterval, OneOf, Optional, checked
 from ..system.models import build_models
 from ..tuning.requirements import InfeasibleTuningError
@@ -79,11 +78,13 @@ class PointMargins(Record):
 
 
 def _loop_summary(margins: dict[str, Any]) -> dict[str, PointMargins]:
-    def num(x: float) -> float | None:
-        return float(x) if math.isfinite(x) else None
-
     return {
-        k: PointMargins(bool(m.stable), num(m.gm_upper_db), num(m.gm_lower_db), num(m.pm_deg))
+        k: PointMargins(
+            bool(m.stable),
+            json_number(m.gm_upper_db),
+            json_number(m.gm_lower_db),
+            json_number(m.pm_deg),
+        )
         for k, m in margins.items()
     }
 
