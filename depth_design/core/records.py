@@ -7,7 +7,7 @@
 * :func:`json_number` — a figure as JSON writes it: ``None`` where it is not finite
   (an infinite margin, a diverged run's error), since JSON has no ``inf`` or ``NaN``.
 
-Both are mixins for dataclasses and hold no fields of their own.
+The two classes are mixins for dataclasses and hold no fields of their own.
 
 Examples
 --------
