@@ -14,6 +14,8 @@ from __future__ import annotations
 import functools
 from collections.abc import Callable
 from dataclasses import replace
+from pathlib import Path
+from types import ModuleType
 from typing import Any
 
 import numpy as np
@@ -257,22 +259,23 @@ def test_steady_state_gain_is_the_fixed_point_of_the_engines_step(method: str) -
     np.testing.assert_allclose(K[0], M, rtol=0, atol=1e-12 * np.abs(M).max())
 
 
+def _exported_python(folder: Path, steady_state_gain: bool = False) -> ModuleType:
+    """The paper design's exported Python controller, written into ``folder`` and imported."""
+    from depth_design.export import write_export
+    from depth_design.export.check import python_module
+    from depth_design.system import build_models
+
+    out = folder / "export"
+    write_export(build_models(Config()), "python", out, steady_state_gain=steady_state_gain)
+    return python_module(out / "depth_controller.py")
+
+
 def test_the_engines_filter_is_the_exported_controllers_bit_for_bit(tmp_path: Any) -> None:
     # One definition (depth_design.control.filter_program): the engine's update of a run's
     # own covariance and its prediction give the exported Python controller's estimate and
     # covariance to the last bit, step by step, on the same readings and commands (the
     # engine leaves out the measurement matrix's products by zero, which change no value).
-    import importlib.util
-
-    from depth_design.export import export_files
-    from depth_design.system import build_models
-
-    text = export_files(build_models(Config()), "python")["depth_controller.py"]
-    (tmp_path / "ctl.py").write_text(text)
-    spec = importlib.util.spec_from_file_location("ctl_bit_for_bit", tmp_path / "ctl.py")
-    assert spec is not None and spec.loader is not None
-    ctl = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(ctl)
+    ctl = _exported_python(tmp_path)
     kf = kernel.filter_kernel(4, 3)
     s = ctl.init()
     X = np.array(ctl.KF_X0)[:, None]
@@ -296,17 +299,7 @@ def test_the_engines_filter_is_the_exported_controllers_bit_for_bit(tmp_path: An
 def test_the_engines_given_gain_update_is_the_steady_state_exports(tmp_path: Any) -> None:
     # The update with a given gain (the engine's nominal path, with its gain sequence's K)
     # is the exported --steady-state-gain controller's x += M r, bit for bit.
-    import importlib.util
-
-    from depth_design.export import export_files
-    from depth_design.system import build_models
-
-    files = export_files(build_models(Config()), "python", steady_state_gain=True)
-    (tmp_path / "ss.py").write_text(files["depth_controller.py"])
-    spec = importlib.util.spec_from_file_location("ss_bit_for_bit", tmp_path / "ss.py")
-    assert spec is not None and spec.loader is not None
-    ctl = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(ctl)
+    ctl = _exported_python(tmp_path, steady_state_gain=True)
     kf = kernel.filter_kernel(4, 3)
     s = ctl.init()
     M = np.array(ctl.KF_M)

@@ -37,6 +37,7 @@ import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from types import ModuleType
 from typing import Any, Protocol
 
 import numpy as np
@@ -61,6 +62,7 @@ __all__ = [
     "closed_loop",
     "compile_c",
     "load_python",
+    "python_module",
     "replay",
     "tolerance",
     "verify_export",
@@ -185,8 +187,9 @@ class _PythonStep:
         return float(self._module.step(self._state, z_ref, y, valid))
 
 
-def load_python(path: Path) -> _PythonStep:
-    """Import the exported module at ``path`` (under a name of its own) and load it."""
+def python_module(path: Path) -> ModuleType:
+    """The exported Python module at ``path``, imported under a name of its own: its
+    constants (``KF_F``, ``KF_M``, …), ``init()`` and ``step(state, …)``."""
     path = Path(path)
     name = f"_depth_controller_{abs(hash(str(path.resolve())))}_{time.monotonic_ns()}"
     spec = importlib.util.spec_from_file_location(name, path)
@@ -194,7 +197,12 @@ def load_python(path: Path) -> _PythonStep:
         raise ConfigError(f"cannot import the exported module {str(path)!r}")
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
-    return _PythonStep(module)
+    return module
+
+
+def load_python(path: Path) -> _PythonStep:
+    """Import the exported module at ``path`` (:func:`python_module`) and load it."""
+    return _PythonStep(python_module(path))
 
 
 def replay(controller: ExportedStep, result: SimulationResult) -> np.ndarray:
