@@ -154,8 +154,7 @@ def test_batch_filter_step_filters_a_five_state_model_as_filterpy(m: int, engine
     u_all = rng.uniform(-0.3, 0.3, (steps, runs))
     kalman = np.tile(np.concatenate([q, r, p0]), (runs, 1))
     x0 = np.zeros((runs, n))
-    ff = FaultyFilters(Faults(nis_gate=gate), steps, 0.02, np.arange(runs), kalman, x0,
-                       np.repeat(F[:, :, None], runs, axis=2), H)  # fmt: skip
+    ff = FaultyFilters(Faults(nis_gate=gate), steps, 0.02, np.arange(runs), kalman, x0, H)
     fs = ff.kernel_state()
     sc = StepScratch.empty(runs, n, m)
     W = np.zeros((runs, kernel.filter_kernel(n, m).SCRATCH))

@@ -42,7 +42,7 @@ class FaultyFilters:
     :mod:`depth_design.control.filter_program` writes it: the update in Joseph form
     when the reading is finite and passes the gate, then the prediction).
     ``C = [I 0]`` (eq. 6), and ``Q``, ``R`` are diagonal (the ``[kalman]`` diagonals).
-    The sizes, ``n`` states and ``m`` outputs, are those of ``F`` and ``H``.
+    The sizes, ``n`` states and ``m`` outputs, are those of ``H`` (m, n).
 
     Parameters
     ----------
@@ -58,8 +58,6 @@ class FaultyFilters:
         ``q_diag`` (n), ``r_diag`` (m) and ``p0_diag`` (n) of each run's filter.
     x0_est : ndarray, shape (B, n)
         The filters' prior means (the measurement fed back before the first one).
-    F : ndarray, shape (n, n, B)
-        Each run's filter state matrix.
     H : ndarray, shape (m, n)
         The measurement matrix (must be ``[I 0]``).
     """
@@ -72,10 +70,9 @@ class FaultyFilters:
         seeds: np.ndarray,
         kalman: np.ndarray,
         x0_est: np.ndarray,
-        F: np.ndarray,
         H: np.ndarray,
     ) -> None:
-        nx, ny = F.shape[0], H.shape[0]
+        ny, nx = H.shape
         if not np.array_equal(H, np.eye(ny, nx)):
             raise ConfigError(
                 f"H of the batch engine's fault path must be [I 0] (eq. 6), of shape "
@@ -112,7 +109,6 @@ class FaultyFilters:
         self.r = np.array(k[:, nx : nx + ny].T, order="C")  # (m, B)
         self.P = np.zeros((nx, nx, B))
         self.P[range(nx), range(nx)] = k[:, nx + ny :].T
-        self.F = np.array(F, dtype=float, order="C")  # (n, n, B)
 
     def kernel_state(self) -> FaultState:
         """The plan and the filters' state as the compiled engine reads and writes them
@@ -126,7 +122,7 @@ class FaultyFilters:
             size=np.ascontiguousarray(self.size[:, 0]), gate=gate, max_rejections=max_rej,
             rejections=self.rejections, reacquired=self.reacquired, status=self.status,
             nonfinite=self.nonfinite, last=self.last, has_last=self.has_last, held=self.held,
-            q=self.q, r=self.r, P=self.P, F=self.F,
+            q=self.q, r=self.r, P=self.P,
         )  # fmt: skip
 
     def written(self) -> tuple[np.ndarray, ...]:
@@ -151,7 +147,7 @@ class FaultState(NamedTuple):
     ``max_rejections`` −1 when the gate never gives way; ``rejections`` (B,),
     ``last``, ``held`` (m, B), ``has_last`` (B,) and the covariances ``P`` (n, n, B)
     are the filters' state; ``reacquired``, ``status`` and ``nonfinite`` (n, B) what
-    happened at each step; ``q`` (n, B), ``r`` (m, B) and ``F`` (n, n, B) the models.
+    happened at each step; ``q`` (n, B) and ``r`` (m, B) the models' noise.
     """
 
     dropout: np.ndarray
@@ -170,7 +166,6 @@ class FaultState(NamedTuple):
     q: np.ndarray
     r: np.ndarray
     P: np.ndarray
-    F: np.ndarray
 
 
 def empty_fault_state() -> FaultState:
@@ -183,7 +178,7 @@ def empty_fault_state() -> FaultState:
         max_rejections=-1, rejections=np.zeros(0, dtype=np.int64),
         reacquired=np.zeros((0, 0), dtype=bool), status=np.zeros((0, 0), dtype=np.int8),
         nonfinite=np.zeros((0, 0), dtype=bool), last=z2, has_last=np.zeros(0, dtype=bool),
-        held=z2, q=z2, r=z2, P=np.zeros((0, 0, 0)), F=np.zeros((0, 0, 0)),
+        held=z2, q=z2, r=z2, P=np.zeros((0, 0, 0)),
     )  # fmt: skip
 
 

@@ -345,7 +345,6 @@ def _simulate_group(
         np.concatenate([gains_seq.F, gains_seq.Bf[:, :, None]], axis=2)
     )  # (M, nx, nx + 1)
     midx = np.ascontiguousarray(model_idx, dtype=np.int64)
-    F_run = np.ascontiguousarray(np.moveaxis(gains_seq.F[model_idx], 0, -1))  # (nx, nx, B)
 
     noise_src = BatchNoise(spec, n, noise, process_noise)
     nchunks = -(-B // kernel.CHUNK_RUNS)
@@ -354,11 +353,7 @@ def _simulate_group(
     )
     # sensor faults, or non-finite noise given: per-run covariances (see the module's notes)
     faulty = cfg.faults.any or (noise is not None and not np.all(np.isfinite(noise)))
-    ff = (
-        FaultyFilters(cfg.faults, n, ts, spec.seeds, kalman_rows, x0_est, F_run, H)
-        if faulty
-        else None
-    )
+    ff = FaultyFilters(cfg.faults, n, ts, spec.seeds, kalman_rows, x0_est, H) if faulty else None
     fs = ff.kernel_state() if ff is not None else empty_fault_state()
     # the structure's law, on each run's filter model
     law = spec.models.structure.batch_law(spec.laws, spec.gains, law_F, law_Bf)
