@@ -413,10 +413,9 @@ def _simulate_group(
     acc.count = n
     tr: dict[str, np.ndarray] = {}
     if keep_traj:
-        tr = traj._asdict()
-        tr["status"] = (
-            np.ascontiguousarray(ff.status.T) if ff is not None else np.zeros((B, n), np.int8)
-        )
+        tr = traj._asdict()  # its status as allocated (every step updated), or the faults'
+        if ff is not None:
+            tr["status"] = np.ascontiguousarray(ff.status.T)
 
     metrics = acc.result(spec.gains[:, 3], ts)
     if ff is not None:
